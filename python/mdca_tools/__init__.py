@@ -1,0 +1,24 @@
+"""Analytical reference solutions for validating the mdca simulator."""
+
+from .rayleigh import rayleigh_speed, rayleigh_xi
+from .lamb import (
+    LambConstants,
+    boussinesq_axis_w,
+    boussinesq_w,
+    lamb_constants,
+    lamb_sine_dome_surface_velocity,
+    lamb_sine_dome_surface_w,
+    lamb_step_surface_w,
+)
+
+__all__ = [
+    "LambConstants",
+    "boussinesq_axis_w",
+    "boussinesq_w",
+    "lamb_constants",
+    "lamb_sine_dome_surface_velocity",
+    "lamb_sine_dome_surface_w",
+    "lamb_step_surface_w",
+    "rayleigh_speed",
+    "rayleigh_xi",
+]

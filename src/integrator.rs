@@ -1,0 +1,346 @@
+//! Velocity-Verlet time integration (physics.md §7.1), the stability estimate (§7.2), the
+//! instability guard and the accounting of external work.
+//!
+//! One step:
+//! 1. half kick v += ½Δt F/m, ω += ½Δt M/J; constraints at t + Δt/2;
+//! 2. drift R += Δt v, θ += Δt ω; halo: ghost kinematics;
+//! 3. pass A: εv (and Ω); halo: ghost εv (and Ω);
+//! 4. pass B: bond state τ, Δφ;
+//! 5. pass C: forces and moments; external loads at t + Δt;
+//! 6. half kick; constraints at t + Δt; instability check.
+
+use crate::boundary::{self, Constraints};
+use crate::counters::{Counters, Stage};
+use crate::interaction::StepKernels;
+use crate::loading::ForceLoad;
+use crate::observables::{self, Energies};
+use crate::system::System;
+use glam::DVec3;
+use rayon::prelude::*;
+use std::fmt;
+
+/// Gershgorin bound on the highest angular frequency of the assembly (physics.md §7.2).
+#[derive(Clone, Copy, Debug)]
+pub struct StabilityEstimate {
+    pub omega_translation: f64,
+    pub omega_rotation: f64,
+}
+
+impl StabilityEstimate {
+    /// Largest stable time step of central differences for the bounded frequency: 2/ω_max.
+    pub fn dt_limit(&self) -> f64 {
+        2.0 / self.omega_translation.max(self.omega_rotation)
+    }
+}
+
+/// Per-automaton row sums: ω² ≤ max_i 2 Σ_j k_ij / m_i (translation, k = S(λ+2G)/r) and
+/// max_i 2 Σ_j (q² k_t + S r c)/J_i (rotation, k_t = 2GS/r).
+pub fn stability_estimate(sys: &System) -> StabilityEstimate {
+    let m = &sys.material;
+    let c = sys.rotation.c_t.max(sys.rotation.c_b);
+    let own = sys.rotation.mode.has_own_dof();
+    let mut wt: f64 = 0.0;
+    let mut wr: f64 = 0.0;
+    for i in 0..sys.n_real {
+        let (mut st, mut sr) = (0.0, 0.0);
+        for (b, _) in sys.bonds_of(i) {
+            let (r, s) = (sys.r0[b], sys.area[b]);
+            let kn = s * m.p_wave_modulus() / r;
+            let kt = 2.0 * m.shear_modulus * s / r;
+            st += kn.max(kt);
+            sr += 0.25 * r * r * kt + s * r * c;
+        }
+        wt = wt.max(2.0 * st * sys.inv_mass[i]);
+        if own {
+            wr = wr.max(2.0 * sr * sys.inv_inertia[i]);
+        }
+    }
+    StabilityEstimate {
+        omega_translation: wt.sqrt(),
+        omega_rotation: wr.sqrt(),
+    }
+}
+
+/// A run that went unstable: where and when.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Instability {
+    pub step: u64,
+    pub time: f64,
+    pub automaton: usize,
+    pub position: DVec3,
+    pub what: String,
+}
+
+impl fmt::Display for Instability {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "the run went unstable at step {} (t = {:.6e} s): automaton {} at ({:.6e}, {:.6e}, {:.6e}) m has {}",
+            self.step,
+            self.time,
+            self.automaton,
+            self.position.x,
+            self.position.y,
+            self.position.z,
+            self.what
+        )
+    }
+}
+
+/// A system with its constraints and loads, advanced in time.
+pub struct Simulation {
+    pub sys: System,
+    pub constraints: Constraints,
+    pub loads: Vec<ForceLoad>,
+    pub dt: f64,
+    pub step: u64,
+    pub time: f64,
+    pub counters: Counters,
+    /// Work done on the body by loads and prescribed motions (symmetry-weighted).
+    pub external_work: f64,
+    /// Speeds above this count as a runaway (non-physical strain ~ v/vp ≥ 1).
+    pub speed_limit: f64,
+    load_weights: Vec<Vec<f64>>,
+    prescribed_weights: Vec<Vec<f64>>,
+    // Previous full-step internal force and velocity of prescribed automata, for their work.
+    prescribed_prev: Vec<Vec<(DVec3, DVec3)>>,
+    prescribed_vhalf: Vec<Vec<DVec3>>,
+}
+
+impl Simulation {
+    pub fn new(sys: System, constraints: Constraints, loads: Vec<ForceLoad>, dt: f64) -> Self {
+        let weight_of = |sys: &System, list: &[u32]| -> Vec<f64> {
+            list.iter()
+                .map(|&i| {
+                    sys.automaton_weights
+                        .iter()
+                        .find(|w| w.0 == i)
+                        .map_or(1.0, |w| w.1)
+                })
+                .collect()
+        };
+        let load_weights = loads.iter().map(|l| weight_of(&sys, &l.automata)).collect();
+        let prescribed_weights = constraints
+            .prescribed
+            .iter()
+            .map(|p| weight_of(&sys, &p.automata))
+            .collect();
+        let prescribed_prev = constraints
+            .prescribed
+            .iter()
+            .map(|p| vec![(DVec3::ZERO, DVec3::ZERO); p.automata.len()])
+            .collect();
+        let prescribed_vhalf = constraints
+            .prescribed
+            .iter()
+            .map(|p| vec![DVec3::ZERO; p.automata.len()])
+            .collect();
+        let speed_limit = sys.material.vp();
+        let mut sim = Simulation {
+            sys,
+            constraints,
+            loads,
+            dt,
+            step: 0,
+            time: 0.0,
+            counters: Counters::default(),
+            external_work: 0.0,
+            speed_limit,
+            load_weights,
+            prescribed_weights,
+            prescribed_prev,
+            prescribed_vhalf,
+        };
+        sim.constraints.apply(&mut sim.sys, 0.0);
+        boundary::refresh_ghost_kinematics(&mut sim.sys);
+        sim.compute_forces(0.0);
+        sim.record_prescribed_state();
+        sim
+    }
+
+    fn compute_forces(&mut self, t: f64) {
+        let sys = &mut self.sys;
+        self.counters.time(Stage::Strain, || {
+            StepKernels::strain_and_average(sys);
+        });
+        self.counters
+            .time(Stage::Boundary, || boundary::refresh_ghost_strain(sys));
+        self.counters
+            .time(Stage::Forces, || StepKernels::gather_forces(sys));
+        let loads = &self.loads;
+        self.counters.time(Stage::Boundary, || {
+            for l in loads {
+                let f = l.force_at(t);
+                for &i in &l.automata {
+                    sys.force[i as usize] += f;
+                }
+            }
+        });
+    }
+
+    fn record_prescribed_state(&mut self) {
+        for (p, prev) in self
+            .constraints
+            .prescribed
+            .iter()
+            .zip(&mut self.prescribed_prev)
+        {
+            for (k, &i) in p.automata.iter().enumerate() {
+                prev[k] = (self.sys.force[i as usize], self.sys.vel[i as usize]);
+            }
+        }
+    }
+
+    fn kick(sys: &mut System, h: f64) {
+        let n = sys.n_real;
+        let (f, im) = (&sys.force, &sys.inv_mass);
+        sys.vel[..n]
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, v)| *v += f[i] * (h * im[i]));
+        if sys.rotation.mode.has_own_dof() {
+            let (m, ij) = (&sys.moment, &sys.inv_inertia);
+            sys.omega[..n]
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(4096)
+                .for_each(|(i, w)| *w += m[i] * (h * ij[i]));
+        }
+    }
+
+    fn drift(sys: &mut System, dt: f64) {
+        let n = sys.n_real;
+        let vel = &sys.vel;
+        sys.pos[..n]
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, x)| *x += vel[i] * dt);
+        if sys.rotation.mode != crate::rotation::RotationMode::None {
+            let omega = &sys.omega;
+            sys.theta
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(4096)
+                .for_each(|(i, th)| *th += omega[i] * dt);
+        }
+    }
+
+    /// Advance one step.
+    pub fn step(&mut self) -> Result<(), Instability> {
+        let dt = self.dt;
+        let t_half = self.time + 0.5 * dt;
+        let t_new = self.time + dt;
+        let sys = &mut self.sys;
+        let cons = &self.constraints;
+        self.counters
+            .time(Stage::Integrate, || Self::kick(sys, 0.5 * dt));
+        self.counters
+            .time(Stage::Boundary, || cons.apply(sys, t_half));
+        self.counters
+            .time(Stage::Integrate, || Self::drift(sys, dt));
+        self.counters
+            .time(Stage::Boundary, || boundary::refresh_ghost_kinematics(sys));
+        self.counters
+            .time(Stage::Bonds, || StepKernels::update_bonds(sys, dt));
+
+        // Load work: ½(F_n + F_{n+1})·Δx with Δx = Δt v_{n+½}.
+        let mut work = 0.0;
+        for (l, w) in self.loads.iter().zip(&self.load_weights) {
+            let f = 0.5 * (l.force_at(self.time) + l.force_at(t_new));
+            for (&i, &wi) in l.automata.iter().zip(w) {
+                work += wi * f.dot(self.sys.vel[i as usize]) * dt;
+            }
+        }
+        for (p, vh) in self
+            .constraints
+            .prescribed
+            .iter()
+            .zip(&mut self.prescribed_vhalf)
+        {
+            for (k, &i) in p.automata.iter().enumerate() {
+                vh[k] = self.sys.vel[i as usize];
+            }
+        }
+
+        self.compute_forces(t_new);
+        let sys = &mut self.sys;
+        let cons = &self.constraints;
+        self.counters
+            .time(Stage::Integrate, || Self::kick(sys, 0.5 * dt));
+        self.counters
+            .time(Stage::Boundary, || cons.apply(sys, t_new));
+
+        // Work of prescribed motions: ΔKE of the driven automata minus the work of the
+        // internal forces on them (exact energy bookkeeping of the constraint).
+        for (((p, prev), w), vh) in self
+            .constraints
+            .prescribed
+            .iter()
+            .zip(&mut self.prescribed_prev)
+            .zip(&self.prescribed_weights)
+            .zip(&self.prescribed_vhalf)
+        {
+            if p.angular {
+                continue;
+            }
+            for (k, &i) in p.automata.iter().enumerate() {
+                let i = i as usize;
+                let m = 1.0 / self.sys.inv_mass[i];
+                let (f_old, v_old) = prev[k];
+                let (f_new, v_new) = (self.sys.force[i], self.sys.vel[i]);
+                let dke = 0.5 * m * (v_new.length_squared() - v_old.length_squared());
+                work += w[k] * (dke - 0.5 * (f_old + f_new).dot(vh[k]) * dt);
+                prev[k] = (f_new, v_new);
+            }
+        }
+        self.external_work += work;
+        self.step += 1;
+        self.time = t_new;
+        self.check_stability()
+    }
+
+    fn check_stability(&self) -> Result<(), Instability> {
+        let sys = &self.sys;
+        let limit2 = self.speed_limit * self.speed_limit;
+        let own = sys.rotation.mode.has_own_dof();
+        let half = 0.5 * sys.size;
+        let bad = |i: usize| {
+            let v2 = sys.vel[i].length_squared();
+            let w2 = if own {
+                sys.omega[i].length_squared() * half * half
+            } else {
+                0.0
+            };
+            !(v2 <= limit2 && w2 <= limit2 && sys.pos[i].is_finite())
+        };
+        let any_bad = (0..sys.n_real).into_par_iter().with_min_len(4096).any(bad);
+        if !any_bad {
+            return Ok(());
+        }
+        let i = (0..sys.n_real).find(|&i| bad(i)).unwrap_or(0);
+        let (v, w) = (sys.vel[i], sys.omega[i]);
+        let what = if !v.is_finite() || !w.is_finite() || !sys.pos[i].is_finite() {
+            "a non-finite position or velocity".to_string()
+        } else {
+            format!(
+                "a runaway speed (|v| = {:.3e} m/s, |ω|·d/2 = {:.3e} m/s, limit vp = {:.3e} m/s)",
+                v.length(),
+                w.length() * half,
+                self.speed_limit
+            )
+        };
+        Err(Instability {
+            step: self.step,
+            time: self.time,
+            automaton: i,
+            position: sys.pos0[i],
+            what,
+        })
+    }
+
+    pub fn energies(&self) -> Energies {
+        observables::energies(&self.sys)
+    }
+}

@@ -1,0 +1,364 @@
+//! `mca_elastic`: the many-body elastic MCA law (physics.md §1.4–1.8, §2.4, §3).
+//!
+//! * Normal specific force, explicit volumetric-strain form (no lagged mean stress):
+//!   `σ_ij = 2G ε_ij + λ (εv_i + εv_j)/2`, `ε_ij = (r_ij − r0)/r0`,
+//!   `εv_i = (1/V_i) Σ_j q0 S ε_ij`. It is evaluated in total (secant) form, which is the
+//!   sum of the hypoelastic increments of §1.5 for identical automata, without drift.
+//! * Tangential specific force, incremental and objective:
+//!   `Δτ = (2G/r) Δl`, `Δl = [ (v_j − v_i)⊥ − (q_ij ω̃_i + q_ji ω̃_j) × n ] Δt`, with the stored
+//!   τ rotated with the pair axis and by the mean spin before the increment is added.
+//! * Relative-rotation moment (independent mode): `K_ij = −S r [c_t P_n + c_b (𝟙 − P_n)] Δφ`,
+//!   `Δφ = ∫ (ω_i − ω_j) dt`, rotated like τ.
+//! * Force on i `F_ij = S (σ n + τ)`; moments `M_i = q_ij n × F + K`, `M_j = q_ji n × F − K`.
+//!
+//! Kernels follow the compute-per-bond, gather-per-automaton pattern: each pass writes only
+//! its own element, so results do not depend on the number of threads. Forces are
+//! recomputed per automaton from the bond state instead of being buffered per bond, which
+//! keeps the memory per automaton low.
+
+use crate::rotation::RotationMode;
+use crate::system::{SECOND_END, System};
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Material constants the kernels need.
+#[derive(Clone, Copy, Debug)]
+pub struct ElasticParams {
+    pub shear_modulus: f64,
+    pub lambda: f64,
+    pub c_t: f64,
+    pub c_b: f64,
+}
+
+impl ElasticParams {
+    pub fn of(sys: &System) -> Self {
+        ElasticParams {
+            shear_modulus: sys.material.shear_modulus,
+            lambda: sys.material.lambda(),
+            c_t: sys.rotation.c_t,
+            c_b: sys.rotation.c_b,
+        }
+    }
+}
+
+/// Marker for the three kernel passes of one force evaluation.
+pub struct StepKernels;
+
+const MIN_LEN: usize = 512;
+
+const MODE_NONE: u8 = 0;
+const MODE_INDEPENDENT: u8 = 1;
+const MODE_AVERAGED: u8 = 2;
+
+fn mode_code(m: RotationMode) -> u8 {
+    match m {
+        RotationMode::None => MODE_NONE,
+        RotationMode::Independent => MODE_INDEPENDENT,
+        RotationMode::Averaged => MODE_AVERAGED,
+    }
+}
+
+#[inline(always)]
+fn pair_vector(pos: &[DVec3], shifts: &[DVec3; 27], ends: [u32; 2], image: u8) -> DVec3 {
+    pos[ends[1] as usize] + shifts[image as usize] - pos[ends[0] as usize]
+}
+
+/// Rotate x by the rotation that takes unit vector a to unit vector b (Rodrigues).
+#[inline(always)]
+pub fn rotate_from_to(x: DVec3, a: DVec3, b: DVec3) -> DVec3 {
+    let k = a.cross(b);
+    let kx = k.cross(x);
+    x + kx + k.cross(kx) / (1.0 + a.dot(b))
+}
+
+/// Rotate x about unit axis n by a small angle (4th-order accurate sine and cosine).
+#[inline(always)]
+pub fn rotate_about(x: DVec3, n: DVec3, angle: f64) -> DVec3 {
+    let a2 = angle * angle;
+    let sin = angle * (1.0 - a2 / 6.0);
+    let one_minus_cos = 0.5 * a2 * (1.0 - a2 / 12.0);
+    let nx = n.cross(x);
+    x + nx * sin + n.cross(nx) * one_minus_cos
+}
+
+impl StepKernels {
+    /// Pass A (per real automaton): εv_i, and in averaged mode Ω_i = A⁻¹ Σ r × (v_j − v_i)
+    /// written into `omega`. Ghost values are filled by the halo step afterwards.
+    pub fn strain_and_average(sys: &mut System) {
+        let n = sys.n_real;
+        let (pos, vel, ends, image, shifts) =
+            (&sys.pos, &sys.vel, &sys.ends, &sys.image, &sys.image_shifts);
+        let (r0, area, inv_v, adj, start) = (
+            &sys.r0,
+            &sys.area,
+            &sys.inv_volume,
+            &sys.adj,
+            &sys.adj_start,
+        );
+        let volumetric = |i: usize| {
+            let mut ev = 0.0;
+            for &e in &adj[start[i] as usize..start[i + 1] as usize] {
+                let b = (e & !SECOND_END) as usize;
+                let len = pair_vector(pos, shifts, ends[b], image[b]).length();
+                // q0 S ε with q0 = r0/2 and ε = (r − r0)/r0.
+                ev += 0.5 * area[b] * (len - r0[b]);
+            }
+            ev * inv_v[i]
+        };
+        sys.eps_v[..n]
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(MIN_LEN)
+            .for_each(|(i, out)| *out = volumetric(i));
+        if sys.rotation.mode.uses_average() {
+            let a_inv = &sys.a_inv;
+            sys.omega[..n]
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(MIN_LEN)
+                .for_each(|(i, out)| {
+                    let mut l = DVec3::ZERO;
+                    for &e in &adj[start[i] as usize..start[i + 1] as usize] {
+                        let b = (e & !SECOND_END) as usize;
+                        let [bi, bj] = ends[b];
+                        let r = pair_vector(pos, shifts, ends[b], image[b]);
+                        // r_ij × (v_j − v_i) is the same seen from either end.
+                        l += r.cross(vel[bj as usize] - vel[bi as usize]);
+                    }
+                    let m = a_inv[i];
+                    *out = DVec3::new(
+                        m[0] * l.x + m[3] * l.y + m[4] * l.z,
+                        m[3] * l.x + m[1] * l.y + m[5] * l.z,
+                        m[4] * l.x + m[5] * l.y + m[2] * l.z,
+                    );
+                });
+        }
+    }
+
+    /// Pass B (per bond): objective update of τ (and Δφ in independent mode) over one step.
+    /// Positions are at the end of the drift, velocities at the half step.
+    pub fn update_bonds(sys: &mut System, dt: f64) {
+        match mode_code(sys.rotation.mode) {
+            MODE_NONE => Self::update_bonds_mode::<MODE_NONE>(sys, dt),
+            MODE_INDEPENDENT => Self::update_bonds_mode::<MODE_INDEPENDENT>(sys, dt),
+            _ => Self::update_bonds_mode::<MODE_AVERAGED>(sys, dt),
+        }
+    }
+
+    fn update_bonds_mode<const MODE: u8>(sys: &mut System, dt: f64) {
+        let g2 = 2.0 * sys.material.shear_modulus;
+        let (pos, vel, omega) = (&sys.pos, &sys.vel, &sys.omega);
+        let (ends, image, shifts) = (&sys.ends, &sys.image, &sys.image_shifts);
+        // Returns the rotated τ (with increment) and the pair-frame rotation for Δφ.
+        let bond = move |b: usize, tau: &mut DVec3, phi: Option<&mut DVec3>| {
+            let e = ends[b];
+            let (i, j) = (e[0] as usize, e[1] as usize);
+            let r = pair_vector(pos, shifts, e, image[b]);
+            let dv = vel[j] - vel[i];
+            let len = r.length();
+            let n = r / len;
+            // Positions before the drift: r − Δt Δv (no stored normal needed).
+            let n_old = (r - dv * dt).normalize();
+            let (wi, wj) = match MODE {
+                MODE_NONE => (DVec3::ZERO, DVec3::ZERO),
+                _ => (omega[i], omega[j]),
+            };
+            let spin = 0.5 * (wi + wj).dot(n) * dt;
+            let mut t = rotate_from_to(*tau, n_old, n);
+            if MODE != MODE_NONE {
+                t = rotate_about(t, n, spin);
+            }
+            let dl = (dv - n * dv.dot(n) - ((wi + wj) * (0.5 * len)).cross(n)) * dt;
+            t += dl * (g2 / len);
+            *tau = t - n * t.dot(n);
+            if let Some(p) = phi {
+                let q = rotate_about(rotate_from_to(*p, n_old, n), n, spin);
+                *p = q + (omega[i] - omega[j]) * dt;
+            }
+        };
+        if MODE == MODE_INDEPENDENT {
+            sys.tau
+                .par_iter_mut()
+                .zip(sys.phi.par_iter_mut())
+                .enumerate()
+                .with_min_len(MIN_LEN)
+                .for_each(|(b, (t, p))| bond(b, t, Some(p)));
+        } else {
+            sys.tau
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(MIN_LEN)
+                .for_each(|(b, t)| bond(b, t, None));
+        }
+    }
+
+    /// Pass C (per real automaton): gather forces and moments from every incident bond.
+    pub fn gather_forces(sys: &mut System) {
+        match mode_code(sys.rotation.mode) {
+            MODE_INDEPENDENT => Self::gather_forces_mode::<true>(sys),
+            _ => Self::gather_forces_mode::<false>(sys),
+        }
+    }
+
+    fn gather_forces_mode<const OWN: bool>(sys: &mut System) {
+        let p = ElasticParams::of(sys);
+        let n = sys.n_real;
+        let (pos, eps_v, tau, phi) = (&sys.pos, &sys.eps_v, &sys.tau, &sys.phi);
+        let (ends, image, shifts, r0, area) =
+            (&sys.ends, &sys.image, &sys.image_shifts, &sys.r0, &sys.area);
+        let (adj, start) = (&sys.adj, &sys.adj_start);
+        sys.force[..n]
+            .par_iter_mut()
+            .zip(sys.moment[..n].par_iter_mut())
+            .enumerate()
+            .with_min_len(MIN_LEN)
+            .for_each(|(i, (f_out, m_out))| {
+                let mut f = DVec3::ZERO;
+                let mut m = DVec3::ZERO;
+                for &e in &adj[start[i] as usize..start[i + 1] as usize] {
+                    let b = (e & !SECOND_END) as usize;
+                    let (force, arm_moment, k) = bond_force::<OWN>(
+                        &p,
+                        pair_vector(pos, shifts, ends[b], image[b]),
+                        r0[b],
+                        area[b],
+                        eps_v[ends[b][0] as usize] + eps_v[ends[b][1] as usize],
+                        tau[b],
+                        if OWN { phi[b] } else { DVec3::ZERO },
+                    );
+                    // Newton's third law exactly: the second end takes the negated force.
+                    if e & SECOND_END == 0 {
+                        f += force;
+                        m += arm_moment + k;
+                    } else {
+                        f -= force;
+                        m += arm_moment - k;
+                    }
+                }
+                *f_out = f;
+                *m_out = if OWN { m } else { DVec3::ZERO };
+            });
+    }
+}
+
+/// Force on i, moment of that force about each centre (q n × F, the same for both ends
+/// because q_ij = q_ji = r/2), and the relative-rotation moment K on i.
+#[inline(always)]
+pub fn bond_force<const OWN: bool>(
+    p: &ElasticParams,
+    r: DVec3,
+    r0: f64,
+    area: f64,
+    eps_v_sum: f64,
+    tau: DVec3,
+    phi: DVec3,
+) -> (DVec3, DVec3, DVec3) {
+    let len = r.length();
+    let n = r / len;
+    let eps = (len - r0) / r0;
+    let sigma = 2.0 * p.shear_modulus * eps + 0.5 * p.lambda * eps_v_sum;
+    let force = (n * sigma + tau) * area;
+    let arm = (n * (0.5 * len)).cross(force);
+    let k = if OWN {
+        let twist = n * phi.dot(n);
+        -((twist * p.c_t + (phi - twist) * p.c_b) * (area * len))
+    } else {
+        DVec3::ZERO
+    };
+    (force, arm, k)
+}
+
+/// Elastic energy stored in one bond: normal, shear and relative rotation (physics.md §2.4).
+#[inline]
+pub fn bond_energy(
+    p: &ElasticParams,
+    len: f64,
+    r0: f64,
+    area: f64,
+    tau: DVec3,
+    phi: Option<DVec3>,
+    n: DVec3,
+) -> f64 {
+    let eps = (len - r0) / r0;
+    let normal = p.shear_modulus * area * r0 * eps * eps;
+    let shear = area * r0 * tau.length_squared() / (4.0 * p.shear_modulus);
+    let rot = phi.map_or(0.0, |ph| {
+        let t = ph.dot(n);
+        let b2 = (ph - n * t).length_squared();
+        0.5 * area * r0 * (p.c_t * t * t + p.c_b * b2)
+    });
+    normal + shear + rot
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> ElasticParams {
+        ElasticParams {
+            shear_modulus: 80e9,
+            lambda: 120e9,
+            c_t: 80e9,
+            c_b: 40e9,
+        }
+    }
+
+    #[test]
+    fn golden_bond_force() {
+        // Hand-computed: r along x stretched by 1e-4, εv sum 2e-4, τ = (0, 1e6, 0), φ = (1e-5, 2e-5, 0).
+        let p = params();
+        let (d, s) = (1e-3, 1e-6);
+        let r = DVec3::new(d * (1.0 + 1e-4), 0.0, 0.0);
+        let (f, arm, k) = bond_force::<true>(
+            &p,
+            r,
+            d,
+            s,
+            2e-4,
+            DVec3::new(0.0, 1e6, 0.0),
+            DVec3::new(1e-5, 2e-5, 0.0),
+        );
+        let sigma = 2.0 * 80e9 * 1e-4 + 0.5 * 120e9 * 2e-4;
+        assert!((f.x - s * sigma).abs() < 1e-9 * s * sigma);
+        assert!((f.y - s * 1e6).abs() < 1e-9);
+        // q n × F = (r/2) x̂ × (S τ ŷ) = (r/2) S τ ẑ.
+        assert!((arm.z - 0.5 * r.x * s * 1e6).abs() < 1e-15);
+        // K = −S r (c_t φ_x x̂ + c_b φ_y ŷ).
+        assert!((k.x + s * r.x * 80e9 * 1e-5).abs() < 1e-15);
+        assert!((k.y + s * r.x * 40e9 * 2e-5).abs() < 1e-15);
+    }
+
+    #[test]
+    fn rotations_preserve_length_and_map_axes() {
+        let a = DVec3::new(1.0, 0.0, 0.0);
+        let b = DVec3::new(0.6, 0.8, 0.0);
+        let x = DVec3::new(0.0, 0.0, 2.0);
+        assert!((rotate_from_to(x, a, b) - x).length() < 1e-15);
+        let y = DVec3::new(0.0, 3.0, 0.0);
+        let ry = rotate_from_to(y, a, b);
+        assert!((ry - DVec3::new(-2.4, 1.8, 0.0)).length() < 1e-14);
+        let z = rotate_about(DVec3::X, DVec3::Z, 1e-3);
+        assert!((z - DVec3::new(1e-3f64.cos(), 1e-3f64.sin(), 0.0)).length() < 1e-15);
+    }
+
+    #[test]
+    fn energy_derivative_is_the_force() {
+        // d(energy)/dr of the normal part equals the pair force S·2Gε (εv = 0).
+        let p = params();
+        let (d, s) = (1e-3, 1e-6);
+        let e = |l: f64| bond_energy(&p, l, d, s, DVec3::ZERO, None, DVec3::X);
+        let l = d * 1.001;
+        let h = 1e-9 * d;
+        let de = (e(l + h) - e(l - h)) / (2.0 * h);
+        let (f, _, _) = bond_force::<false>(
+            &p,
+            DVec3::new(l, 0.0, 0.0),
+            d,
+            s,
+            0.0,
+            DVec3::ZERO,
+            DVec3::ZERO,
+        );
+        assert!((de - f.x).abs() < 1e-6 * f.x);
+    }
+}

@@ -1,0 +1,595 @@
+//! Regular packings of identical automata, their Voronoi cell data, the nearest-neighbour
+//! bond list, periodic images and the ghost mirror automata of symmetry planes.
+//!
+//! Automata live on an integer grid (`h` = layer spacing): simple cubic uses every node,
+//! FCC the nodes with an even index sum. Symmetry planes pass between layers for simple
+//! cubic and through a layer for FCC (the only placement for which the mirror is a lattice
+//! symmetry of FCC); the ghosts are the mirror images of real automata within one layer.
+
+use glam::DVec3;
+use std::collections::HashMap;
+
+/// A regular packing of identical automata.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Packing {
+    /// 3D simple cubic: 6 neighbours.
+    Cubic,
+    /// 3D face-centred cubic: 12 neighbours.
+    Fcc,
+}
+
+impl Packing {
+    pub fn name(self) -> &'static str {
+        match self {
+            Packing::Cubic => "cubic",
+            Packing::Fcc => "fcc",
+        }
+    }
+    pub fn coordination(self) -> usize {
+        match self {
+            Packing::Cubic => 6,
+            Packing::Fcc => 12,
+        }
+    }
+    /// Layer spacing along a cube axis for nearest-neighbour distance d.
+    pub fn layer_spacing(self, d: f64) -> f64 {
+        match self {
+            Packing::Cubic => d,
+            Packing::Fcc => d / std::f64::consts::SQRT_2,
+        }
+    }
+    /// Voronoi cell volume (physics.md §1.3).
+    pub fn cell_volume(self, d: f64) -> f64 {
+        match self {
+            Packing::Cubic => d * d * d,
+            Packing::Fcc => d * d * d / std::f64::consts::SQRT_2,
+        }
+    }
+    /// Voronoi contact (face) area (physics.md §1.3).
+    pub fn contact_area(self, d: f64) -> f64 {
+        match self {
+            Packing::Cubic => d * d,
+            Packing::Fcc => d * d / (2.0 * std::f64::consts::SQRT_2),
+        }
+    }
+    /// Area of a free (100) face per surface automaton.
+    pub fn face_area_per_automaton(self, d: f64) -> f64 {
+        d * d
+    }
+    /// Whether a symmetry plane passes through a layer of automata (else between layers).
+    fn mirror_through_layer(self) -> bool {
+        matches!(self, Packing::Fcc)
+    }
+    fn neighbour_offsets(self) -> &'static [[i32; 3]] {
+        const SC: [[i32; 3]; 6] = [
+            [1, 0, 0],
+            [-1, 0, 0],
+            [0, 1, 0],
+            [0, -1, 0],
+            [0, 0, 1],
+            [0, 0, -1],
+        ];
+        const FCC: [[i32; 3]; 12] = [
+            [1, 1, 0],
+            [1, -1, 0],
+            [-1, 1, 0],
+            [-1, -1, 0],
+            [1, 0, 1],
+            [1, 0, -1],
+            [-1, 0, 1],
+            [-1, 0, -1],
+            [0, 1, 1],
+            [0, 1, -1],
+            [0, -1, 1],
+            [0, -1, -1],
+        ];
+        match self {
+            Packing::Cubic => &SC,
+            Packing::Fcc => &FCC,
+        }
+    }
+    fn occupied(self, c: [i64; 3]) -> bool {
+        match self {
+            Packing::Cubic => true,
+            Packing::Fcc => (c[0] + c[1] + c[2]).rem_euclid(2) == 0,
+        }
+    }
+}
+
+/// What a face means for the lattice topology. Fixed and prescribed-velocity faces are
+/// `Open` here; the boundary module constrains their layers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FaceTopology {
+    Open,
+    Symmetry,
+    Periodic,
+}
+
+/// Input to the lattice builder.
+#[derive(Clone, Debug)]
+pub struct LatticeSpec {
+    pub packing: Packing,
+    /// Nearest-neighbour distance (automaton size) d.
+    pub size: f64,
+    /// Minimum corner of the specimen box.
+    pub origin: DVec3,
+    /// Number of layers along each axis.
+    pub layers: [usize; 3],
+    /// Topology of the (min, max) faces of each axis.
+    pub faces: [[FaceTopology; 2]; 3],
+}
+
+/// A ghost automaton: the mirror image of a real one across one or more symmetry planes.
+#[derive(Clone, Copy, Debug)]
+pub struct Ghost {
+    pub source: u32,
+    /// Component signs of the reflection (−1 on mirrored axes).
+    pub signs: DVec3,
+    /// Translation of the reflection: ghost position = signs ∘ source + shift.
+    pub shift: DVec3,
+}
+
+impl Ghost {
+    pub fn position(&self, source_position: DVec3) -> DVec3 {
+        self.signs * source_position + self.shift
+    }
+    /// Reflection of a polar vector (velocity).
+    pub fn polar(&self, v: DVec3) -> DVec3 {
+        self.signs * v
+    }
+    /// Reflection of an axial vector (angular velocity): det(M)·M·ω.
+    pub fn axial(&self, w: DVec3) -> DVec3 {
+        self.signs * w * (self.signs.x * self.signs.y * self.signs.z)
+    }
+}
+
+/// One bond: automata `i` < `j` (or `j` a ghost), and the periodic image of `j`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BondEnds {
+    pub i: u32,
+    pub j: u32,
+    /// Index into `Lattice::image_shifts`: r_ij = R_j + shift − R_i.
+    pub image: u8,
+}
+
+/// The built lattice: real automata first, then ghosts.
+#[derive(Clone, Debug)]
+pub struct Lattice {
+    pub packing: Packing,
+    pub size: f64,
+    pub n_real: usize,
+    /// Positions of real automata followed by ghosts.
+    pub positions: Vec<DVec3>,
+    /// Integer layer coordinates of the real automata.
+    pub grid: Vec<[u32; 3]>,
+    pub layers: [usize; 3],
+    pub ghosts: Vec<Ghost>,
+    pub bonds: Vec<BondEnds>,
+    /// The 27 periodic image shifts (index 13 is zero).
+    pub image_shifts: [DVec3; 27],
+    /// Real automata lying on a symmetry plane, with the bit mask of the plane normals.
+    pub on_plane: Vec<(u32, u8)>,
+    /// Domain box (symmetry planes, periodic period, or the outer cell faces).
+    pub box_lo: DVec3,
+    pub box_hi: DVec3,
+    pub faces: [[FaceTopology; 2]; 3],
+    /// Mirror-plane coordinate of each (axis, side) that is a symmetry face.
+    pub mirror_planes: [[Option<f64>; 2]; 3],
+}
+
+/// Why a lattice cannot be built.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LatticeError(pub String);
+
+impl std::fmt::Display for LatticeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for LatticeError {}
+
+const AXES: [&str; 3] = ["x", "y", "z"];
+
+pub const NO_IMAGE: u8 = 13;
+
+fn image_index(s: [i32; 3]) -> u8 {
+    ((s[0] + 1) * 9 + (s[1] + 1) * 3 + (s[2] + 1)) as u8
+}
+
+impl Lattice {
+    /// Number of lattice nodes that the spec would hold (before building): used for estimates.
+    pub fn count(spec: &LatticeSpec) -> usize {
+        let [nx, ny, nz] = spec.layers;
+        match spec.packing {
+            Packing::Cubic => nx * ny * nz,
+            Packing::Fcc => (nx * ny * nz).div_ceil(2),
+        }
+    }
+
+    pub fn build(spec: &LatticeSpec) -> Result<Lattice, LatticeError> {
+        let p = spec.packing;
+        let h = p.layer_spacing(spec.size);
+        if !(spec.size.is_finite() && spec.size > 0.0) {
+            return Err(LatticeError(format!(
+                "automaton size must be positive, got {}",
+                spec.size
+            )));
+        }
+        for a in 0..3 {
+            let n = spec.layers[a];
+            let [lo, hi] = spec.faces[a];
+            if (lo == FaceTopology::Periodic) != (hi == FaceTopology::Periodic) {
+                return Err(LatticeError(format!(
+                    "axis {}: periodic must be set on both faces",
+                    AXES[a]
+                )));
+            }
+            let min_layers = if lo == FaceTopology::Periodic { 3 } else { 1 };
+            if n < min_layers.max(2) {
+                return Err(LatticeError(format!(
+                    "axis {}: needs at least {} layers, got {n}",
+                    AXES[a],
+                    min_layers.max(2)
+                )));
+            }
+            if lo == FaceTopology::Periodic && p == Packing::Fcc && !n.is_multiple_of(2) {
+                return Err(LatticeError(format!(
+                    "axis {}: an FCC lattice is periodic only with an even number of layers, got {n}",
+                    AXES[a]
+                )));
+            }
+        }
+
+        // Layer coordinates along each axis.
+        let through = p.mirror_through_layer();
+        let mut offset = [0.0; 3];
+        let mut mirror_planes = [[None; 2]; 3];
+        let mut box_lo = spec.origin;
+        let mut box_hi = spec.origin;
+        for a in 0..3 {
+            let n = spec.layers[a] as f64;
+            let sym_lo = spec.faces[a][0] == FaceTopology::Symmetry;
+            let sym_hi = spec.faces[a][1] == FaceTopology::Symmetry;
+            offset[a] = if sym_lo && through { 0.0 } else { 0.5 * h };
+            let first = spec.origin[a] + offset[a];
+            let last = first + (n - 1.0) * h;
+            if sym_lo {
+                mirror_planes[a][0] = Some(if through { first } else { first - 0.5 * h });
+            }
+            if sym_hi {
+                mirror_planes[a][1] = Some(if through { last } else { last + 0.5 * h });
+            }
+            box_hi[a] = if sym_hi && through {
+                last
+            } else {
+                last + 0.5 * h
+            };
+            box_lo[a] = spec.origin[a];
+        }
+        let coord = |a: usize, i: i64| spec.origin[a] + offset[a] + i as f64 * h;
+
+        let [nx, ny, nz] = spec.layers;
+        let n_nodes = nx * ny * nz;
+        if n_nodes > u32::MAX as usize / 2 {
+            return Err(LatticeError(format!(
+                "{n_nodes} lattice nodes exceed this build's u32 index range"
+            )));
+        }
+        // Dense grid → automaton index.
+        let mut index = vec![u32::MAX; n_nodes];
+        let node = |c: [usize; 3]| (c[2] * ny + c[1]) * nx + c[0];
+        let mut positions = Vec::with_capacity(Self::count(spec));
+        let mut grid = Vec::with_capacity(Self::count(spec));
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    if p.occupied([i as i64, j as i64, k as i64]) {
+                        index[node([i, j, k])] = positions.len() as u32;
+                        positions.push(DVec3::new(
+                            coord(0, i as i64),
+                            coord(1, j as i64),
+                            coord(2, k as i64),
+                        ));
+                        grid.push([i as u32, j as u32, k as u32]);
+                    }
+                }
+            }
+        }
+        let n_real = positions.len();
+
+        let period = DVec3::new(nx as f64 * h, ny as f64 * h, nz as f64 * h);
+        let mut image_shifts = [DVec3::ZERO; 27];
+        for sx in -1..=1 {
+            for sy in -1..=1 {
+                for sz in -1..=1 {
+                    let mut s = DVec3::ZERO;
+                    for (a, &sa) in [sx, sy, sz].iter().enumerate() {
+                        if spec.faces[a][0] == FaceTopology::Periodic {
+                            s[a] = sa as f64 * period[a];
+                        }
+                    }
+                    image_shifts[image_index([sx, sy, sz]) as usize] = s;
+                }
+            }
+        }
+
+        let mut on_plane = Vec::new();
+        for (idx, g) in grid.iter().enumerate() {
+            let mut mask = 0u8;
+            for a in 0..3 {
+                let n = spec.layers[a] as u32;
+                if through
+                    && ((spec.faces[a][0] == FaceTopology::Symmetry && g[a] == 0)
+                        || (spec.faces[a][1] == FaceTopology::Symmetry && g[a] == n - 1))
+                {
+                    mask |= 1 << a;
+                }
+            }
+            if mask != 0 {
+                on_plane.push((idx as u32, mask));
+            }
+        }
+
+        // Bonds and ghosts.
+        let mut ghosts: Vec<Ghost> = Vec::new();
+        let mut ghost_ids: HashMap<(u32, [i8; 3]), u32> = HashMap::new();
+        let mut bonds = Vec::with_capacity(n_real * p.coordination() / 2 + n_real / 8);
+        for (i, g) in grid.iter().enumerate() {
+            'offsets: for o in p.neighbour_offsets() {
+                let mut c = [0i64; 3];
+                let mut image = [0i32; 3];
+                // mirror[a]: 0 none, −1 across the min plane, +1 across the max plane.
+                let mut mirror = [0i8; 3];
+                for a in 0..3 {
+                    let n = spec.layers[a] as i64;
+                    let mut ca = g[a] as i64 + o[a] as i64;
+                    let side = if ca < 0 {
+                        0
+                    } else if ca >= n {
+                        1
+                    } else {
+                        c[a] = ca;
+                        continue;
+                    };
+                    match spec.faces[a][side] {
+                        FaceTopology::Open => continue 'offsets,
+                        FaceTopology::Periodic => {
+                            image[a] = if side == 0 { -1 } else { 1 };
+                            ca = ca.rem_euclid(n);
+                        }
+                        FaceTopology::Symmetry => {
+                            mirror[a] = if side == 0 { -1 } else { 1 };
+                            ca = match (side, through) {
+                                (0, false) => -1 - ca,
+                                (0, true) => -ca,
+                                (_, false) => 2 * n - 1 - ca,
+                                (_, true) => 2 * (n - 1) - ca,
+                            };
+                            if !(0..n).contains(&ca) {
+                                continue 'offsets;
+                            }
+                        }
+                    }
+                    c[a] = ca;
+                }
+                let j = index[node([c[0] as usize, c[1] as usize, c[2] as usize])];
+                if j == u32::MAX {
+                    continue;
+                }
+                let img = image_index(image);
+                if mirror == [0, 0, 0] {
+                    if (j as usize) > i {
+                        bonds.push(BondEnds {
+                            i: i as u32,
+                            j,
+                            image: img,
+                        });
+                    }
+                    continue;
+                }
+                // A neighbour across a symmetry plane is the ghost of real automaton j.
+                let gid = *ghost_ids.entry((j, mirror)).or_insert_with(|| {
+                    let mut signs = DVec3::ONE;
+                    let mut shift = DVec3::ZERO;
+                    for a in 0..3 {
+                        if mirror[a] != 0 {
+                            let side = if mirror[a] < 0 { 0 } else { 1 };
+                            let plane = mirror_planes[a][side].expect("symmetry plane");
+                            signs[a] = -1.0;
+                            shift[a] = 2.0 * plane;
+                        }
+                    }
+                    ghosts.push(Ghost {
+                        source: j,
+                        signs,
+                        shift,
+                    });
+                    (n_real + ghosts.len() - 1) as u32
+                });
+                bonds.push(BondEnds {
+                    i: i as u32,
+                    j: gid,
+                    image: img,
+                });
+            }
+        }
+        for gh in &ghosts {
+            let pos = gh.position(positions[gh.source as usize]);
+            positions.push(pos);
+        }
+        if n_real + ghosts.len() > u32::MAX as usize / 2 {
+            return Err(LatticeError("too many automata for u32 indices".into()));
+        }
+
+        Ok(Lattice {
+            packing: p,
+            size: spec.size,
+            n_real,
+            positions,
+            grid,
+            layers: spec.layers,
+            ghosts,
+            bonds,
+            image_shifts,
+            on_plane,
+            box_lo,
+            box_hi,
+            faces: spec.faces,
+            mirror_planes,
+        })
+    }
+
+    /// Pair vector r_ij of a bond in the initial configuration.
+    pub fn bond_vector(&self, b: &BondEnds) -> DVec3 {
+        self.positions[b.j as usize] + self.image_shifts[b.image as usize]
+            - self.positions[b.i as usize]
+    }
+
+    /// Real automata in the outer layer of a face (axis 0..3, side 0 = min, 1 = max).
+    pub fn face_layer(&self, axis: usize, side: usize) -> Vec<u32> {
+        let target = if side == 0 {
+            0
+        } else {
+            self.layers[axis] as u32 - 1
+        };
+        // An FCC (100) layer is a full square net of spacing d, like a cubic layer.
+        self.grid
+            .iter()
+            .enumerate()
+            .filter(|(_, g)| g[axis] == target)
+            .map(|(i, _)| i as u32)
+            .collect()
+    }
+
+    /// Index of the real automaton nearest to a point (ties broken by the lower index).
+    pub fn nearest(&self, point: DVec3) -> u32 {
+        let mut best = (f64::INFINITY, 0u32);
+        for (i, x) in self.positions[..self.n_real].iter().enumerate() {
+            let d2 = (*x - point).length_squared();
+            if d2 < best.0 {
+                best = (d2, i as u32);
+            }
+        }
+        best.1
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use FaceTopology::*;
+
+    fn spec(p: Packing, n: usize, faces: [[FaceTopology; 2]; 3]) -> LatticeSpec {
+        LatticeSpec {
+            packing: p,
+            size: 1.0,
+            origin: DVec3::ZERO,
+            layers: [n; 3],
+            faces,
+        }
+    }
+
+    fn coordination_counts(l: &Lattice) -> Vec<usize> {
+        let mut c = vec![0; l.positions.len()];
+        for b in &l.bonds {
+            c[b.i as usize] += 1;
+            c[b.j as usize] += 1;
+        }
+        c.truncate(l.n_real);
+        c
+    }
+
+    #[test]
+    fn periodic_lattices_are_complete_and_unit_length() {
+        for p in [Packing::Cubic, Packing::Fcc] {
+            let l = Lattice::build(&spec(p, 4, [[Periodic; 2]; 3])).unwrap();
+            assert!(l.ghosts.is_empty());
+            assert!(
+                coordination_counts(&l)
+                    .iter()
+                    .all(|&c| c == p.coordination())
+            );
+            for b in &l.bonds {
+                assert!((l.bond_vector(b).length() - 1.0).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn voronoi_identity_holds_in_every_full_shell() {
+        // (1/V) Σ q S n⊗n = 𝟙 (physics.md §1.3) for automata with a full shell.
+        for p in [Packing::Cubic, Packing::Fcc] {
+            let l = Lattice::build(&spec(p, 6, [[Symmetry, Open]; 3])).unwrap();
+            let (v, s) = (p.cell_volume(1.0), p.contact_area(1.0));
+            let mut t = vec![[[0.0; 3]; 3]; l.n_real];
+            let mut cnt = coordination_counts(&l);
+            for b in &l.bonds {
+                let n = l.bond_vector(b).normalize();
+                for e in [b.i as usize, b.j as usize] {
+                    if e < l.n_real {
+                        for a in 0..3 {
+                            for c in 0..3 {
+                                t[e][a][c] += 0.5 * s * n[a] * n[c] / v;
+                            }
+                        }
+                    }
+                }
+            }
+            let mut full = 0;
+            for (i, ti) in t.iter().enumerate() {
+                if cnt[i] == p.coordination() {
+                    full += 1;
+                    for a in 0..3 {
+                        for c in 0..3 {
+                            let want = if a == c { 1.0 } else { 0.0 };
+                            assert!((ti[a][c] - want).abs() < 1e-12, "{p:?} {i}");
+                        }
+                    }
+                }
+            }
+            assert!(full > 0);
+            cnt.clear();
+        }
+    }
+
+    #[test]
+    fn symmetry_ghosts_complete_the_shell() {
+        // With symmetry at every min face, the corner automaton has a full shell.
+        for p in [Packing::Cubic, Packing::Fcc] {
+            let l = Lattice::build(&spec(p, 4, [[Symmetry, Open]; 3])).unwrap();
+            let c = coordination_counts(&l);
+            assert_eq!(c[0], p.coordination(), "{p:?}");
+            // Ghosts sit at their mirror positions at distance d from a real neighbour.
+            for b in &l.bonds {
+                assert!((l.bond_vector(b).length() - 1.0).abs() < 1e-12);
+            }
+            if p == Packing::Fcc {
+                assert!(l.on_plane.iter().any(|&(i, m)| i == 0 && m == 0b111));
+            } else {
+                assert!(l.on_plane.is_empty());
+            }
+        }
+    }
+
+    #[test]
+    fn ghost_reflections_of_vectors() {
+        let g = Ghost {
+            source: 0,
+            signs: DVec3::new(-1.0, 1.0, 1.0),
+            shift: DVec3::ZERO,
+        };
+        let w = DVec3::new(1.0, 2.0, 3.0);
+        assert_eq!(g.polar(w), DVec3::new(-1.0, 2.0, 3.0));
+        // Mirror x: ω_x kept, ω_y and ω_z flipped (physics.md §5.5).
+        assert_eq!(g.axial(w), DVec3::new(1.0, -2.0, -3.0));
+    }
+
+    #[test]
+    fn rejects_bad_specs() {
+        assert!(Lattice::build(&spec(Packing::Fcc, 5, [[Periodic; 2]; 3])).is_err());
+        assert!(Lattice::build(&spec(Packing::Cubic, 1, [[Open; 2]; 3])).is_err());
+        let mut s = spec(Packing::Cubic, 4, [[Open; 2]; 3]);
+        s.faces[0] = [Periodic, Open];
+        assert!(Lattice::build(&s).is_err());
+    }
+}

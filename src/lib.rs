@@ -1,0 +1,22 @@
+// Axis loops (for a in 0..3) index several arrays at once; iterators would obscure them.
+#![allow(clippy::needless_range_loop)]
+
+//! mdca: the movable cellular automaton (MCA) method for waves, deformation and fracture
+//! in solids. The engine is a library over flat arrays; the `mdca` binary is a thin CLI.
+
+pub mod bench;
+pub mod boundary;
+pub mod counters;
+pub mod integrator;
+pub mod interaction;
+pub mod lattice;
+pub mod loading;
+pub mod material;
+pub mod observables;
+pub mod output;
+pub mod report;
+pub mod rotation;
+pub mod run;
+pub mod scenario;
+pub mod system;
+pub mod units;

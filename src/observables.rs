@@ -1,0 +1,122 @@
+//! Observables computed from the state: energies, momenta, automaton stress tensors.
+//! Sums use fixed-size chunks combined in order, so they do not depend on the thread count.
+
+use crate::interaction::mca_elastic::{ElasticParams, bond_energy, bond_force};
+use crate::system::System;
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+
+const CHUNK: usize = 4096;
+
+/// Sum f(k) for k in 0..n in a thread-count-independent order.
+pub fn deterministic_sum(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
+    let parts: Vec<f64> = (0..n.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| (c * CHUNK..((c + 1) * CHUNK).min(n)).map(&f).sum())
+        .collect();
+    parts.iter().sum()
+}
+
+fn deterministic_sum_vec(n: usize, f: impl Fn(usize) -> DVec3 + Sync) -> DVec3 {
+    let parts: Vec<DVec3> = (0..n.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| (c * CHUNK..((c + 1) * CHUNK).min(n)).map(&f).sum())
+        .collect();
+    parts.iter().sum()
+}
+
+/// Energies of the modelled body (symmetry planes weighted, see `System`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Energies {
+    pub kinetic: f64,
+    pub rotational: f64,
+    pub elastic: f64,
+}
+
+impl Energies {
+    pub fn total(&self) -> f64 {
+        self.kinetic + self.rotational + self.elastic
+    }
+}
+
+fn weight_correction(weights: &[(u32, f64)], f: impl Fn(usize) -> f64) -> f64 {
+    weights
+        .iter()
+        .map(|&(k, w)| (w - 1.0) * f(k as usize))
+        .sum()
+}
+
+pub fn energies(sys: &System) -> Energies {
+    let p = ElasticParams::of(sys);
+    let own = sys.rotation.mode.has_own_dof();
+    let kin = |i: usize| 0.5 * sys.vel[i].length_squared() / sys.inv_mass[i];
+    let rot = |i: usize| {
+        if own {
+            0.5 * sys.omega[i].length_squared() / sys.inv_inertia[i]
+        } else {
+            0.0
+        }
+    };
+    let lambda = p.lambda;
+    let vol = |i: usize| 0.5 * lambda * sys.eps_v[i] * sys.eps_v[i] / sys.inv_volume[i];
+    let bond = |b: usize| {
+        let r = sys.pair_vector(b);
+        let len = r.length();
+        let phi = if own { Some(sys.phi[b]) } else { None };
+        bond_energy(&p, len, sys.r0[b], sys.area[b], sys.tau[b], phi, r / len)
+    };
+    let n = sys.n_real;
+    let aw = &sys.automaton_weights;
+    Energies {
+        kinetic: deterministic_sum(n, kin) + weight_correction(aw, kin),
+        rotational: deterministic_sum(n, rot) + weight_correction(aw, rot),
+        elastic: deterministic_sum(n, vol)
+            + weight_correction(aw, vol)
+            + deterministic_sum(sys.n_bonds(), bond)
+            + weight_correction(&sys.bond_weights, bond),
+    }
+}
+
+/// Total linear momentum of the real automata (no symmetry weights).
+pub fn linear_momentum(sys: &System) -> DVec3 {
+    deterministic_sum_vec(sys.n_real, |i| sys.vel[i] / sys.inv_mass[i])
+}
+
+/// Total angular momentum about the origin: Σ R × m v + J ω.
+pub fn angular_momentum(sys: &System) -> DVec3 {
+    let own = sys.rotation.mode.has_own_dof();
+    deterministic_sum_vec(sys.n_real, |i| {
+        let l = sys.pos[i].cross(sys.vel[i]) / sys.inv_mass[i];
+        if own {
+            l + sys.omega[i] / sys.inv_inertia[i]
+        } else {
+            l
+        }
+    })
+}
+
+/// Homogenised (Love–Weber) stress tensor of automaton i: σ^{αβ} = (1/V) Σ q n^α F^β
+/// (physics.md §1.8). Returned as a matrix with `col(β)[α] = σ^{αβ}`.
+pub fn automaton_stress(sys: &System, i: usize) -> DMat3 {
+    let p = ElasticParams::of(sys);
+    let mut s = DMat3::ZERO;
+    for (b, second) in sys.bonds_of(i) {
+        let r = sys.pair_vector(b);
+        let [bi, bj] = sys.ends[b];
+        let ev = sys.eps_v[bi as usize] + sys.eps_v[bj as usize];
+        let (f, _, _) =
+            bond_force::<false>(&p, r, sys.r0[b], sys.area[b], ev, sys.tau[b], DVec3::ZERO);
+        // Seen from i: n_i = ±n and F_i = ±F, so q n ⊗ F is the same for both ends.
+        let _ = second;
+        let qn = r * 0.5;
+        s += DMat3::from_cols(qn * f.x, qn * f.y, qn * f.z);
+    }
+    s * sys.inv_volume[i]
+}
+
+/// Symmetric part of the automaton stress as (xx, yy, zz, xy, xz, yz).
+pub fn symmetric_stress(sys: &System, i: usize) -> [f64; 6] {
+    let s = automaton_stress(sys, i);
+    let e = |a: usize, b: usize| 0.5 * (s.col(b)[a] + s.col(a)[b]);
+    [e(0, 0), e(1, 1), e(2, 2), e(0, 1), e(0, 2), e(1, 2)]
+}

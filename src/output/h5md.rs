@@ -1,0 +1,457 @@
+//! H5MD 1.1 writer on its own thread. hdf5-metno serialises every HDF5 call behind a
+//! global lock, so the solver hands frames over a bounded channel and keeps computing.
+//! The file is flushed after every frame: a run that is stopped or killed keeps every
+//! frame written so far. `/parameters@status` says whether the run completed.
+
+use super::{Field, FieldData, Frame, OBSERVABLES, OutputSettings};
+use glam::DVec3;
+use hdf5::types::VarLenUnicode;
+use hdf5::{Dataset, File, Group};
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::thread::JoinHandle;
+
+/// Everything written once, at creation.
+#[derive(Clone, Debug)]
+pub struct RunMetadata {
+    pub title: String,
+    pub packing: String,
+    pub size: f64,
+    pub initial_position: Vec<DVec3>,
+    pub mass: Vec<f64>,
+    pub inertia: Vec<f64>,
+    /// Bonds between real automata.
+    pub bonds: Vec<[u32; 2]>,
+    /// Bonds to mirror images across symmetry planes: (real automaton, source of the image).
+    pub mirror_bonds: Vec<[u32; 2]>,
+    pub box_lo: DVec3,
+    pub box_hi: DVec3,
+    pub periodic: [bool; 3],
+    pub scenario: String,
+    pub scenario_effective: String,
+    pub overrides: Vec<String>,
+    /// Derived constants: (name, value, unit).
+    pub constants: Vec<(String, f64, String)>,
+    /// Derived settings as text: (name, value).
+    pub settings: Vec<(String, String)>,
+}
+
+#[derive(Debug)]
+pub struct OutputError(pub String);
+
+impl std::fmt::Display for OutputError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for OutputError {}
+
+fn err(path: &Path, e: impl std::fmt::Display) -> OutputError {
+    OutputError(format!("{}: {e}", path.display()))
+}
+
+enum Msg {
+    Frame(Frame),
+    Finish { status: String, message: String },
+}
+
+/// Handle of the writer thread.
+pub struct H5mdWriter {
+    tx: Option<SyncSender<Msg>>,
+    handle: Option<JoinHandle<Result<(), OutputError>>>,
+    path: PathBuf,
+}
+
+fn vlu(s: &str) -> VarLenUnicode {
+    VarLenUnicode::from_str(s).unwrap_or_else(|_| VarLenUnicode::from_str("?").unwrap())
+}
+
+fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
+    loc.new_attr::<VarLenUnicode>()
+        .shape(())
+        .create(name)?
+        .write_scalar(&vlu(value))
+}
+
+fn f64_attr(loc: &hdf5::Location, name: &str, value: f64) -> hdf5::Result<()> {
+    loc.new_attr::<f64>()
+        .shape(())
+        .create(name)?
+        .write_scalar(&value)
+}
+
+/// Chunk rows for [T, N, C]: a divisor of N near 1 MiB per chunk, or the whole frame.
+fn chunk_rows(n: usize, c: usize, bytes: usize) -> usize {
+    let target = ((1 << 20) / (c * bytes)).max(1);
+    if n <= target {
+        return n.max(1);
+    }
+    (target / 4..=target)
+        .rev()
+        .find(|r| n.is_multiple_of(*r))
+        .unwrap_or(target)
+}
+
+struct Series {
+    value: Dataset,
+}
+
+struct State {
+    file: File,
+    settings: OutputSettings,
+    n: usize,
+    frames: usize,
+    step: Dataset,
+    time: Dataset,
+    fields: Vec<Series>,
+    observables: Vec<Dataset>,
+    parameters: Group,
+}
+
+impl State {
+    fn create(path: &Path, settings: &OutputSettings, meta: &RunMetadata) -> hdf5::Result<State> {
+        let file = File::create_excl(path)?;
+        let n = meta.initial_position.len();
+
+        let h5md = file.create_group("h5md")?;
+        h5md.new_attr::<i32>()
+            .shape(2)
+            .create("version")?
+            .write(&[1, 1])?;
+        let author = h5md.create_group("author")?;
+        let user = std::env::var("USER").unwrap_or_else(|_| "unknown".into());
+        str_attr(&author, "name", &user)?;
+        let creator = h5md.create_group("creator")?;
+        str_attr(&creator, "name", "mdca")?;
+        str_attr(&creator, "version", env!("CARGO_PKG_VERSION"))?;
+        let units = h5md.create_group("modules/units")?;
+        units
+            .new_attr::<i32>()
+            .shape(2)
+            .create("version")?
+            .write(&[1, 0])?;
+        str_attr(&units, "system", "SI")?;
+
+        let automata = file.create_group("particles/automata")?;
+        let bx = automata.create_group("box")?;
+        bx.new_attr::<i32>()
+            .shape(())
+            .create("dimension")?
+            .write_scalar(&3)?;
+        let boundary: Vec<VarLenUnicode> = meta
+            .periodic
+            .iter()
+            .map(|&p| vlu(if p { "periodic" } else { "none" }))
+            .collect();
+        bx.new_attr::<VarLenUnicode>()
+            .shape(3)
+            .create("boundary")?
+            .write(&boundary)?;
+        let edges = meta.box_hi - meta.box_lo;
+        let e = bx.new_dataset::<f64>().shape(3).create("edges")?;
+        e.write(&edges.to_array())?;
+        length_unit(&e, settings)?;
+        let o = bx.new_dataset::<f64>().shape(3).create("offset")?;
+        o.write(&meta.box_lo.to_array())?;
+        length_unit(&o, settings)?;
+
+        // Time series: the first field owns step/time, the others hard-link them.
+        let first = settings.fields.first().copied().unwrap_or(Field::Position);
+        let master = automata.create_group(first.name())?;
+        let step = master
+            .new_dataset::<i64>()
+            .shape((0..,))
+            .chunk(1024)
+            .create("step")?;
+        let time = master
+            .new_dataset::<f64>()
+            .shape((0..,))
+            .chunk(1024)
+            .create("time")?;
+        str_attr(&time, "unit", "s")?;
+        let mut fields = Vec::new();
+        for (k, &f) in settings.fields.iter().enumerate() {
+            let g = if k == 0 {
+                master.clone()
+            } else {
+                let g = automata.create_group(f.name())?;
+                automata.link_hard(
+                    &format!("{}/step", first.name()),
+                    &format!("{}/step", f.name()),
+                )?;
+                automata.link_hard(
+                    &format!("{}/time", first.name()),
+                    &format!("{}/time", f.name()),
+                )?;
+                g
+            };
+            let c = f.components();
+            let wide = settings.is_f64(f);
+            let rows = chunk_rows(n, c, if wide { 8 } else { 4 });
+            let builder = if wide {
+                g.new_dataset::<f64>()
+            } else {
+                g.new_dataset::<f32>()
+            };
+            let mut builder = builder.shape((0.., n, c)).chunk((1, rows, c));
+            if settings.compression {
+                builder = builder.shuffle().deflate(1);
+            }
+            let value = builder.create("value")?;
+            if f.unit() == "m" {
+                length_unit(&value, settings)?;
+            } else {
+                str_attr(&value, "unit", f.unit())?;
+            }
+            if f == Field::Stress {
+                str_attr(&value, "components", "xx yy zz xy xz yz (symmetric part)")?;
+            }
+            fields.push(Series { value });
+        }
+
+        // Per-automaton constants.
+        let flat: Vec<f64> = meta
+            .initial_position
+            .iter()
+            .flat_map(|p| p.to_array())
+            .collect();
+        let ip = automata
+            .new_dataset_builder()
+            .with_data(&ndarray::Array2::from_shape_vec((n, 3), flat).expect("shape"))
+            .create("initial_position")?;
+        length_unit(&ip, settings)?;
+        let m = automata
+            .new_dataset_builder()
+            .with_data(&meta.mass)
+            .create("mass")?;
+        str_attr(&m, "unit", "kg")?;
+        let j = automata
+            .new_dataset_builder()
+            .with_data(&meta.inertia)
+            .create("moment_of_inertia")?;
+        str_attr(&j, "unit", "kg m+2")?;
+        let ids: Vec<i64> = (0..n as i64).collect();
+        automata
+            .new_dataset_builder()
+            .with_data(&ids)
+            .create("id")?;
+        str_attr(&automata, "packing", &meta.packing)?;
+        f64_attr(&automata, "size", meta.size)?;
+
+        let conn = file.create_group("connectivity")?;
+        for (name, list, what) in [
+            (
+                "bonds",
+                &meta.bonds,
+                "bonds between automata (indices into /particles/automata)",
+            ),
+            (
+                "mirror_bonds",
+                &meta.mirror_bonds,
+                "bonds to mirror images across symmetry planes: (automaton, automaton whose image it bonds to)",
+            ),
+        ] {
+            let flat: Vec<i32> = list
+                .iter()
+                .flat_map(|b| [b[0] as i32, b[1] as i32])
+                .collect();
+            let arr = ndarray::Array2::from_shape_vec((list.len(), 2), flat).expect("shape");
+            let ds = conn.new_dataset_builder().with_data(&arr).create(name)?;
+            str_attr(&ds, "particles_group", "/particles/automata")?;
+            str_attr(&ds, "description", what)?;
+        }
+
+        let obs = file.create_group("observables")?;
+        let mut observables = Vec::new();
+        for (name, unit) in OBSERVABLES {
+            let g = obs.create_group(name)?;
+            file.link_hard(
+                &format!("particles/automata/{}/step", first.name()),
+                &format!("observables/{name}/step"),
+            )?;
+            file.link_hard(
+                &format!("particles/automata/{}/time", first.name()),
+                &format!("observables/{name}/time"),
+            )?;
+            let v = g
+                .new_dataset::<f64>()
+                .shape((0..,))
+                .chunk(1024)
+                .create("value")?;
+            str_attr(&v, "unit", unit)?;
+            observables.push(v);
+        }
+
+        let parameters = file.create_group("parameters")?;
+        str_attr(&parameters, "status", "running")?;
+        str_attr(&parameters, "status_message", "the run has not finished")?;
+        str_attr(&parameters, "title", &meta.title)?;
+        let text = |name: &str, s: &str| -> hdf5::Result<()> {
+            parameters
+                .new_dataset::<VarLenUnicode>()
+                .shape(())
+                .create(name)?
+                .write_scalar(&vlu(s))
+        };
+        text("scenario", &meta.scenario)?;
+        text("scenario_effective", &meta.scenario_effective)?;
+        text("overrides", &meta.overrides.join("\n"))?;
+        let derived = parameters.create_group("derived")?;
+        for (name, value, unit) in &meta.constants {
+            let ds = derived
+                .new_dataset::<f64>()
+                .shape(())
+                .create(name.as_str())?;
+            ds.write_scalar(value)?;
+            if !unit.is_empty() {
+                str_attr(&ds, "unit", unit)?;
+            }
+        }
+        for (name, value) in &meta.settings {
+            str_attr(&derived, name, value)?;
+        }
+        file.flush()?;
+        Ok(State {
+            file,
+            settings: settings.clone(),
+            n,
+            frames: 0,
+            step,
+            time,
+            fields,
+            observables,
+            parameters,
+        })
+    }
+
+    fn append(&mut self, f: &Frame) -> hdf5::Result<()> {
+        let t = self.frames;
+        self.step.resize(t + 1)?;
+        self.step.write_slice(&[f.step as i64], t..t + 1)?;
+        self.time.resize(t + 1)?;
+        self.time.write_slice(&[f.time], t..t + 1)?;
+        for (s, (data, &field)) in self
+            .fields
+            .iter()
+            .zip(f.fields.iter().zip(&self.settings.fields))
+        {
+            let c = field.components();
+            s.value.resize((t + 1, self.n, c))?;
+            match data {
+                FieldData::F64(v) => {
+                    let a = ndarray::ArrayView3::from_shape((1, self.n, c), v).expect("shape");
+                    s.value.write_slice(a, (t..t + 1, .., ..))?;
+                }
+                FieldData::F32(v) => {
+                    let a = ndarray::ArrayView3::from_shape((1, self.n, c), v).expect("shape");
+                    s.value.write_slice(a, (t..t + 1, .., ..))?;
+                }
+            }
+        }
+        for (ds, &v) in self.observables.iter().zip(&f.observables) {
+            ds.resize(t + 1)?;
+            ds.write_slice(&[v], t..t + 1)?;
+        }
+        self.frames += 1;
+        self.file.flush()
+    }
+
+    fn finish(&self, status: &str, message: &str) -> hdf5::Result<()> {
+        self.parameters.attr("status")?.write_scalar(&vlu(status))?;
+        self.parameters
+            .attr("status_message")?
+            .write_scalar(&vlu(message))?;
+        self.file.flush()
+    }
+}
+
+fn length_unit(ds: &Dataset, settings: &OutputSettings) -> hdf5::Result<()> {
+    // MDAnalysis rejects "m"; its users set mdanalysis_compat and load with convert_units=False.
+    if settings.mdanalysis_compat {
+        Ok(())
+    } else {
+        str_attr(ds, "unit", "m")
+    }
+}
+
+fn run(rx: Receiver<Msg>, mut state: State, path: PathBuf) -> Result<(), OutputError> {
+    for msg in rx {
+        match msg {
+            Msg::Frame(f) => state.append(&f).map_err(|e| err(&path, e))?,
+            Msg::Finish { status, message } => {
+                state.finish(&status, &message).map_err(|e| err(&path, e))?;
+                return Ok(());
+            }
+        }
+    }
+    // The sender went away without finishing (a panic upstream): leave the file as "running".
+    Ok(())
+}
+
+impl H5mdWriter {
+    /// Create the file (failing if it exists) and start the writer thread.
+    pub fn create(settings: &OutputSettings, meta: RunMetadata) -> Result<Self, OutputError> {
+        let path = settings.file.clone();
+        hdf5::silence_errors(true);
+        let state = State::create(&path, settings, &meta).map_err(|e| err(&path, e))?;
+        drop(meta);
+        let (tx, rx) = sync_channel::<Msg>(2);
+        let p = path.clone();
+        let handle = std::thread::Builder::new()
+            .name("h5md-writer".into())
+            .spawn(move || run(rx, state, p))
+            .map_err(|e| err(&path, e))?;
+        Ok(H5mdWriter {
+            tx: Some(tx),
+            handle: Some(handle),
+            path,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Queue a frame; fails if the writer thread has stopped with an error.
+    pub fn write(&mut self, frame: Frame) -> Result<(), OutputError> {
+        let tx = self.tx.as_ref().expect("writer open");
+        if tx.send(Msg::Frame(frame)).is_err() {
+            return Err(self.join_error());
+        }
+        Ok(())
+    }
+
+    fn join_error(&mut self) -> OutputError {
+        self.tx = None;
+        match self.handle.take().map(|h| h.join()) {
+            Some(Ok(Err(e))) => e,
+            Some(Err(_)) => OutputError(format!(
+                "{}: the writer thread panicked",
+                self.path.display()
+            )),
+            _ => OutputError(format!(
+                "{}: the writer thread stopped",
+                self.path.display()
+            )),
+        }
+    }
+
+    /// Record the final status and wait for every queued frame to be written.
+    pub fn finish(mut self, status: &str, message: &str) -> Result<(), OutputError> {
+        if let Some(tx) = self.tx.take() {
+            let _ = tx.send(Msg::Finish {
+                status: status.into(),
+                message: message.into(),
+            });
+        }
+        match self.handle.take().map(|h| h.join()) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => Err(OutputError(format!(
+                "{}: the writer thread panicked",
+                self.path.display()
+            ))),
+            None => Ok(()),
+        }
+    }
+}

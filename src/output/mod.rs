@@ -1,0 +1,158 @@
+//! Output: H5MD files written from a dedicated thread (`h5md`), and the frames captured
+//! from the state. docs/output.md describes the layout for users.
+
+pub mod h5md;
+
+use crate::observables::{self, Energies};
+use crate::system::System;
+use rayon::prelude::*;
+use std::path::PathBuf;
+
+/// A per-automaton time series.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Field {
+    Position,
+    Velocity,
+    AngularVelocity,
+    Rotation,
+    Displacement,
+    Stress,
+}
+
+impl Field {
+    pub fn name(self) -> &'static str {
+        match self {
+            Field::Position => "position",
+            Field::Velocity => "velocity",
+            Field::AngularVelocity => "angular_velocity",
+            Field::Rotation => "rotation",
+            Field::Displacement => "displacement",
+            Field::Stress => "stress",
+        }
+    }
+    pub fn unit(self) -> &'static str {
+        match self {
+            Field::Position | Field::Displacement => "m",
+            Field::Velocity => "m s-1",
+            Field::AngularVelocity => "rad s-1",
+            Field::Rotation => "rad",
+            Field::Stress => "Pa",
+        }
+    }
+    /// Components per automaton (stress: xx, yy, zz, xy, xz, yz of the symmetric part).
+    pub fn components(self) -> usize {
+        match self {
+            Field::Stress => 6,
+            _ => 3,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct OutputSettings {
+    pub file: PathBuf,
+    /// Steps between frames.
+    pub every: u64,
+    pub fields: Vec<Field>,
+    /// Store fields other than position as f64 (else f32).
+    pub f64_fields: bool,
+    pub f64_position: bool,
+    pub compression: bool,
+    pub mdanalysis_compat: bool,
+}
+
+impl OutputSettings {
+    pub fn is_f64(&self, f: Field) -> bool {
+        if f == Field::Position {
+            self.f64_position
+        } else {
+            self.f64_fields
+        }
+    }
+    /// Bytes of one frame of the per-automaton fields.
+    pub fn frame_bytes(&self, n: usize) -> usize {
+        self.fields
+            .iter()
+            .map(|&f| n * f.components() * if self.is_f64(f) { 8 } else { 4 })
+            .sum()
+    }
+}
+
+/// Flattened values of one field.
+#[derive(Clone, Debug)]
+pub enum FieldData {
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+}
+
+/// Observables sampled with every frame.
+pub const OBSERVABLES: [(&str, &str); 5] = [
+    ("kinetic_energy", "J"),
+    ("rotational_energy", "J"),
+    ("elastic_energy", "J"),
+    ("total_energy", "J"),
+    ("external_work", "J"),
+];
+
+/// One output frame.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub step: u64,
+    pub time: f64,
+    pub fields: Vec<FieldData>,
+    pub observables: [f64; 5],
+}
+
+fn flatten(
+    n: usize,
+    c: usize,
+    f64_out: bool,
+    value: impl Fn(usize, usize) -> f64 + Sync,
+) -> FieldData {
+    if f64_out {
+        let mut v = vec![0.0f64; n * c];
+        v.par_chunks_mut(c)
+            .enumerate()
+            .for_each(|(i, row)| (0..c).for_each(|k| row[k] = value(i, k)));
+        FieldData::F64(v)
+    } else {
+        let mut v = vec![0.0f32; n * c];
+        v.par_chunks_mut(c)
+            .enumerate()
+            .for_each(|(i, row)| (0..c).for_each(|k| row[k] = value(i, k) as f32));
+        FieldData::F32(v)
+    }
+}
+
+/// Capture a frame of the real automata.
+pub fn capture(sys: &System, settings: &OutputSettings, step: u64, time: f64, work: f64) -> Frame {
+    let n = sys.n_real;
+    let fields = settings
+        .fields
+        .iter()
+        .map(|&f| {
+            let wide = settings.is_f64(f);
+            match f {
+                Field::Position => flatten(n, 3, wide, |i, k| sys.pos[i][k]),
+                Field::Velocity => flatten(n, 3, wide, |i, k| sys.vel[i][k]),
+                Field::AngularVelocity => flatten(n, 3, wide, |i, k| sys.omega[i][k]),
+                Field::Rotation => flatten(n, 3, wide, |i, k| sys.theta[i][k]),
+                Field::Displacement => flatten(n, 3, wide, |i, k| sys.pos[i][k] - sys.pos0[i][k]),
+                Field::Stress => {
+                    let s: Vec<[f64; 6]> = (0..n)
+                        .into_par_iter()
+                        .map(|i| observables::symmetric_stress(sys, i))
+                        .collect();
+                    flatten(n, 6, wide, |i, k| s[i][k])
+                }
+            }
+        })
+        .collect();
+    let e: Energies = observables::energies(sys);
+    Frame {
+        step,
+        time,
+        fields,
+        observables: [e.kinetic, e.rotational, e.elastic, e.total(), work],
+    }
+}

@@ -1,0 +1,263 @@
+//! Human-readable summaries of a setup (`mdca check`) and the metadata stored with a run.
+
+use crate::output::h5md::RunMetadata;
+use crate::scenario::build::FACE_KEYS;
+use crate::scenario::{Built, ScenarioText, Setup};
+use std::fmt::Write;
+
+fn si(v: f64, unit: &str) -> String {
+    let prefixes = [
+        (1e9, "G"),
+        (1e6, "M"),
+        (1e3, "k"),
+        (1.0, ""),
+        (1e-3, "m"),
+        (1e-6, "u"),
+        (1e-9, "n"),
+    ];
+    let a = v.abs();
+    for (scale, p) in prefixes {
+        if a >= scale * 0.9999 {
+            return format!("{:.4} {p}{unit}", v / scale);
+        }
+    }
+    format!("{v:.4e} {unit}")
+}
+
+/// Derived constants: (name, value, unit), for the report and for /parameters/derived.
+pub fn derived_constants(setup: &Setup, built: &Built) -> Vec<(String, f64, String)> {
+    let m = &setup.material;
+    let sys = &built.sim.sys;
+    let d = setup.lattice.size;
+    let mut v = vec![
+        ("density", m.density, "kg m-3"),
+        ("young_modulus", m.young_modulus(), "Pa"),
+        ("poisson_ratio", m.poisson_ratio(), ""),
+        ("shear_modulus", m.shear_modulus, "Pa"),
+        ("bulk_modulus", m.bulk_modulus, "Pa"),
+        ("lambda", m.lambda(), "Pa"),
+        ("many_body_d", m.many_body_d(), ""),
+        ("vp", m.vp(), "m s-1"),
+        ("vs", m.vs(), "m s-1"),
+        ("rayleigh_speed", m.rayleigh_speed(), "m s-1"),
+        ("automaton_size", d, "m"),
+        ("cell_volume", 1.0 / sys.inv_volume[0], "m+3"),
+        (
+            "contact_area",
+            sys.area.first().copied().unwrap_or(0.0),
+            "m+2",
+        ),
+        ("automaton_mass", 1.0 / sys.inv_mass[0], "kg"),
+        ("moment_of_inertia", 1.0 / sys.inv_inertia[0], "kg m+2"),
+        ("c_t", setup.rotation.c_t, "Pa"),
+        ("c_b", setup.rotation.c_b, "Pa"),
+        ("dt", setup.dt, "s"),
+        ("dt_stability_limit", built.stability.dt_limit(), "s"),
+        ("end_time", setup.end_time(), "s"),
+        ("steps", setup.steps as f64, ""),
+        ("output_every", setup.output.every as f64, ""),
+        ("automata", sys.n_real as f64, ""),
+        ("bonds", sys.n_bonds() as f64, ""),
+        ("ghosts", sys.ghosts.len() as f64, ""),
+    ];
+    if !matches!(
+        setup.rotation.mode,
+        crate::rotation::RotationMode::Independent
+    ) {
+        v.retain(|c| c.0 != "c_t" && c.0 != "c_b");
+    }
+    v.into_iter()
+        .map(|(a, b, c)| (a.to_string(), b, c.to_string()))
+        .collect()
+}
+
+pub fn settings(setup: &Setup) -> Vec<(String, String)> {
+    let mut s = vec![
+        (
+            "packing".to_string(),
+            setup.lattice.packing.name().to_string(),
+        ),
+        (
+            "rotation_mode".to_string(),
+            setup.rotation.mode.name().to_string(),
+        ),
+        ("inertia".to_string(), setup.rotation.inertia.describe()),
+        (
+            "layers".to_string(),
+            format!(
+                "{} {} {}",
+                setup.lattice.layers[0], setup.lattice.layers[1], setup.lattice.layers[2]
+            ),
+        ),
+    ];
+    for a in 0..3 {
+        for side in 0..2 {
+            s.push((
+                format!("boundary_{}", FACE_KEYS[a][side]),
+                setup.faces[a][side].name().to_string(),
+            ));
+        }
+    }
+    s
+}
+
+/// The `mdca check` report.
+pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String {
+    let mut r = String::new();
+    let sys = &built.sim.sys;
+    let m = &setup.material;
+    let d = setup.lattice.size;
+    let _ = writeln!(
+        r,
+        "scenario: {}",
+        if setup.title.is_empty() {
+            "(untitled)"
+        } else {
+            &setup.title
+        }
+    );
+    if !text.overrides.is_empty() {
+        let _ = writeln!(r, "overrides: {}", text.overrides.join(", "));
+    }
+    let l = &setup.lattice;
+    let _ = writeln!(
+        r,
+        "specimen: {} packing, d = {}, {} x {} x {} layers, box {:.6} x {:.6} x {:.6} m from ({:.6}, {:.6}, {:.6})",
+        l.packing.name(),
+        si(d, "m"),
+        l.layers[0],
+        l.layers[1],
+        l.layers[2],
+        built.box_hi.x - built.box_lo.x,
+        built.box_hi.y - built.box_lo.y,
+        built.box_hi.z - built.box_lo.z,
+        built.box_lo.x,
+        built.box_lo.y,
+        built.box_lo.z
+    );
+    let _ = writeln!(
+        r,
+        "automata: {} (+{} mirror ghosts), bonds: {} ({:.2} per automaton)",
+        sys.n_real,
+        sys.ghosts.len(),
+        sys.n_bonds(),
+        sys.n_bonds() as f64 / sys.n_real as f64
+    );
+    let mut faces = String::new();
+    for a in 0..3 {
+        for s in 0..2 {
+            let _ = write!(faces, "{}={} ", FACE_KEYS[a][s], setup.faces[a][s].name());
+        }
+    }
+    let _ = writeln!(r, "boundaries: {}", faces.trim_end());
+    let _ = writeln!(
+        r,
+        "material: rho = {:.1} kg/m^3, E = {}, nu = {:.5}, G = {}, K = {}, lambda = {}, D = lambda/K = {:.5}",
+        m.density,
+        si(m.young_modulus(), "Pa"),
+        m.poisson_ratio(),
+        si(m.shear_modulus, "Pa"),
+        si(m.bulk_modulus, "Pa"),
+        si(m.lambda(), "Pa"),
+        m.many_body_d()
+    );
+    let _ = writeln!(
+        r,
+        "speeds: vp = {:.2} m/s, vs = {:.2} m/s, Rayleigh = {:.2} m/s (c_R/vs = {:.5}), vp/vs = {:.5}",
+        m.vp(),
+        m.vs(),
+        m.rayleigh_speed(),
+        m.rayleigh_speed() / m.vs(),
+        m.vp() / m.vs()
+    );
+    let rot = &setup.rotation;
+    let _ = write!(r, "rotation: mode {}", rot.mode.name());
+    if rot.mode.has_own_dof() {
+        let _ = write!(
+            r,
+            ", c_t = {}, c_b = {}, inertia {}",
+            si(rot.c_t, "Pa"),
+            si(rot.c_b, "Pa"),
+            rot.inertia.describe()
+        );
+    }
+    let _ = writeln!(r);
+    let limit = built.stability.dt_limit();
+    let _ = writeln!(
+        r,
+        "time step: {} = {:.4} d/vp (from {}), stability limit estimate {} = {:.4} d/vp, margin {:.2}x",
+        si(setup.dt, "s"),
+        setup.dt * m.vp() / d,
+        setup.dt_key,
+        si(limit, "s"),
+        limit * m.vp() / d,
+        limit / setup.dt
+    );
+    let _ = writeln!(
+        r,
+        "run: {} steps to {}, output every {} steps ({} frames incl. t = 0)",
+        setup.steps,
+        si(setup.end_time(), "s"),
+        setup.output.every,
+        frame_count(setup)
+    );
+    for note in &built.load_notes {
+        let _ = writeln!(r, "load: {note}");
+    }
+    let bpa = sys.bytes_per_automaton();
+    let _ = writeln!(
+        r,
+        "memory: {:.0} bytes per automaton, {:.1} MB for the state",
+        bpa,
+        bpa * sys.n_real as f64 / 1e6
+    );
+    let frame = setup.output.frame_bytes(sys.n_real);
+    let _ = writeln!(
+        r,
+        "output: {} ({} MB per frame, about {:.1} MB in total{})",
+        setup.output.file.display(),
+        frame as f64 / 1e6,
+        (frame as f64 * frame_count(setup) as f64) / 1e6,
+        if setup.output.compression {
+            " before compression"
+        } else {
+            ""
+        }
+    );
+    r
+}
+
+pub fn frame_count(setup: &Setup) -> u64 {
+    let every = setup.output.every;
+    setup.steps / every + 1 + u64::from(!setup.steps.is_multiple_of(every))
+}
+
+/// The metadata written once into the output file.
+pub fn run_metadata(text: &ScenarioText, setup: &Setup, built: &Built) -> RunMetadata {
+    let sys = &built.sim.sys;
+    let n = sys.n_real as u32;
+    let (bonds, mirror_bonds): (Vec<[u32; 2]>, Vec<[u32; 2]>) =
+        sys.ends.iter().partition(|e| e[1] < n);
+    let mirror_bonds = mirror_bonds
+        .into_iter()
+        .map(|e| [e[0], sys.ghosts[(e[1] - n) as usize].source])
+        .collect();
+    RunMetadata {
+        title: setup.title.clone(),
+        packing: setup.lattice.packing.name().to_string(),
+        size: setup.lattice.size,
+        initial_position: sys.pos0.clone(),
+        mass: sys.inv_mass.iter().map(|x| 1.0 / x).collect(),
+        inertia: sys.inv_inertia.iter().map(|x| 1.0 / x).collect(),
+        bonds,
+        mirror_bonds,
+        box_lo: built.box_lo,
+        box_hi: built.box_hi,
+        periodic: [0, 1, 2].map(|a| setup.faces[a][0] == crate::scenario::FaceCondition::Periodic),
+        scenario: text.original.clone(),
+        scenario_effective: text.effective.clone(),
+        overrides: text.overrides.clone(),
+        constants: derived_constants(setup, built),
+        settings: settings(setup),
+    }
+}

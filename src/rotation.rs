@@ -1,0 +1,71 @@
+//! The rotation modes of the founding paper (physics.md §3): one tangential law with two
+//! switches. The mode decides the rotation rate ω̃ that drives the shear increment, whether
+//! Euler's equation is integrated, and which moments exist.
+
+/// How automata rotate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RotationMode {
+    /// (a) No rotation: ω̃ = 0, no Euler equation.
+    None,
+    /// (b) Own rotational degree of freedom with Euler's equation and the relative-rotation moment.
+    Independent,
+    /// (c) Rotation taken from the best-fit rigid motion of the linked neighbours (ω̃ = Ω).
+    Averaged,
+}
+
+impl RotationMode {
+    pub fn name(self) -> &'static str {
+        match self {
+            RotationMode::None => "none",
+            RotationMode::Independent => "independent",
+            RotationMode::Averaged => "averaged",
+        }
+    }
+    /// Whether the automaton carries an angular velocity integrated by Euler's equation.
+    pub fn has_own_dof(self) -> bool {
+        matches!(self, RotationMode::Independent)
+    }
+    /// Whether the macro-rotation of the surroundings Ω is computed.
+    pub fn uses_average(self) -> bool {
+        matches!(self, RotationMode::Averaged)
+    }
+}
+
+/// Moment of inertia of one automaton as a fraction of m·d².
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Inertia {
+    /// Cube: J = m d²/6.
+    Cube,
+    /// Sphere: J = m d²/10.
+    Sphere,
+    /// An explicit value (kg·m²).
+    Value(f64),
+}
+
+impl Inertia {
+    pub fn moment(self, mass: f64, d: f64) -> f64 {
+        match self {
+            Inertia::Cube => mass * d * d / 6.0,
+            Inertia::Sphere => mass * d * d / 10.0,
+            Inertia::Value(j) => j,
+        }
+    }
+    pub fn describe(self) -> String {
+        match self {
+            Inertia::Cube => "cube (m d^2/6)".into(),
+            Inertia::Sphere => "sphere (m d^2/10)".into(),
+            Inertia::Value(j) => format!("{j:e} kg m^2"),
+        }
+    }
+}
+
+/// Rotation settings after validation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rotation {
+    pub mode: RotationMode,
+    /// Torsion modulus of the relative-rotation moment (Pa).
+    pub c_t: f64,
+    /// Bending modulus of the relative-rotation moment (Pa).
+    pub c_b: f64,
+    pub inertia: Inertia,
+}

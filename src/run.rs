@@ -1,0 +1,148 @@
+//! The run loop: steps, output frames, progress, interruption and the final status.
+
+use crate::counters::{Counters, Stage};
+use crate::integrator::Instability;
+use crate::output::h5md::{H5mdWriter, OutputError};
+use crate::output::{self};
+use crate::report;
+use crate::scenario::{Built, ScenarioText, Setup};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+#[derive(Debug)]
+pub enum Outcome {
+    Completed,
+    Unstable(Instability),
+    Interrupted,
+}
+
+/// What a run did and how fast.
+#[derive(Debug)]
+pub struct RunReport {
+    pub outcome: Outcome,
+    pub steps: u64,
+    pub frames: u64,
+    pub wall: Duration,
+    pub counters: Counters,
+    pub n_automata: usize,
+    pub n_bonds: usize,
+}
+
+impl RunReport {
+    pub fn steps_per_second(&self) -> f64 {
+        self.steps as f64 / self.wall.as_secs_f64().max(1e-12)
+    }
+    /// One-line performance summary.
+    pub fn performance_line(&self) -> String {
+        let s = self.steps_per_second();
+        format!(
+            "performance: {} steps in {:.3} s: {:.1} steps/s, {:.3e} automaton-steps/s, {:.3e} bond-steps/s ({} threads)",
+            self.steps,
+            self.wall.as_secs_f64(),
+            s,
+            s * self.n_automata as f64,
+            s * self.n_bonds as f64,
+            rayon::current_num_threads()
+        )
+    }
+}
+
+/// Progress callbacks (outside the hot loop).
+pub trait Progress {
+    fn start(&mut self, total_steps: u64, end_time: f64);
+    fn update(&mut self, step: u64, time: f64);
+    fn finish(&mut self);
+}
+
+/// No progress output.
+pub struct Silent;
+impl Progress for Silent {
+    fn start(&mut self, _: u64, _: f64) {}
+    fn update(&mut self, _: u64, _: f64) {}
+    fn finish(&mut self) {}
+}
+
+/// Run a built setup to the end, writing the H5MD file.
+pub fn execute(
+    text: &ScenarioText,
+    setup: &Setup,
+    mut built: Built,
+    progress: &mut dyn Progress,
+    stop: &AtomicBool,
+) -> Result<RunReport, OutputError> {
+    let meta = report::run_metadata(text, setup, &built);
+    let mut writer = H5mdWriter::create(&setup.output, meta)?;
+    let sim = &mut built.sim;
+    let every = setup.output.every;
+    let mut frames = 0u64;
+    let mut output_time = Duration::ZERO;
+    let mut write_frame = |sim: &crate::integrator::Simulation,
+                           writer: &mut H5mdWriter,
+                           output_time: &mut Duration|
+     -> Result<(), OutputError> {
+        let t0 = Instant::now();
+        let f = output::capture(
+            &sim.sys,
+            &setup.output,
+            sim.step,
+            sim.time,
+            sim.external_work,
+        );
+        writer.write(f)?;
+        *output_time += t0.elapsed();
+        frames += 1;
+        Ok(())
+    };
+    write_frame(sim, &mut writer, &mut output_time)?;
+    progress.start(setup.steps, setup.end_time());
+    let wall0 = Instant::now();
+    let mut outcome = Outcome::Completed;
+    let mut last_update = Instant::now();
+    while sim.step < setup.steps {
+        if stop.load(Ordering::Relaxed) {
+            outcome = Outcome::Interrupted;
+            break;
+        }
+        if let Err(e) = sim.step() {
+            outcome = Outcome::Unstable(e);
+            break;
+        }
+        if sim.step.is_multiple_of(every) || sim.step == setup.steps {
+            write_frame(sim, &mut writer, &mut output_time)?;
+        }
+        if last_update.elapsed() > Duration::from_millis(100) || sim.step == setup.steps {
+            progress.update(sim.step, sim.time);
+            last_update = Instant::now();
+        }
+    }
+    progress.finish();
+    let (status, message) = match &outcome {
+        Outcome::Completed => (
+            "completed",
+            format!("reached t = {:e} s in {} steps", sim.time, sim.step),
+        ),
+        Outcome::Unstable(e) => ("unstable", e.to_string()),
+        Outcome::Interrupted => (
+            "interrupted",
+            format!(
+                "stopped by a signal at step {} (t = {:e} s)",
+                sim.step, sim.time
+            ),
+        ),
+    };
+    let t0 = Instant::now();
+    writer.finish(status, &message)?;
+    output_time += t0.elapsed();
+    let wall = wall0.elapsed();
+    let mut counters = sim.counters.clone();
+    counters.add(Stage::Output, output_time);
+    Ok(RunReport {
+        outcome,
+        steps: sim.step,
+        frames,
+        wall,
+        counters,
+        n_automata: sim.sys.n_real,
+        n_bonds: sim.sys.n_bonds(),
+    })
+}

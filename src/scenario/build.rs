@@ -1,0 +1,870 @@
+//! From a parsed scenario to a validated `Setup`, and from a `Setup` to a ready `Simulation`.
+//! Every check names the key it is about.
+
+use super::error::ScenarioError;
+use super::quantity::Q;
+use super::schema::*;
+use crate::boundary::{Constraints, PrescribedMotion};
+use crate::integrator::{Simulation, StabilityEstimate, stability_estimate};
+use crate::lattice::{FaceTopology, Lattice, LatticeSpec, Packing};
+use crate::loading::{ForceLoad, TimeFunction};
+use crate::material::{self, Material};
+use crate::output::{Field, OutputSettings};
+use crate::rotation::{Inertia, Rotation, RotationMode};
+use crate::system::System;
+use glam::DVec3;
+use std::path::PathBuf;
+
+/// A face condition after validation.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub enum FaceCondition {
+    #[default]
+    Free,
+    Symmetry,
+    Periodic,
+    Fixed,
+    Velocity {
+        velocity: DVec3,
+        function: TimeFunction,
+        start: f64,
+    },
+}
+
+impl FaceCondition {
+    fn topology(&self) -> FaceTopology {
+        match self {
+            FaceCondition::Symmetry => FaceTopology::Symmetry,
+            FaceCondition::Periodic => FaceTopology::Periodic,
+            _ => FaceTopology::Open,
+        }
+    }
+    pub fn name(&self) -> &'static str {
+        match self {
+            FaceCondition::Free => "free",
+            FaceCondition::Symmetry => "symmetry",
+            FaceCondition::Periodic => "periodic",
+            FaceCondition::Fixed => "fixed",
+            FaceCondition::Velocity { .. } => "velocity",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LoadKind {
+    Force,
+    Velocity,
+    AngularVelocity,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Target {
+    Point(DVec3),
+    Face(usize, usize),
+    Automaton(u32),
+}
+
+#[derive(Clone, Debug)]
+pub struct LoadRequest {
+    pub key: String,
+    pub kind: LoadKind,
+    pub target: Target,
+    pub amplitude: f64,
+    pub direction: DVec3,
+    pub function: TimeFunction,
+    pub start: f64,
+}
+
+/// Everything a run needs, validated.
+#[derive(Clone, Debug)]
+pub struct Setup {
+    pub title: String,
+    pub lattice: LatticeSpec,
+    pub material: Material,
+    pub rotation: Rotation,
+    pub faces: [[FaceCondition; 2]; 3],
+    pub loads: Vec<LoadRequest>,
+    pub dt: f64,
+    /// Which key set the time step ("time.dt" or "time.courant").
+    pub dt_key: &'static str,
+    pub courant: f64,
+    pub steps: u64,
+    pub output: OutputSettings,
+}
+
+/// A built run: the simulation plus what output needs to describe it.
+pub struct Built {
+    pub sim: Simulation,
+    pub stability: StabilityEstimate,
+    pub box_lo: DVec3,
+    pub box_hi: DVec3,
+    pub mirror_planes: [[Option<f64>; 2]; 3],
+    /// For each load and prescribed face: a description and the automata it acts on.
+    pub load_notes: Vec<String>,
+}
+
+pub const FACE_KEYS: [[&str; 2]; 3] = [["x_min", "x_max"], ["y_min", "y_max"], ["z_min", "z_max"]];
+
+fn positive(key: &str, v: f64) -> Result<f64, ScenarioError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(ScenarioError::at(key, format!("must be positive, got {v}")))
+    }
+}
+
+fn function(key: &str, f: &FunctionSpec) -> Result<TimeFunction, ScenarioError> {
+    Ok(match *f {
+        FunctionSpec::Constant => TimeFunction::Constant,
+        FunctionSpec::SineDome { duration } => TimeFunction::SineDome {
+            duration: positive(&format!("{key}.duration"), duration.si)?,
+        },
+        FunctionSpec::Bell { duration } => TimeFunction::Bell {
+            duration: positive(&format!("{key}.duration"), duration.si)?,
+        },
+        FunctionSpec::Ramp { rise } => TimeFunction::Ramp {
+            rise: positive(&format!("{key}.rise"), rise.si)?,
+        },
+        FunctionSpec::SmoothRamp { rise } => TimeFunction::SmoothRamp {
+            rise: positive(&format!("{key}.rise"), rise.si)?,
+        },
+    })
+}
+
+fn vec3<D>(q: &[Q<D>; 3]) -> DVec3 {
+    DVec3::new(q[0].si, q[1].si, q[2].si)
+}
+
+fn material(m: &MaterialSpec) -> Result<Material, ScenarioError> {
+    let base = match &m.preset {
+        Some(name) => Some(material::preset(name).ok_or_else(|| {
+            let names: Vec<&str> = material::PRESETS.iter().map(|p| p.0).collect();
+            ScenarioError::at(
+                "material.preset",
+                format!(
+                    "unknown preset `{name}`; known presets: {}",
+                    names.join(", ")
+                ),
+            )
+        })?),
+        None => None,
+    };
+    let density = match (m.density, base) {
+        (Some(d), _) => positive("material.density", d.si)?,
+        (None, Some(b)) => b.density,
+        (None, None) => {
+            return Err(ScenarioError::at(
+                "material.density",
+                "missing: give `density` or a `preset`",
+            ));
+        }
+    };
+    let pairs = [
+        ("E", m.young.is_some(), "nu", m.nu.is_some()),
+        ("K", m.bulk.is_some(), "G", m.shear.is_some()),
+        ("vp", m.vp.is_some(), "vs", m.vs.is_some()),
+    ];
+    let mut given = Vec::new();
+    for (a, ha, b, hb) in pairs {
+        match (ha, hb) {
+            (true, true) => given.push((a, b)),
+            (true, false) => {
+                return Err(ScenarioError::at(
+                    format!("material.{a}"),
+                    format!(
+                        "`{a}` needs its partner `{b}` (give one complete pair: E and nu, K and G, or vp and vs)"
+                    ),
+                ));
+            }
+            (false, true) => {
+                return Err(ScenarioError::at(
+                    format!("material.{b}"),
+                    format!(
+                        "`{b}` needs its partner `{a}` (give one complete pair: E and nu, K and G, or vp and vs)"
+                    ),
+                ));
+            }
+            _ => {}
+        }
+    }
+    if given.len() > 1 {
+        return Err(ScenarioError::at(
+            format!("material.{}", given[1].0),
+            format!(
+                "over-determined: both ({}, {}) and ({}, {}) are given; keep one elastic pair",
+                given[0].0, given[0].1, given[1].0, given[1].1
+            ),
+        ));
+    }
+    let err = |key: &'static str| move |e: material::MaterialError| ScenarioError::at(key, e.0);
+    match given.first().map(|p| p.0) {
+        Some("E") => {
+            let nu = m.nu.unwrap_or(0.0);
+            if !(nu > -1.0 && nu < 0.5) {
+                return Err(ScenarioError::at(
+                    "material.nu",
+                    format!("Poisson's ratio must satisfy -1 < nu < 0.5, got {nu}"),
+                ));
+            }
+            Material::from_e_nu(density, m.young.unwrap().si, nu).map_err(err("material.E"))
+        }
+        Some("K") => Material::from_k_g(density, m.bulk.unwrap().si, m.shear.unwrap().si)
+            .map_err(err("material.K")),
+        Some(_) => Material::from_vp_vs(density, m.vp.unwrap().si, m.vs.unwrap().si)
+            .map_err(err("material.vp")),
+        None => match base {
+            // A preset keeps its moduli when only the density is overridden.
+            Some(b) => Material::from_k_g(density, b.bulk_modulus, b.shear_modulus)
+                .map_err(err("material.density")),
+            None => Err(ScenarioError::at(
+                "material",
+                "no elastic constants: give a `preset` or one pair of (E, nu), (K, G) or (vp, vs)",
+            )),
+        },
+    }
+}
+
+fn face(key: &str, f: &Option<FaceSpec>) -> Result<FaceCondition, ScenarioError> {
+    Ok(match f {
+        None => FaceCondition::Free,
+        Some(FaceSpec::Named(n)) => match n {
+            FaceName::Free => FaceCondition::Free,
+            FaceName::Symmetry => FaceCondition::Symmetry,
+            FaceName::Periodic => FaceCondition::Periodic,
+            FaceName::Fixed => FaceCondition::Fixed,
+        },
+        Some(FaceSpec::Table(t)) => match t {
+            FaceTable::Free => FaceCondition::Free,
+            FaceTable::Symmetry => FaceCondition::Symmetry,
+            FaceTable::Periodic => FaceCondition::Periodic,
+            FaceTable::Fixed => FaceCondition::Fixed,
+            FaceTable::Velocity {
+                velocity,
+                function: fun,
+                start,
+            } => FaceCondition::Velocity {
+                velocity: vec3(velocity),
+                function: match fun {
+                    Some(f) => function(&format!("{key}.function"), f)?,
+                    None => TimeFunction::Constant,
+                },
+                start: start.map_or(0.0, |s| s.si),
+            },
+        },
+    })
+}
+
+impl Setup {
+    pub fn from_file(f: &ScenarioFile) -> Result<Setup, ScenarioError> {
+        if f.version != SCENARIO_VERSION {
+            return Err(ScenarioError::at(
+                "version",
+                format!(
+                    "unsupported scenario version {}; this mdca reads version {SCENARIO_VERSION}",
+                    f.version
+                ),
+            ));
+        }
+        let material = material(&f.material)?;
+
+        // Specimen.
+        let sp = &f.specimen;
+        let packing = match sp.packing {
+            PackingName::Cubic => Packing::Cubic,
+            PackingName::Fcc => Packing::Fcc,
+        };
+        let d = positive("specimen.size", sp.size.si)?;
+        let h = packing.layer_spacing(d);
+        let layers = match (&sp.extent, &sp.layers) {
+            (Some(_), Some(_)) => {
+                return Err(ScenarioError::at(
+                    "specimen.layers",
+                    "give either `extent` or `layers`, not both",
+                ));
+            }
+            (None, None) => {
+                return Err(ScenarioError::at(
+                    "specimen",
+                    "missing the specimen size: give `extent` (lengths) or `layers` (counts)",
+                ));
+            }
+            (Some(e), None) => {
+                let mut n = [0usize; 3];
+                for a in 0..3 {
+                    let l = positive(&format!("specimen.extent[{a}]"), e[a].si)?;
+                    let k = (l / h).round();
+                    if k < 2.0 {
+                        return Err(ScenarioError::at(
+                            format!("specimen.extent[{a}]"),
+                            format!(
+                                "{l} m holds fewer than 2 layers of spacing {h:.6e} m (automaton size {d} m)"
+                            ),
+                        ));
+                    }
+                    n[a] = k as usize;
+                }
+                n
+            }
+            (None, Some(n)) => *n,
+        };
+        let count = Lattice::count(&LatticeSpec {
+            packing,
+            size: d,
+            origin: DVec3::ZERO,
+            layers,
+            faces: [[FaceTopology::Open; 2]; 3],
+        });
+        if count > 1 << 30 {
+            return Err(ScenarioError::at(
+                "specimen",
+                format!("{count} automata is more than this build supports (2^30)"),
+            ));
+        }
+        let origin = sp.origin.as_ref().map_or(DVec3::ZERO, vec3);
+
+        // Rotation.
+        let r = &f.rotation;
+        let mode = match r.mode {
+            RotationModeName::None => RotationMode::None,
+            RotationModeName::Independent => RotationMode::Independent,
+            RotationModeName::Averaged => RotationMode::Averaged,
+        };
+        let g = material.shear_modulus;
+        let c_t = match r.c_t {
+            Some(q) => positive("rotation.c_t", q.si)?,
+            None => g,
+        };
+        let c_b = match r.c_b {
+            Some(q) => positive("rotation.c_b", q.si)?,
+            None => g,
+        };
+        let inertia = match (r.inertia, r.inertia_value) {
+            (Some(_), Some(_)) => {
+                return Err(ScenarioError::at(
+                    "rotation.inertia_value",
+                    "give either `inertia` or `inertia_value`, not both",
+                ));
+            }
+            (Some(InertiaName::Cube), None) => Inertia::Cube,
+            (Some(InertiaName::Sphere), None) => Inertia::Sphere,
+            (None, Some(j)) => Inertia::Value(positive("rotation.inertia_value", j.si)?),
+            (None, None) => match packing {
+                Packing::Cubic => Inertia::Cube,
+                Packing::Fcc => Inertia::Sphere,
+            },
+        };
+        if mode != RotationMode::Independent && (r.c_t.is_some() || r.c_b.is_some()) {
+            return Err(ScenarioError::at(
+                if r.c_t.is_some() {
+                    "rotation.c_t"
+                } else {
+                    "rotation.c_b"
+                },
+                format!(
+                    "the relative-rotation moduli act only in mode \"independent\", not \"{}\"",
+                    mode.name()
+                ),
+            ));
+        }
+        let rotation = Rotation {
+            mode,
+            c_t,
+            c_b,
+            inertia,
+        };
+
+        // Boundaries.
+        let b = &f.boundary;
+        let specs = [
+            [&b.x_min, &b.x_max],
+            [&b.y_min, &b.y_max],
+            [&b.z_min, &b.z_max],
+        ];
+        let mut faces: [[FaceCondition; 2]; 3] = Default::default();
+        for a in 0..3 {
+            for s in 0..2 {
+                let key = format!("boundary.{}", FACE_KEYS[a][s]);
+                faces[a][s] = face(&key, specs[a][s])?;
+            }
+            let per = [
+                faces[a][0] == FaceCondition::Periodic,
+                faces[a][1] == FaceCondition::Periodic,
+            ];
+            if per[0] != per[1] {
+                let bad = if per[0] { 1 } else { 0 };
+                return Err(ScenarioError::at(
+                    format!("boundary.{}", FACE_KEYS[a][bad]),
+                    format!(
+                        "axis {} is periodic on one face only: set both `{}` and `{}` to \"periodic\"",
+                        ["x", "y", "z"][a],
+                        FACE_KEYS[a][0],
+                        FACE_KEYS[a][1]
+                    ),
+                ));
+            }
+            if per[0] && packing == Packing::Fcc && layers[a] % 2 != 0 {
+                return Err(ScenarioError::at(
+                    "specimen",
+                    format!(
+                        "a periodic FCC axis needs an even number of layers; axis {} has {}",
+                        ["x", "y", "z"][a],
+                        layers[a]
+                    ),
+                ));
+            }
+            if per[0] && layers[a] < 3 {
+                return Err(ScenarioError::at(
+                    "specimen",
+                    format!(
+                        "a periodic axis needs at least 3 layers; axis {} has {}",
+                        ["x", "y", "z"][a],
+                        layers[a]
+                    ),
+                ));
+            }
+        }
+        let lattice = LatticeSpec {
+            packing,
+            size: d,
+            origin,
+            layers,
+            faces: [0, 1, 2].map(|a| [faces[a][0].topology(), faces[a][1].topology()]),
+        };
+
+        // Loads.
+        let mut loads = Vec::new();
+        for (k, l) in f.loads.iter().enumerate() {
+            loads.push(load(k, l, mode)?);
+        }
+
+        // Time.
+        let t = &f.time;
+        let end = positive("time.end", t.end.si)?;
+        let (dt, dt_key, courant) = match (t.dt, t.courant) {
+            (Some(_), Some(_)) => {
+                return Err(ScenarioError::at(
+                    "time.courant",
+                    "give either `dt` or `courant`, not both",
+                ));
+            }
+            (Some(dt), None) => {
+                let dt = positive("time.dt", dt.si)?;
+                (dt, "time.dt", dt * material.vp() / d)
+            }
+            (None, c) => {
+                let c = c.unwrap_or(0.2);
+                positive("time.courant", c)?;
+                (c * d / material.vp(), "time.courant", c)
+            }
+        };
+        let steps_f = (end / dt - 1e-9).ceil();
+        if steps_f > 1e10 {
+            return Err(ScenarioError::at(
+                dt_key,
+                format!("{steps_f:.3e} steps to reach time.end; the time step is far too small"),
+            ));
+        }
+        let steps = steps_f.max(1.0) as u64;
+
+        // Output.
+        let o = &f.output;
+        let every = match (o.interval, o.frames) {
+            (Some(_), Some(_)) => {
+                return Err(ScenarioError::at(
+                    "output.frames",
+                    "give either `interval` or `frames`, not both",
+                ));
+            }
+            (Some(iv), None) => {
+                let iv = positive("output.interval", iv.si)?;
+                if iv < dt * (1.0 - 1e-9) {
+                    return Err(ScenarioError::at(
+                        "output.interval",
+                        format!("{iv:e} s is shorter than the time step {dt:e} s"),
+                    ));
+                }
+                ((iv / dt).round() as u64).max(1)
+            }
+            (None, Some(n)) => {
+                if n == 0 {
+                    return Err(ScenarioError::at("output.frames", "must be at least 1"));
+                }
+                steps.div_ceil(n).max(1)
+            }
+            (None, None) => steps.div_ceil(40).max(1),
+        };
+        let fields: Vec<Field> = match &o.fields {
+            Some(list) => {
+                let mut v = Vec::new();
+                for f in list {
+                    let field = Field::from(*f);
+                    if matches!(field, Field::AngularVelocity | Field::Rotation)
+                        && mode == RotationMode::None
+                    {
+                        return Err(ScenarioError::at(
+                            "output.fields",
+                            format!(
+                                "`{}` is always zero in rotation mode \"none\"; remove it",
+                                field.name()
+                            ),
+                        ));
+                    }
+                    if !v.contains(&field) {
+                        v.push(field);
+                    }
+                }
+                v
+            }
+            None => {
+                let mut v = vec![Field::Position, Field::Velocity];
+                if mode != RotationMode::None {
+                    v.push(Field::AngularVelocity);
+                }
+                v
+            }
+        };
+        if o.file.trim().is_empty() {
+            return Err(ScenarioError::at("output.file", "is empty"));
+        }
+        let output = OutputSettings {
+            file: PathBuf::from(&o.file),
+            every,
+            fields,
+            f64_fields: o.precision == Some(Precision::F64),
+            f64_position: o.position_precision != Some(Precision::F32),
+            compression: o.compression.unwrap_or(false),
+            mdanalysis_compat: o.mdanalysis_compat.unwrap_or(false),
+        };
+
+        Ok(Setup {
+            title: f.title.clone().unwrap_or_default(),
+            lattice,
+            material,
+            rotation,
+            faces,
+            loads,
+            dt,
+            dt_key,
+            courant,
+            steps,
+            output,
+        })
+    }
+
+    pub fn end_time(&self) -> f64 {
+        self.steps as f64 * self.dt
+    }
+
+    pub fn automata_count(&self) -> usize {
+        Lattice::count(&self.lattice)
+    }
+
+    /// Build the lattice, the system, the constraints and the loads; check the time step.
+    pub fn build(&self) -> Result<Built, ScenarioError> {
+        let lat = Lattice::build(&self.lattice).map_err(|e| ScenarioError::at("specimen", e.0))?;
+        let sys = System::from_lattice(&lat, self.material, self.rotation);
+        let stability = stability_estimate(&sys);
+        let limit = stability.dt_limit();
+        if self.dt > limit {
+            let msg = format!(
+                "the time step {:.4e} s is above the stability limit {:.4e} s estimated for this packing and rotation mode \
+                 (Gershgorin bound, ω_max ≤ {:.4e} rad/s); use dt ≤ {:.4e} s or courant ≤ {:.3}",
+                self.dt,
+                limit,
+                stability.omega_translation.max(stability.omega_rotation),
+                limit,
+                limit * self.material.vp() / self.lattice.size
+            );
+            return Err(ScenarioError::at(self.dt_key, msg));
+        }
+
+        let mut constraints = Constraints {
+            on_plane: lat.on_plane.clone(),
+            ..Default::default()
+        };
+        let mut notes = Vec::new();
+        for a in 0..3 {
+            for s in 0..2 {
+                match &self.faces[a][s] {
+                    FaceCondition::Fixed => {
+                        let l = lat.face_layer(a, s);
+                        notes.push(format!(
+                            "boundary.{}: fixed layer of {} automata",
+                            FACE_KEYS[a][s],
+                            l.len()
+                        ));
+                        constraints.fixed.extend(l);
+                    }
+                    FaceCondition::Velocity {
+                        velocity,
+                        function,
+                        start,
+                    } => {
+                        let l = lat.face_layer(a, s);
+                        notes.push(format!(
+                            "boundary.{}: {} automata move at ({:e}, {:e}, {:e}) m/s × {}",
+                            FACE_KEYS[a][s],
+                            l.len(),
+                            velocity.x,
+                            velocity.y,
+                            velocity.z,
+                            function.describe()
+                        ));
+                        constraints.prescribed.push(PrescribedMotion {
+                            automata: l,
+                            value: *velocity,
+                            function: *function,
+                            start: *start,
+                            angular: false,
+                        });
+                    }
+                    _ => {}
+                }
+            }
+        }
+        let mut loads = Vec::new();
+        for l in &self.loads {
+            let (automata, share) = self.resolve_target(l, &lat)?;
+            let per = match (l.kind, l.target) {
+                (LoadKind::Force, Target::Face(..)) => l.amplitude / automata.len() as f64,
+                (LoadKind::Force, _) => l.amplitude * share,
+                _ => l.amplitude,
+            };
+            let value = l.direction * per;
+            notes.push(format!(
+                "{}: {} on {} automata ({}), each ({:e}, {:e}, {:e}) {} × {}",
+                l.key,
+                match l.kind {
+                    LoadKind::Force => "force",
+                    LoadKind::Velocity => "prescribed velocity",
+                    LoadKind::AngularVelocity => "prescribed angular velocity",
+                },
+                automata.len(),
+                match l.target {
+                    Target::Point(_) if share != 1.0 => format!("point, symmetry share {share}"),
+                    Target::Point(_) => "point".into(),
+                    Target::Face(a, s) => format!("face {}", FACE_KEYS[a][s]),
+                    Target::Automaton(i) => format!("automaton {i}"),
+                },
+                value.x,
+                value.y,
+                value.z,
+                match l.kind {
+                    LoadKind::Force => "N",
+                    LoadKind::Velocity => "m/s",
+                    LoadKind::AngularVelocity => "rad/s",
+                },
+                l.function.describe()
+            ));
+            match l.kind {
+                LoadKind::Force => loads.push(ForceLoad {
+                    automata,
+                    force: value,
+                    function: l.function,
+                    start: l.start,
+                }),
+                _ => constraints.prescribed.push(PrescribedMotion {
+                    automata,
+                    value,
+                    function: l.function,
+                    start: l.start,
+                    angular: l.kind == LoadKind::AngularVelocity,
+                }),
+            }
+        }
+        let sim = Simulation::new(sys, constraints, loads, self.dt);
+        Ok(Built {
+            sim,
+            stability,
+            box_lo: lat.box_lo,
+            box_hi: lat.box_hi,
+            mirror_planes: lat.mirror_planes,
+            load_notes: notes,
+        })
+    }
+
+    /// The automata of a load target and, for a point force, its symmetry share: a point on
+    /// a symmetry plane is shared with the mirror images of an automaton that is off the plane.
+    fn resolve_target(
+        &self,
+        l: &LoadRequest,
+        lat: &Lattice,
+    ) -> Result<(Vec<u32>, f64), ScenarioError> {
+        match l.target {
+            Target::Automaton(i) => {
+                if (i as usize) < lat.n_real {
+                    Ok((vec![i], 1.0))
+                } else {
+                    Err(ScenarioError::at(
+                        format!("{}.automaton", l.key),
+                        format!(
+                            "index {i} is out of range: the specimen has {} automata",
+                            lat.n_real
+                        ),
+                    ))
+                }
+            }
+            Target::Face(a, s) => Ok((lat.face_layer(a, s), 1.0)),
+            Target::Point(p) => {
+                let d = lat.size;
+                let inside = (0..3).all(|a| p[a] >= lat.box_lo[a] - d && p[a] <= lat.box_hi[a] + d);
+                if !inside {
+                    return Err(ScenarioError::at(
+                        format!("{}.at", l.key),
+                        format!(
+                            "the point ({:e}, {:e}, {:e}) m is outside the specimen box ({:e}..{:e}, {:e}..{:e}, {:e}..{:e}) m",
+                            p.x,
+                            p.y,
+                            p.z,
+                            lat.box_lo.x,
+                            lat.box_hi.x,
+                            lat.box_lo.y,
+                            lat.box_hi.y,
+                            lat.box_lo.z,
+                            lat.box_hi.z
+                        ),
+                    ));
+                }
+                let i = lat.nearest(p);
+                let x = lat.positions[i as usize];
+                let tol = 1e-9 * d;
+                let mut share = 1.0;
+                for a in 0..3 {
+                    for s in 0..2 {
+                        if let Some(c) = lat.mirror_planes[a][s]
+                            && (p[a] - c).abs() < tol
+                            && (x[a] - c).abs() > tol
+                        {
+                            share *= 0.5;
+                        }
+                    }
+                }
+                Ok((vec![i], share))
+            }
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn load_parts(
+    k: usize,
+    kind: LoadKind,
+    at: &Option<[Q<super::quantity::Length>; 3]>,
+    face: &Option<FaceId>,
+    automaton: &Option<u32>,
+    amplitude: f64,
+    direction: &[f64; 3],
+    fun: &FunctionSpec,
+    start: &Option<Q<super::quantity::Time>>,
+) -> Result<LoadRequest, ScenarioError> {
+    let key = format!("load[{k}]");
+    let targets = at.is_some() as u8 + face.is_some() as u8 + automaton.is_some() as u8;
+    if targets != 1 {
+        return Err(ScenarioError::at(
+            key,
+            "give exactly one target: `at` (a point), `face` or `automaton`",
+        ));
+    }
+    let target = if let Some(p) = at {
+        Target::Point(vec3(p))
+    } else if let Some(f) = face {
+        let (a, s) = f.axis_side();
+        Target::Face(a, s)
+    } else {
+        Target::Automaton(automaton.unwrap())
+    };
+    let dir = DVec3::from_array(*direction);
+    if !(dir.is_finite() && dir.length() > 0.0) {
+        return Err(ScenarioError::at(
+            format!("{key}.direction"),
+            "must be a non-zero vector",
+        ));
+    }
+    if !amplitude.is_finite() {
+        return Err(ScenarioError::at(
+            format!("{key}.amplitude"),
+            "must be finite",
+        ));
+    }
+    Ok(LoadRequest {
+        key: key.clone(),
+        kind,
+        target,
+        amplitude,
+        direction: dir.normalize(),
+        function: function(&format!("{key}.function"), fun)?,
+        start: start.map_or(0.0, |s| s.si),
+    })
+}
+
+fn load(k: usize, l: &LoadSpec, mode: RotationMode) -> Result<LoadRequest, ScenarioError> {
+    match l {
+        LoadSpec::Force {
+            at,
+            face,
+            automaton,
+            amplitude,
+            direction,
+            function,
+            start,
+        } => load_parts(
+            k,
+            LoadKind::Force,
+            at,
+            face,
+            automaton,
+            amplitude.si,
+            direction,
+            function,
+            start,
+        ),
+        LoadSpec::Velocity {
+            at,
+            face,
+            automaton,
+            amplitude,
+            direction,
+            function,
+            start,
+        } => load_parts(
+            k,
+            LoadKind::Velocity,
+            at,
+            face,
+            automaton,
+            amplitude.si,
+            direction,
+            function,
+            start,
+        ),
+        LoadSpec::AngularVelocity {
+            at,
+            face,
+            automaton,
+            amplitude,
+            direction,
+            function,
+            start,
+        } => {
+            if !mode.has_own_dof() {
+                return Err(ScenarioError::at(
+                    format!("load[{k}].type"),
+                    format!(
+                        "a prescribed angular velocity needs an own rotational degree of freedom (rotation.mode = \"independent\"), not \"{}\"",
+                        mode.name()
+                    ),
+                ));
+            }
+            load_parts(
+                k,
+                LoadKind::AngularVelocity,
+                at,
+                face,
+                automaton,
+                amplitude.si,
+                direction,
+                function,
+                start,
+            )
+        }
+    }
+}

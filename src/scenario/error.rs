@@ -1,0 +1,128 @@
+//! Scenario errors that name the key, the line and what is wrong.
+
+use std::fmt;
+use std::ops::Range;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioError {
+    /// Dotted key path such as `material.nu` or `load[0].amplitude`, when known.
+    pub key: Option<String>,
+    pub message: String,
+    /// Byte span in the scenario text, when known.
+    pub span: Option<Range<usize>>,
+}
+
+impl ScenarioError {
+    pub fn at(key: impl Into<String>, message: impl Into<String>) -> Self {
+        ScenarioError {
+            key: Some(key.into()),
+            message: message.into(),
+            span: None,
+        }
+    }
+    pub fn general(message: impl Into<String>) -> Self {
+        ScenarioError {
+            key: None,
+            message: message.into(),
+            span: None,
+        }
+    }
+
+    /// Render as `file:line:col: key: message` followed by the offending line.
+    pub fn render(&self, source_name: &str, text: &str) -> String {
+        let mut out = String::new();
+        let key = self
+            .key
+            .as_deref()
+            .map(|k| format!("`{k}`: "))
+            .unwrap_or_default();
+        match &self.span {
+            Some(span) if span.start <= text.len() => {
+                let (line, col) = line_col(text, span.start);
+                out.push_str(&format!(
+                    "{source_name}:{line}:{col}: {key}{}",
+                    self.message
+                ));
+                if let Some(l) = text.lines().nth(line - 1) {
+                    out.push_str(&format!(
+                        "\n  {line:>4} | {l}\n       | {}^",
+                        " ".repeat(col - 1)
+                    ));
+                }
+            }
+            _ => out.push_str(&format!("{source_name}: {key}{}", self.message)),
+        }
+        out
+    }
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if let Some(k) = &self.key {
+            write!(f, "`{k}`: ")?;
+        }
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+/// 1-based line and column (in characters) of a byte offset.
+pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |s| s.chars().count()) + 1;
+    (line, col)
+}
+
+/// Span of the value at a dotted key path (`a.b`, `load[1].amplitude`) in a TOML text.
+pub fn span_of(text: &str, path: &str) -> Option<Range<usize>> {
+    use toml::de::{DeTable, DeValue};
+    let root = DeTable::parse(text).ok()?;
+    let mut table = root.get_ref();
+    let mut span: Option<Range<usize>> = None;
+    let parts: Vec<&str> = path.split('.').collect();
+    for (k, part) in parts.iter().enumerate() {
+        let (name, index) = match part.find('[') {
+            Some(p) => (
+                &part[..p],
+                part[p + 1..part.len() - 1].parse::<usize>().ok(),
+            ),
+            None => (*part, None),
+        };
+        let (key, value) = table.get_key_value(name)?;
+        let mut v = value;
+        span = Some(value.span());
+        if value.span().is_empty() || matches!(value.get_ref(), DeValue::Table(_)) {
+            span = Some(key.span());
+        }
+        if let Some(i) = index
+            && let DeValue::Array(a) = value.get_ref()
+        {
+            v = a.get(i)?;
+            span = Some(v.span());
+        }
+        if k + 1 < parts.len() {
+            match v.get_ref() {
+                DeValue::Table(t) => table = t,
+                _ => return span,
+            }
+        }
+    }
+    span
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spans_of_keys() {
+        let text = "version = 1\n[material]\nnu = 0.6\n[[load]]\na = 1\n[[load]]\namplitude = 3\n";
+        let s = span_of(text, "material.nu").unwrap();
+        assert_eq!(line_col(text, s.start).0, 3);
+        let s = span_of(text, "load[1].amplitude").unwrap();
+        assert_eq!(line_col(text, s.start).0, 7);
+        assert!(span_of(text, "time.end").is_none());
+    }
+}
