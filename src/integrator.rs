@@ -153,18 +153,25 @@ impl Simulation {
         };
         sim.constraints.apply(&mut sim.sys, 0.0);
         boundary::refresh_ghost_kinematics(&mut sim.sys);
+        sim.compute_strain();
         sim.compute_forces(0.0);
         sim.record_prescribed_state();
         sim
     }
 
-    fn compute_forces(&mut self, t: f64) {
+    /// Pass A and its halo: εv and Ω at the current positions and (half-step) velocities,
+    /// before the bond update that uses Ω.
+    fn compute_strain(&mut self) {
         let sys = &mut self.sys;
-        self.counters.time(Stage::Strain, || {
-            StepKernels::strain_and_average(sys);
-        });
+        self.counters
+            .time(Stage::Strain, || StepKernels::strain_and_average(sys));
         self.counters
             .time(Stage::Boundary, || boundary::refresh_ghost_strain(sys));
+    }
+
+    /// Pass C and the external loads at time t.
+    fn compute_forces(&mut self, t: f64) {
+        let sys = &mut self.sys;
         self.counters
             .time(Stage::Forces, || StepKernels::gather_forces(sys));
         let loads = &self.loads;
@@ -242,6 +249,8 @@ impl Simulation {
             .time(Stage::Integrate, || Self::drift(sys, dt));
         self.counters
             .time(Stage::Boundary, || boundary::refresh_ghost_kinematics(sys));
+        self.compute_strain();
+        let sys = &mut self.sys;
         self.counters
             .time(Stage::Bonds, || StepKernels::update_bonds(sys, dt));
 

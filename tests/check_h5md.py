@@ -1,0 +1,333 @@
+#!/usr/bin/env python3
+"""Validate an mdca output file against the H5MD 1.1 layout and basic physics.
+
+Usage: python3 tests/check_h5md.py OUT.h5 SCENARIO.toml
+
+Checks the H5MD structure (/h5md, /particles/automata, /connectivity, /observables,
+/parameters), the hard links of step/time, dtypes, chunking and units, that the stored
+scenario equals the scenario file, that time = step * dt, and the energy balance of an
+undamped elastic run. Prints a short summary and exits 0 when everything holds; prints every
+failed check and exits 1 otherwise (2 when the arguments or imports are wrong).
+"""
+
+import sys
+
+try:
+    import h5py
+    import numpy as np
+except ImportError as e:  # pragma: no cover - depends on the machine
+    print(f"check_h5md: {e}; run `pip install h5py numpy`", file=sys.stderr)
+    sys.exit(2)
+
+try:
+    import tomllib
+except ImportError:  # Python < 3.11: fall back to the defaults of mdca
+    tomllib = None
+
+UNITS = {
+    "position": "m",
+    "velocity": "m s-1",
+    "angular_velocity": "rad s-1",
+    "rotation": "rad",
+    "displacement": "m",
+    "stress": "Pa",
+}
+OBSERVABLES = [
+    "kinetic_energy",
+    "rotational_energy",
+    "elastic_energy",
+    "total_energy",
+    "external_work",
+]
+
+
+class Checker:
+    def __init__(self):
+        self.failures = []
+
+    def check(self, cond, msg):
+        if not cond:
+            self.failures.append(msg)
+        return bool(cond)
+
+
+def as_str(v):
+    if isinstance(v, bytes):
+        return v.decode("utf-8")
+    if isinstance(v, np.ndarray) and v.shape == ():
+        return as_str(v[()])
+    return str(v)
+
+
+def expectations(scenario_text):
+    """Fields and precisions the scenario asks for (defaults as documented)."""
+    fields = None
+    precision = "f32"
+    position_precision = "f64"
+    mode = "independent"
+    mdanalysis = False
+    if tomllib is not None:
+        doc = tomllib.loads(scenario_text)
+        out = doc.get("output", {})
+        fields = out.get("fields")
+        precision = out.get("precision", precision)
+        position_precision = out.get("position_precision", position_precision)
+        mdanalysis = out.get("mdanalysis_compat", False)
+        mode = doc.get("rotation", {}).get("mode", mode)
+    if fields is None:
+        fields = ["position", "velocity"]
+        if mode != "none":
+            fields.append("angular_velocity")
+    seen = []
+    for f in fields:
+        if f not in seen:
+            seen.append(f)
+    return seen, precision, position_precision, mdanalysis
+
+
+def main(argv):
+    if len(argv) != 3:
+        print(__doc__, file=sys.stderr)
+        return 2
+    path, scenario_path = argv[1], argv[2]
+    with open(scenario_path, encoding="utf-8") as fh:
+        scenario_text = fh.read()
+    c = Checker()
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        print(f"check_h5md: {path}: cannot open as HDF5: {e}", file=sys.stderr)
+        return 1
+    try:
+        return validate(c, f, path, scenario_path, scenario_text)
+    except KeyError as e:
+        print(f"check_h5md: {path}: a required HDF5 object is missing: {e}", file=sys.stderr)
+        for m in c.failures:
+            print(f"  - {m}", file=sys.stderr)
+        return 1
+    finally:
+        f.close()
+
+
+def validate(c, f, path, scenario_path, scenario_text):
+    # What the run was asked for: the scenario after --set overrides, as stored.
+    effective = scenario_text
+    if "parameters/scenario_effective" in f:
+        effective = as_str(f["parameters/scenario_effective"][()])
+    fields, precision, position_precision, mdanalysis = expectations(effective)
+
+    # /h5md
+    h5md = f.get("h5md")
+    if c.check(h5md is not None, "/h5md is missing"):
+        c.check(
+            list(h5md.attrs.get("version", [])) == [1, 1],
+            f"/h5md@version is {h5md.attrs.get('version')}, expected [1, 1]",
+        )
+        author = h5md.get("author")
+        c.check(
+            author is not None and "name" in author.attrs,
+            "/h5md/author@name is missing",
+        )
+        creator = h5md.get("creator")
+        if c.check(creator is not None, "/h5md/creator is missing"):
+            c.check(
+                as_str(creator.attrs.get("name", "")) == "mdca",
+                f"/h5md/creator@name is {creator.attrs.get('name')!r}, expected 'mdca'",
+            )
+            c.check(
+                as_str(creator.attrs.get("version", "")) != "",
+                "/h5md/creator@version is missing or empty",
+            )
+
+    # /parameters
+    params = f["parameters"]
+    derived = params["derived"]
+    dt = float(derived["dt"][()])
+    n_expected = int(derived["automata"][()])
+    every = int(derived["output_every"][()])
+    steps = int(derived["steps"][()])
+    status = as_str(params.attrs.get("status", ""))
+    c.check(
+        status == "completed",
+        f"/parameters@status is {status!r} ({as_str(params.attrs.get('status_message', ''))}), "
+        "expected 'completed'",
+    )
+    stored = as_str(params["scenario"][()])
+    c.check(
+        stored == scenario_text,
+        f"/parameters/scenario differs from {scenario_path} "
+        f"({len(stored)} vs {len(scenario_text)} characters)",
+    )
+
+    # /particles/automata
+    g = f["particles/automata"]
+    box = g["box"]
+    c.check(int(box.attrs.get("dimension", -1)) == 3, "box@dimension is not 3")
+    boundary = box.attrs.get("boundary")
+    c.check(
+        boundary is not None
+        and len(boundary) == 3
+        and all(isinstance(as_str(b), str) and as_str(b) in ("none", "periodic") for b in boundary),
+        f"box@boundary is {boundary!r}, expected 3 strings 'none' or 'periodic'",
+    )
+    c.check(box["edges"].shape == (3,), f"box/edges has shape {box['edges'].shape}")
+    c.check(np.all(box["edges"][:] > 0), "box/edges are not positive")
+
+    x0 = g["initial_position"]
+    n = x0.shape[0]
+    c.check(x0.shape == (n, 3), f"initial_position has shape {x0.shape}")
+    c.check(n == n_expected, f"N = {n} but /parameters/derived/automata = {n_expected}")
+    mass = g["mass"]
+    c.check(mass.shape == (n,), f"mass has shape {mass.shape}, expected ({n},)")
+    c.check(as_str(mass.attrs.get("unit", "")) == "kg", "mass@unit is not 'kg'")
+    c.check(np.all(mass[:] > 0), "some masses are not positive")
+    if not mdanalysis:
+        c.check(as_str(x0.attrs.get("unit", "")) == "m", "initial_position@unit is not 'm'")
+
+    t_frames = None
+    first = fields[0]
+    for name in fields:
+        if not c.check(name in g, f"/particles/automata/{name} is missing"):
+            continue
+        s = g[name]
+        comps = 6 if name == "stress" else 3
+        step, time, value = s["step"], s["time"], s["value"]
+        t = step.shape[0]
+        if t_frames is None:
+            t_frames = t
+        c.check(step.shape == (t_frames,), f"{name}/step has shape {step.shape}")
+        c.check(time.shape == (t_frames,), f"{name}/time has shape {time.shape}")
+        c.check(
+            value.shape == (t_frames, n, comps),
+            f"{name}/value has shape {value.shape}, expected ({t_frames}, {n}, {comps})",
+        )
+        c.check(value.chunks is not None, f"{name}/value is not chunked")
+        c.check(
+            value.maxshape[0] is None,
+            f"{name}/value maxshape is {value.maxshape}, expected unlimited frames",
+        )
+        c.check(as_str(time.attrs.get("unit", "")) == "s", f"{name}/time@unit is not 's'")
+        if name == "position":
+            want = np.float64 if position_precision == "f64" else np.float32
+        else:
+            want = np.float64 if precision == "f64" else np.float32
+        c.check(value.dtype == want, f"{name}/value dtype is {value.dtype}, expected {np.dtype(want)}")
+        unit = UNITS[name]
+        if not (unit == "m" and mdanalysis):
+            c.check(
+                as_str(value.attrs.get("unit", "")) == unit,
+                f"{name}/value@unit is {value.attrs.get('unit')!r}, expected {unit!r}",
+            )
+        if name != first:
+            c.check(
+                s["step"] == g[f"{first}/step"],
+                f"{name}/step is not a hard link of {first}/step",
+            )
+            c.check(
+                s["time"] == g[f"{first}/time"],
+                f"{name}/time is not a hard link of {first}/time",
+            )
+        if name != "position":
+            v = value[:]
+            c.check(np.all(np.isfinite(v)), f"{name}/value has non-finite entries")
+    extra = [k for k in UNITS if k in g and k not in fields]
+    c.check(not extra, f"fields {extra} were written but not asked for")
+
+    step = g[f"{first}/step"][:]
+    time = g[f"{first}/time"][:]
+    tf = len(step)
+    c.check(tf >= 1, "no frames")
+    frames_expected = steps // every + 1 + (1 if steps % every else 0)
+    c.check(
+        tf == frames_expected,
+        f"{tf} frames, expected {frames_expected} ({steps} steps, output every {every})",
+    )
+    c.check(step[0] == 0, f"the first frame is step {step[0]}, expected 0")
+    c.check(np.all(np.diff(step) > 0), "steps are not increasing")
+    c.check(
+        np.all((step[:-1] % every) == 0) and step[-1] == steps,
+        f"steps {step.tolist()} are not multiples of {every} ending at {steps}",
+    )
+    ref = step.astype(np.float64) * dt
+    err = np.abs(time - ref)
+    c.check(
+        np.all(err <= 1e-12 * np.maximum(np.abs(ref), dt)),
+        f"time != step * dt (dt = {dt!r}): worst relative error {np.max(err / np.maximum(ref, dt)):.3e}",
+    )
+
+    if "position" in fields and tf >= 1:
+        c.check(
+            np.array_equal(g["position/value"][0], x0[:]),
+            "frame 0 positions differ from initial_position",
+        )
+        pos = g["position/value"][:]
+        c.check(np.all(np.isfinite(pos)), "position/value has non-finite entries")
+    if "velocity" in fields and tf >= 1:
+        c.check(
+            np.all(g["velocity/value"][0] == 0),
+            "frame 0 velocities are not zero (the specimen starts at rest)",
+        )
+
+    # /connectivity
+    bonds = f["connectivity/bonds"]
+    c.check(
+        bonds.ndim == 2 and bonds.shape[1] == 2,
+        f"connectivity/bonds has shape {bonds.shape}, expected [Nb, 2]",
+    )
+    c.check(np.issubdtype(bonds.dtype, np.integer), f"connectivity/bonds dtype is {bonds.dtype}")
+    b = bonds[:]
+    c.check(b.size > 0, "connectivity/bonds is empty")
+    if b.size:
+        c.check(b.min() >= 0 and b.max() < n, f"bond indices outside [0, {n})")
+        c.check(np.all(b[:, 0] != b[:, 1]), "a bond joins an automaton to itself")
+
+    # /observables
+    obs = {}
+    for name in OBSERVABLES:
+        key = f"observables/{name}"
+        if not c.check(key in f, f"/{key} is missing"):
+            continue
+        o = f[key]
+        v = o["value"]
+        c.check(v.shape == (tf,), f"{key}/value has shape {v.shape}, expected ({tf},)")
+        c.check(o["step"] == g[f"{first}/step"], f"{key}/step is not a hard link of {first}/step")
+        c.check(o["time"] == g[f"{first}/time"], f"{key}/time is not a hard link of {first}/time")
+        c.check(as_str(v.attrs.get("unit", "")) == "J", f"{key}/value@unit is not 'J'")
+        obs[name] = v[:]
+    if len(obs) == len(OBSERVABLES):
+        total, work = obs["total_energy"], obs["external_work"]
+        c.check(np.all(np.isfinite(total)) and np.all(np.isfinite(work)), "non-finite energies")
+        c.check(total[0] == 0.0, f"total_energy at frame 0 is {total[0]!r}, expected 0")
+        parts = obs["kinetic_energy"] + obs["rotational_energy"] + obs["elastic_energy"]
+        c.check(
+            np.allclose(parts, total, rtol=1e-9, atol=1e-300),
+            "total_energy != kinetic + rotational + elastic",
+        )
+        scale = float(np.max(np.abs(work)))
+        if c.check(scale > 0, "external_work is zero at every frame: nothing loaded the body"):
+            gap = np.abs(total - work)
+            k = int(np.argmax(gap))
+            c.check(
+                gap[k] <= 1e-2 * scale,
+                f"energy balance broken at frame {k} (step {step[k]}): total {total[k]:.6e} J, "
+                f"external work {work[k]:.6e} J, gap {gap[k] / scale:.3e} of max work",
+            )
+
+    if c.failures:
+        print(f"check_h5md: {path}: {len(c.failures)} check(s) failed:", file=sys.stderr)
+        for m in c.failures:
+            print(f"  - {m}", file=sys.stderr)
+        return 1
+    gap = ""
+    if len(obs) == len(OBSERVABLES):
+        s = float(np.max(np.abs(obs["external_work"])))
+        gap = f", energy gap <= {np.max(np.abs(obs['total_energy'] - obs['external_work'])) / s:.2e} of max work"
+    print(
+        f"check_h5md: {path}: ok: H5MD 1.1, {n} automata, {len(b)} bonds, {tf} frames of "
+        f"{', '.join(fields)}, dt = {dt:.6e} s, status {status}{gap}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

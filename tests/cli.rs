@@ -1,0 +1,535 @@
+//! End-to-end tests of the `mdca` binary: bad inputs, overwriting, `--set`, `check`, the H5MD
+//! file (validated with h5py by tests/check_h5md.py), interruption and instability.
+//!
+//! The h5py checks need `python3` with `h5py` and `numpy` (`pip install h5py numpy`); without
+//! them those tests fail with a message saying so (CI installs them).
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::thread::sleep;
+use std::time::{Duration, Instant};
+
+fn mdca() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_mdca"));
+    // A panic would print a backtrace, which bad_inputs_fail_cleanly looks for.
+    c.env("RUST_BACKTRACE", "1");
+    c
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn scenario(name: &str) -> PathBuf {
+    root().join("scenarios").join(name)
+}
+
+fn run(cmd: &mut Command) -> Output {
+    cmd.output().expect("cannot start mdca")
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn describe(o: &Output) -> String {
+    format!(
+        "exit {:?}\n--- stdout ---\n{}\n--- stderr ---\n{}",
+        o.status.code(),
+        text(&o.stdout),
+        text(&o.stderr)
+    )
+}
+
+fn tempdir() -> tempfile::TempDir {
+    tempfile::tempdir().expect("cannot create a temporary directory")
+}
+
+fn entries(dir: &Path) -> Vec<String> {
+    fs::read_dir(dir)
+        .expect("read temp dir")
+        .map(|e| {
+            e.expect("dir entry")
+                .file_name()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect()
+}
+
+/// Fail unless python3 can import h5py and numpy.
+fn require_h5py() {
+    let o = Command::new("python3")
+        .args(["-c", "import h5py, numpy"])
+        .output();
+    match o {
+        Err(e) => panic!(
+            "python3 is needed for the H5MD checks but cannot be started ({e}); \
+             install Python 3 and run `pip install h5py numpy`"
+        ),
+        Ok(o) if !o.status.success() => panic!(
+            "python3 cannot import h5py/numpy, needed for the H5MD checks; \
+             run `pip install h5py numpy`\n{}",
+            text(&o.stderr)
+        ),
+        Ok(_) => {}
+    }
+}
+
+/// Run an inline h5py script with arguments; panic with its output unless it exits 0.
+fn python(script: &str, args: &[&str]) -> String {
+    require_h5py();
+    let o = Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .args(args)
+        .output()
+        .expect("cannot start python3");
+    assert!(o.status.success(), "h5py check failed: {}", describe(&o));
+    text(&o.stdout)
+}
+
+/// The `# expect: ...` fragments at the top of a bad scenario.
+fn expectations(path: &Path) -> Vec<String> {
+    let s = fs::read_to_string(path).expect("read bad scenario");
+    s.lines()
+        .take_while(|l| l.starts_with('#'))
+        .filter_map(|l| l.strip_prefix("# expect: "))
+        .map(|f| f.trim_end().to_string())
+        .collect()
+}
+
+/// `mdca check` validates the scenario only; the output folder is checked by `mdca run`
+/// (an `-o` path can redirect the output), so `check` accepts this file.
+const CHECK_ACCEPTS: &[&str] = &["output_folder_missing.toml"];
+
+#[test]
+fn bad_inputs_fail_cleanly() {
+    let dir = root().join("tests").join("bad");
+    let mut files: Vec<PathBuf> = fs::read_dir(&dir)
+        .expect("tests/bad")
+        .map(|e| e.expect("dir entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 20, "only {} files in tests/bad", files.len());
+    let mut failures = Vec::new();
+    for file in &files {
+        let name = file.file_name().unwrap().to_string_lossy().into_owned();
+        let expect = expectations(file);
+        assert!(
+            !expect.is_empty(),
+            "{name}: the first line must be `# expect: <fragment>`"
+        );
+        let tmp = tempdir();
+        let o = run(mdca().arg("run").arg(file).current_dir(tmp.path()));
+        let err = text(&o.stderr);
+        let mut problems = Vec::new();
+        if o.status.code() != Some(2) {
+            problems.push(format!(
+                "`mdca run` exit code {:?}, expected 2",
+                o.status.code()
+            ));
+        }
+        for f in &expect {
+            if !err.contains(f.as_str()) {
+                problems.push(format!("stderr lacks `{f}`"));
+            }
+        }
+        if err.contains("panicked") || err.contains("stack backtrace") {
+            problems.push("stderr shows a panic".into());
+        }
+        let left = entries(tmp.path());
+        if !left.is_empty() {
+            problems.push(format!("`mdca run` created {left:?}"));
+        }
+        let c = run(mdca().arg("check").arg(file).current_dir(tmp.path()));
+        let want = if CHECK_ACCEPTS.contains(&name.as_str()) {
+            0
+        } else {
+            2
+        };
+        if c.status.code() != Some(want) {
+            problems.push(format!(
+                "`mdca check` exit code {:?}, expected {want}: {}",
+                c.status.code(),
+                text(&c.stderr)
+            ));
+        }
+        if text(&c.stderr).contains("panicked") {
+            problems.push("`mdca check` panicked".into());
+        }
+        let left = entries(tmp.path());
+        if !left.is_empty() {
+            problems.push(format!("`mdca check` created {left:?}"));
+        }
+        if !problems.is_empty() {
+            failures.push(format!(
+                "{name}:\n  {}\n  stderr of run:\n{err}",
+                problems.join("\n  ")
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+#[test]
+fn refuses_to_overwrite_without_force() {
+    let tmp = tempdir();
+    let out = tmp.path().join("q.h5");
+    let quick = scenario("quick.toml");
+    let first = run(mdca()
+        .arg("run")
+        .arg(&quick)
+        .arg("-o")
+        .arg(&out)
+        .arg("--quiet"));
+    assert_eq!(first.status.code(), Some(0), "{}", describe(&first));
+    let before = fs::read(&out).expect("the first run wrote no file");
+    let modified = fs::metadata(&out).unwrap().modified().unwrap();
+
+    let second = run(mdca()
+        .arg("run")
+        .arg(&quick)
+        .arg("-o")
+        .arg(&out)
+        .arg("--quiet"));
+    assert_eq!(second.status.code(), Some(2), "{}", describe(&second));
+    assert!(
+        text(&second.stderr).contains("--force"),
+        "the refusal does not mention --force: {}",
+        describe(&second)
+    );
+    assert_eq!(
+        fs::metadata(&out).unwrap().modified().unwrap(),
+        modified,
+        "the refused run touched the file"
+    );
+    assert!(
+        fs::read(&out).unwrap() == before,
+        "the refused run changed the file"
+    );
+    assert_eq!(entries(tmp.path()), vec!["q.h5".to_string()]);
+
+    let forced = run(mdca()
+        .arg("run")
+        .arg(&quick)
+        .arg("-o")
+        .arg(&out)
+        .arg("--quiet")
+        .arg("--force"));
+    assert_eq!(forced.status.code(), Some(0), "{}", describe(&forced));
+    assert!(fs::metadata(&out).unwrap().len() > 0);
+}
+
+#[test]
+fn set_overrides_keys() {
+    let quick = scenario("quick.toml");
+    let o = run(mdca()
+        .arg("check")
+        .arg(&quick)
+        .args(["--set", "material.density=7850"]));
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let out = text(&o.stdout);
+    assert!(
+        out.contains("rho = 7850.0 kg/m^3"),
+        "density not overridden: {out}"
+    );
+    assert!(out.contains("overrides: material.density=7850"), "{out}");
+
+    let o = run(mdca()
+        .arg("check")
+        .arg(&quick)
+        .args(["--set", "material.desnity=1"]));
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    let err = text(&o.stderr);
+    assert!(err.contains("desnity"), "the typo is not named: {err}");
+    assert!(err.contains("expected one of"), "no list of keys: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn check_prints_derived_constants() {
+    let o = run(mdca().arg("check").arg(scenario("lamb.toml")));
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let out = text(&o.stdout);
+    for want in [
+        "automata: 1000000 ",
+        "G = 79.37",
+        "vp = 5950.00 m/s",
+        "Rayleigh = 2957.6",
+        "time step: 84.03",
+        "ok: the scenario is valid",
+    ] {
+        assert!(out.contains(want), "`{want}` missing from:\n{out}");
+    }
+}
+
+#[test]
+fn h5md_end_to_end() {
+    require_h5py();
+    let tmp = tempdir();
+    let out = tmp.path().join("q.h5");
+    let quick = scenario("quick.toml");
+    let o = run(mdca()
+        .arg("run")
+        .arg(&quick)
+        .arg("-o")
+        .arg(&out)
+        .arg("--quiet"));
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let v = Command::new("python3")
+        .arg(root().join("tests").join("check_h5md.py"))
+        .arg(&out)
+        .arg(&quick)
+        .output()
+        .expect("cannot start python3");
+    assert!(
+        v.status.success(),
+        "tests/check_h5md.py failed: {}",
+        describe(&v)
+    );
+    eprintln!("{}", text(&v.stdout));
+}
+
+/// Kills the child on drop so a failed assertion leaves no run behind.
+struct Running(Option<Child>);
+
+impl Running {
+    fn pid(&self) -> u32 {
+        self.0.as_ref().unwrap().id()
+    }
+    fn wait(mut self) -> Output {
+        self.0
+            .take()
+            .unwrap()
+            .wait_with_output()
+            .expect("wait mdca")
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        if let Some(c) = &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// A run of ~110k automata for 60 us: tens of seconds, longer than any test waits.
+fn start_long_run(out: &Path) -> Running {
+    let child = mdca()
+        .arg("run")
+        .arg(scenario("quick.toml"))
+        .arg("-o")
+        .arg(out)
+        .arg("--quiet")
+        .args(["--set", "specimen.layers=[48,48,48]"])
+        .args(["--set", "time.end=\"60 us\""])
+        .args(["--set", "output.interval=\"1 us\""])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("cannot start mdca");
+    let mut r = Running(Some(child));
+    // The file appears once the run is set up (after the signal handler is installed).
+    let t0 = Instant::now();
+    while !out.exists() {
+        if let Ok(Some(s)) = r.0.as_mut().unwrap().try_wait() {
+            panic!("mdca ended before writing: {s}: {}", describe(&r.wait()));
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no output file after 60 s"
+        );
+        sleep(Duration::from_millis(20));
+    }
+    sleep(Duration::from_millis(2000));
+    r
+}
+
+fn kill(signal: &str, pid: u32) {
+    let s = Command::new("kill")
+        .arg(signal)
+        .arg(pid.to_string())
+        .status()
+        .expect("cannot run `kill`");
+    assert!(s.success(), "kill {signal} {pid} failed");
+}
+
+/// Checks a file left by a stopped run: argv = file, expected status.
+/// Frames count as complete up to the shortest time series; each must be finite, at the
+/// right step and time, and (position) within one automaton size of the initial position.
+const CHECK_STOPPED: &str = r#"
+import sys, h5py, numpy as np
+path, want = sys.argv[1], sys.argv[2]
+f = h5py.File(path, "r")
+status = f["parameters"].attrs["status"]
+assert status == want, f"status {status!r}, expected {want!r}"
+g = f["particles/automata"]
+d = float(g.attrs["size"])
+dt = float(f["parameters/derived/dt"][()])
+every = int(f["parameters/derived/output_every"][()])
+lens = {k: g[k].shape[0] for k in ("position/step", "position/time", "position/value",
+                                     "velocity/value", "angular_velocity/value")}
+for o in f["observables"]:
+    lens["observables/" + o] = f["observables"][o]["value"].shape[0]
+n = min(lens.values())
+if len(set(lens.values())) > 1:
+    print(f"note: time series of unequal length {lens}")
+assert n >= 1, f"no complete frame: {lens}"
+x0 = g["initial_position"][:]
+step = g["position/step"][:n]
+time = g["position/time"][:n]
+assert np.array_equal(step, np.arange(n) * every), f"steps {step.tolist()}"
+assert np.allclose(time, step * dt, rtol=1e-12, atol=1e-12 * dt), "time != step * dt"
+assert np.array_equal(g["position/value"][0], x0), "frame 0 != initial_position"
+for k in range(n):
+    p = g["position/value"][k]
+    v = g["velocity/value"][k]
+    w = g["angular_velocity/value"][k]
+    assert np.isfinite(p).all() and np.isfinite(v).all() and np.isfinite(w).all(), f"frame {k} not finite"
+    assert np.abs(p - x0).max() < d, f"frame {k}: positions far from the lattice"
+for o in f["observables"]:
+    assert np.isfinite(f["observables"][o]["value"][:n]).all(), f"{o} not finite"
+print(f"{path}: status {status}, {n} complete frames, last step {int(step[-1])}")
+"#;
+
+#[test]
+fn interrupted_run_keeps_frames() {
+    require_h5py();
+    let tmp = tempdir();
+
+    // SIGINT: the run stops at the next step, records "interrupted" and exits 130.
+    let out = tmp.path().join("int.h5");
+    let r = start_long_run(&out);
+    kill("-INT", r.pid());
+    let o = r.wait();
+    assert_eq!(o.status.code(), Some(130), "{}", describe(&o));
+    let err = text(&o.stderr);
+    assert!(err.contains("interrupted at step"), "{err}");
+    eprintln!(
+        "{}",
+        python(CHECK_STOPPED, &[out.to_str().unwrap(), "interrupted"])
+    );
+
+    // SIGKILL: no chance to clean up; the frames flushed so far must still be readable.
+    let out = tmp.path().join("kill.h5");
+    let r = start_long_run(&out);
+    kill("-KILL", r.pid());
+    let o = r.wait();
+    assert_eq!(
+        o.status.code(),
+        None,
+        "mdca was not killed: {}",
+        describe(&o)
+    );
+    eprintln!(
+        "{}",
+        python(CHECK_STOPPED, &[out.to_str().unwrap(), "running"])
+    );
+}
+
+/// The number after `marker` in `s`.
+fn number_after(s: &str, marker: &str) -> Option<u64> {
+    let rest = &s[s.find(marker)? + marker.len()..];
+    let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+    digits.parse().ok()
+}
+
+/// Checks the file of an unstable run: argv = file, unstable step, frames reported.
+const CHECK_UNSTABLE: &str = r#"
+import sys, h5py, numpy as np
+path, bad_step, frames = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+f = h5py.File(path, "r")
+p = f["parameters"]
+assert p.attrs["status"] == "unstable", f"status {p.attrs['status']!r}"
+msg = p.attrs["status_message"]
+assert f"step {bad_step} " in msg, f"status_message {msg!r} lacks step {bad_step}"
+g = f["particles/automata"]
+step = g["position/step"][:]
+assert len(step) == frames, f"{len(step)} frames in the file, {frames} reported"
+for k in ("position/value", "velocity/value", "angular_velocity/value"):
+    assert g[k].shape[0] == frames, f"{k} has {g[k].shape[0]} frames"
+    assert np.isfinite(g[k][:]).all(), f"{k} not finite"
+for o in f["observables"]:
+    assert f["observables"][o]["value"].shape == (frames,), o
+assert step[0] == 0 and np.all(step < bad_step), f"steps {step.tolist()}"
+assert np.array_equal(g["position/value"][0], g["initial_position"][:])
+print(f"{path}: unstable at step {bad_step}, {frames} frames kept, last step {int(step[-1])}")
+"#;
+
+fn assert_unstable(o: &Output, out: &Path, min_frames: u64) {
+    assert_eq!(o.status.code(), Some(1), "{}", describe(o));
+    let err = text(&o.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    let step = number_after(&err, "unstable at step ")
+        .unwrap_or_else(|| panic!("stderr does not name the step: {err}"));
+    assert!(
+        err.contains("(t = "),
+        "stderr does not name the time: {err}"
+    );
+    assert!(
+        number_after(&err, "automaton ").is_some(),
+        "stderr does not name the automaton: {err}"
+    );
+    let frames = number_after(&err, "; the ")
+        .filter(|_| err.contains("frames written so far are kept"))
+        .unwrap_or_else(|| panic!("stderr does not say which frames are kept: {err}"));
+    assert!(frames >= min_frames, "{frames} frames kept: {err}");
+    assert!(out.exists(), "no file after the unstable run");
+    eprintln!(
+        "{}",
+        python(
+            CHECK_UNSTABLE,
+            &[
+                out.to_str().unwrap(),
+                &step.to_string(),
+                &frames.to_string()
+            ]
+        )
+    );
+}
+
+#[test]
+fn unstable_run_exits_1_and_keeps_frames() {
+    require_h5py();
+    let tmp = tempdir();
+
+    // The top face is driven ever faster (ramp to 1e5 m/s over 80 us) until it passes vp,
+    // which the runaway-speed guard reports at step 57, after 10 frames.
+    let out = tmp.path().join("ramp.h5");
+    let o = run(mdca()
+        .arg("run")
+        .arg(scenario("quick.toml"))
+        .arg("-o")
+        .arg(&out)
+        .arg("--quiet")
+        .args([
+            "--set",
+            r#"boundary.z_max={type="velocity", velocity=["1e5 m/s", 0, 0], function={type="ramp", rise="80 us"}}"#,
+        ]));
+    assert_unstable(&o, &out, 2);
+
+    // A 1e15 N point force blows up in the first step. `--set` cannot reach an element of
+    // the [[load]] array, so the amplitude is changed in a copy of the scenario.
+    let quick = fs::read_to_string(scenario("quick.toml")).unwrap();
+    assert!(quick.contains("amplitude = \"10 kN\""));
+    let big = tmp.path().join("big_force.toml");
+    fs::write(
+        &big,
+        quick.replace("amplitude = \"10 kN\"", "amplitude = \"1e15 N\""),
+    )
+    .unwrap();
+    let out = tmp.path().join("force.h5");
+    let o = run(mdca()
+        .arg("run")
+        .arg(&big)
+        .arg("-o")
+        .arg(&out)
+        .arg("--quiet"));
+    assert_unstable(&o, &out, 1);
+}

@@ -1,0 +1,290 @@
+//! Invariants: Newton's third law, momentum, angular momentum, energy drift, swap(i, j)
+//! symmetry and thread-count independence.
+
+mod common;
+
+use common::*;
+use glam::DVec3;
+use mdca::boundary::Constraints;
+use mdca::integrator::Simulation;
+use mdca::lattice::{FaceTopology, Packing};
+use mdca::observables::{angular_momentum, energies, linear_momentum};
+use mdca::rotation::RotationMode;
+
+const MODES: [RotationMode; 3] = [
+    RotationMode::None,
+    RotationMode::Independent,
+    RotationMode::Averaged,
+];
+const PACKINGS: [Packing; 2] = [Packing::Cubic, Packing::Fcc];
+
+/// Displace every automaton randomly (strain ~1e-3) and step a little so that τ and Δφ are non-zero.
+fn strained(packing: Packing, mode: RotationMode) -> Simulation {
+    let mut sim = agitated(packing, mode, 6, FaceTopology::Open, 2.0);
+    for _ in 0..50 {
+        sim.step().unwrap();
+    }
+    sim
+}
+
+#[test]
+fn newtons_third_law_total_force_and_torque_vanish() {
+    for p in PACKINGS {
+        for m in MODES {
+            let sim = strained(p, m);
+            let s = &sim.sys;
+            let mut f_sum = DVec3::ZERO;
+            let mut f_abs = 0.0;
+            let mut torque = DVec3::ZERO;
+            let mut torque_abs = 0.0;
+            for i in 0..s.n_real {
+                f_sum += s.force[i];
+                f_abs += s.force[i].length();
+                let t = s.pos[i].cross(s.force[i]) + s.moment[i];
+                torque += t;
+                torque_abs += s.pos[i].cross(s.force[i]).length() + s.moment[i].length();
+            }
+            assert!(f_abs > 0.0);
+            // Every bond adds F to one end and exactly −F to the other: only summation round-off remains.
+            assert!(
+                f_sum.length() < 1e-13 * f_abs,
+                "{p:?} {m:?}: ΣF = {f_sum} vs Σ|F| = {f_abs}"
+            );
+            if m == RotationMode::Independent {
+                // Σ R×F + M vanishes because q_ij + q_ji = r_ij and K_ji = −K_ij.
+                assert!(
+                    torque.length() < 1e-12 * torque_abs,
+                    "{p:?}: Σ(R×F + M) = {torque} vs {torque_abs}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn momentum_and_angular_momentum_are_conserved() {
+    for p in PACKINGS {
+        for m in MODES {
+            let mut sim = agitated(p, m, 6, FaceTopology::Open, 2.0);
+            let p0 = linear_momentum(&sim.sys);
+            let l0 = angular_momentum(&sim.sys);
+            let scale_p: f64 = (0..sim.sys.n_real)
+                .map(|i| sim.sys.vel[i].length() / sim.sys.inv_mass[i])
+                .sum();
+            let scale_l: f64 = (0..sim.sys.n_real)
+                .map(|i| sim.sys.pos[i].length() * sim.sys.vel[i].length() / sim.sys.inv_mass[i])
+                .sum();
+            for _ in 0..500 {
+                sim.step().unwrap();
+            }
+            let dp = (linear_momentum(&sim.sys) - p0).length();
+            assert!(
+                dp < 1e-12 * scale_p,
+                "{p:?} {m:?}: Δp = {dp:e} (scale {scale_p:e})"
+            );
+            if m == RotationMode::Independent {
+                // Exact for velocity Verlet: kicks add Σ(R×F + M)Δt = 0, drifts add Σ v×mv Δt = 0.
+                let dl = (angular_momentum(&sim.sys) - l0).length();
+                assert!(
+                    dl < 1e-11 * scale_l,
+                    "{p:?}: ΔL = {dl:e} (scale {scale_l:e})"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn averaged_mode_does_not_conserve_angular_momentum_exactly() {
+    // physics.md §3c: moments of tangential forces are discarded, so L is only approximate.
+    // This guards against a test above that could not fail.
+    let mut sim = agitated(
+        Packing::Cubic,
+        RotationMode::Averaged,
+        6,
+        FaceTopology::Open,
+        2.0,
+    );
+    let l0 = angular_momentum(&sim.sys);
+    for _ in 0..500 {
+        sim.step().unwrap();
+    }
+    let dl = (angular_momentum(&sim.sys) - l0).length();
+    assert!(dl > 1e-9 * l0.length().max(1e-30), "ΔL = {dl:e}");
+}
+
+#[test]
+fn energy_drift_of_an_undamped_free_block() {
+    // physics.md §7.2: total energy drift below 1 % over 10^4 steps at Δt = 0.2 d/vp. Random
+    // velocities excite every lattice mode, and velocity Verlet's energy at full steps
+    // oscillates by ~(ω_max Δt)²/8 ≈ 3 % about the conserved shadow energy; drift is
+    // therefore the change of the mean over the first and the last 1000 steps.
+    // The averaged mode is tested on a periodic block: physics.md §3c verifies it
+    // conservative there, while free surfaces make its stiffness non-symmetric (a slow
+    // instability, e-folding ~10^3 steps, is documented in docs/physics-notes.md).
+    for p in PACKINGS {
+        for m in MODES {
+            let faces = if m == RotationMode::Averaged {
+                FaceTopology::Periodic
+            } else {
+                FaceTopology::Open
+            };
+            let mut sim = agitated(p, m, 6, faces, 1.0);
+            let e0 = energies(&sim.sys).total();
+            let mut samples = Vec::new();
+            for k in 0..10_000 {
+                sim.step().unwrap();
+                if k % 10 == 0 {
+                    samples.push(energies(&sim.sys).total());
+                }
+            }
+            let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
+            let (first, last) = (mean(&samples[..100]), mean(&samples[samples.len() - 100..]));
+            let drift = (last - first) / first;
+            let max_dev = samples
+                .iter()
+                .map(|e| ((e - e0) / e0).abs())
+                .fold(0.0, f64::max);
+            println!(
+                "{p:?} {m:?}: E0 = {e0:.6e} J, mean first/last 1000 steps {first:.6e}/{last:.6e} J, drift {drift:.3e}, max deviation {max_dev:.3e}"
+            );
+            assert!(drift.abs() < 0.01, "{p:?} {m:?}: drift {drift}");
+            assert!(max_dev < 0.05, "{p:?} {m:?}: max deviation {max_dev}");
+        }
+    }
+}
+
+#[test]
+fn energy_is_exchanged_not_lost() {
+    // An energy test that could fail: kinetic energy is converted into elastic energy.
+    let mut sim = agitated(
+        Packing::Cubic,
+        RotationMode::Independent,
+        6,
+        FaceTopology::Open,
+        1.0,
+    );
+    let e0 = energies(&sim.sys);
+    assert_eq!(e0.elastic, 0.0);
+    for _ in 0..200 {
+        sim.step().unwrap();
+    }
+    let e = energies(&sim.sys);
+    assert!(
+        e.elastic > 0.2 * e0.total(),
+        "elastic {:e} of {:e}",
+        e.elastic,
+        e0.total()
+    );
+}
+
+fn reversed(sim: &Simulation) -> Simulation {
+    let mut sys = sim.sys.clone();
+    // Reverse each bond (i ↔ j) and the bond order; rebuild the adjacency.
+    let nb = sys.n_bonds();
+    let n = sys.n_real;
+    let mut ends = Vec::with_capacity(nb);
+    let mut image = Vec::with_capacity(nb);
+    for b in (0..nb).rev() {
+        let [i, j] = sys.ends[b];
+        assert!((j as usize) < n, "test lattices have no ghosts");
+        ends.push([j, i]);
+        image.push(26 - sys.image[b]);
+    }
+    sys.ends = ends;
+    sys.image = image;
+    sys.r0.reverse();
+    sys.area.reverse();
+    sys.tau.reverse();
+    sys.phi.reverse();
+    let mut count = vec![0u32; n + 1];
+    for e in &sys.ends {
+        count[e[0] as usize + 1] += 1;
+        count[e[1] as usize + 1] += 1;
+    }
+    for i in 0..n {
+        count[i + 1] += count[i];
+    }
+    let mut fill = count.clone();
+    let mut adj = vec![0u32; count[n] as usize];
+    for (b, e) in sys.ends.iter().enumerate() {
+        adj[fill[e[0] as usize] as usize] = b as u32;
+        fill[e[0] as usize] += 1;
+        adj[fill[e[1] as usize] as usize] = b as u32 | mdca::system::SECOND_END;
+        fill[e[1] as usize] += 1;
+    }
+    sys.adj_start = count;
+    sys.adj = adj;
+    Simulation::new(sys, Constraints::default(), Vec::new(), sim.dt)
+}
+
+#[test]
+fn swapping_bond_ends_and_order_changes_nothing() {
+    // LAMMPS PR #4945: results must not depend on bond orientation or ordering.
+    for p in PACKINGS {
+        for m in MODES {
+            let mut a = agitated(p, m, 6, FaceTopology::Periodic, 2.0);
+            let mut b = reversed(&a);
+            for _ in 0..300 {
+                a.step().unwrap();
+                b.step().unwrap();
+            }
+            let scale = a.sys.vel.iter().map(|v| v.length()).fold(0.0, f64::max);
+            let mut worst: f64 = 0.0;
+            for i in 0..a.sys.n_real {
+                worst = worst.max((a.sys.vel[i] - b.sys.vel[i]).length());
+                worst = worst.max((a.sys.omega[i] - b.sys.omega[i]).length() * D);
+            }
+            assert!(
+                worst < 1e-10 * scale,
+                "{p:?} {m:?}: max difference {worst:e} of {scale:e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn one_and_two_threads_give_bit_identical_results() {
+    let run = |threads: usize, p: Packing, m: RotationMode| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut sim = agitated(p, m, 18, FaceTopology::Periodic, 2.0);
+            for _ in 0..100 {
+                sim.step().unwrap();
+            }
+            let e = energies(&sim.sys);
+            (
+                sim.sys.pos,
+                sim.sys.vel,
+                sim.sys.omega,
+                sim.sys.tau,
+                e.total(),
+            )
+        })
+    };
+    for p in PACKINGS {
+        for m in MODES {
+            let a = run(1, p, m);
+            let b = run(2, p, m);
+            let bits = |v: &[DVec3]| {
+                v.iter()
+                    .flat_map(|x| x.to_array().map(f64::to_bits))
+                    .collect::<Vec<_>>()
+            };
+            assert!(bits(&a.0) == bits(&b.0), "{p:?} {m:?}: positions differ");
+            assert!(bits(&a.1) == bits(&b.1), "{p:?} {m:?}: velocities differ");
+            assert!(
+                bits(&a.2) == bits(&b.2),
+                "{p:?} {m:?}: angular velocities differ"
+            );
+            assert!(
+                bits(&a.3) == bits(&b.3),
+                "{p:?} {m:?}: bond shear stresses differ"
+            );
+            assert_eq!(a.4.to_bits(), b.4.to_bits(), "{p:?} {m:?}: energies differ");
+        }
+    }
+}

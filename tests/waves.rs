@@ -1,0 +1,934 @@
+//! Plane-wave speeds of the MCA compared with theory (physics.md §2.6, §4.5, §7).
+//!
+//! Set-up of every simulation test: a steel bar along z, periodic in x and y (so that a
+//! uniformly driven face launches an exact plane wave: every (001) layer moves as a rigid
+//! sheet and the bar is a one-dimensional chain of layers), open in z. The z_min layer gets
+//! a prescribed velocity `v0·sin²(πt/T)` (P: along z, S: along x). Two receiver layers ≥ 40 d
+//! apart record the layer-averaged velocity component at every step; the arrival time at a
+//! receiver is the energy centroid `t_c = Σ t v² / Σ v²` over a window that holds the whole
+//! direct pulse and ends before the reflection from the far end arrives.
+//!
+//! Theory. In a lossless linear chain a Bloch wave travels as `V(ω) e^{−i k(ω) z}`, so at a
+//! receiver `t_c(z) = t_0 + z ⟨1/v_g⟩` (Parseval with `∂/∂ω` of the phase), the average being
+//! over the power spectrum |V(ω)|² that arrives. Between two receivers, the boundary transfer
+//! and any linear filter of the recording cancel, and the measured speed is
+//! `Δz/Δt_c = c_lat ≡ 1/⟨1/v_g⟩`. The weights used here are |V(ω)|² of the sampled drive (a
+//! nearest-neighbour chain with a prescribed end passes the drive spectrum unchanged; for the
+//! chains with longer-range coupling the boundary transfer changes the weights at second order,
+//! printed as `c_lat(rx)`, computed with the spectrum recorded at the first receiver).
+//! `v_g(k)` is the exact group velocity of the lattice *and* of the velocity-Verlet
+//! integrator: the central-difference scheme maps the lattice frequency ω_lat(k) to
+//! `ω(k) = (2/Δt) asin(ω_lat Δt/2)` (physics.md §7.1). At Δt = 0.2 d/vp this moves c_lat by
+//! ≈ 2 % of its lattice dispersion correction; `c_lat(space)` without it is printed too.
+//!
+//! The lattice dispersion ω_lat(k) along [001] comes from an exact linearised Bloch analysis
+//! of the pair law of physics.md §1.4–§1.7, §2.4, §3 (`BlochModel`, written independently of
+//! the simulator). For simple cubic it reproduces the closed forms of physics.md §4.5
+//! (checked in `bloch_analysis_reproduces_physics_md_4_5`):
+//!
+//! * P, EV form:               ρω²d² = 4G(1 − cos s) + λ sin² s           (all rotation modes)
+//! * S, no rotation:           ρω²d² = 4G(1 − cos s)
+//! * S, averaged rotation:     ρω²d² = G[4(1 − cos s) − (1 − cos 2s)/2]
+//! * S, own rotation DOF:      acoustic root of the 2×2 problem of §4.5 (u_x, θ_y).
+//!
+//! For FCC the same analysis, written out by hand for the (001) layers (spacing h = d/√2,
+//! each automaton has 4 bonds n = (±1,0,1)/√2, (0,±1,1)/√2 into each adjacent layer and 4
+//! in-plane bonds; S = d²/(2√2), V = d³/√2, (q S/V) = 1/4, so εv_n = (u_{n+1} − u_{n−1})/(2h)),
+//! gives with s_h = k h:
+//!
+//! * P (any mode: the four inclined bonds of a layer pair exert no net moment or lateral
+//!   force, and Ω = 0):        ρω²h² = 4G(1 − cos s_h) + λ sin² s_h      (the sc law with d → h)
+//! * S, no rotation: every inclined bond gives the x-force 2GSδ/d (normal + tangential parts
+//!   add to a direction-independent value), so ρω²h² = 4G(1 − cos s_h)
+//! * S, own rotation DOF: a 2×2 problem in (u_x, θ_y) with in-plane bonds contributing to the
+//!   rotational stiffness; the acoustic root is taken from the Bloch matrix.
+//!
+//! Tolerances. `MEASUREMENT_TOL` covers only what the measurement itself can get wrong; the
+//! physics (dispersion) is in c_lat. Budget (every item is also checked or printed below):
+//! (1) time sampling: v(t) is sampled ≥ 100 times per pulse duration; the Riemann sums of
+//!     the smooth centroid integrals are spectrally accurate (error ≪ 10⁻⁵, the run is
+//!     repeated with every other sample as a check); (2) window truncation: the window edges
+//!     carry < 10⁻⁶ of the peak power (asserted), so the centroid moves by < 10⁻⁶·window,
+//!     < 10⁻⁵ relative; (3) near field and boundary transfer: evanescent modes of the driven
+//!     end decay within a few layers, receivers are ≥ 40 layers in; the transfer |A(ω)|²
+//!     re-weights 1/v_g at second order, i.e. ≲ (|A|²−1 over the band ≈ 10 %)·(spread of
+//!     1/v_g ≈ 2 %) ≈ 0.2 %, its actual size is printed as c_lat(rx) − c_lat; (4) the drive
+//!     spectrum above the top of the branch (evanescent, not carried) is < 10⁻⁶ of the
+//!     total (asserted); (5) nonlinearity: strain ~ v0/c ≈ 2·10⁻⁷. The sum is dominated by (3),
+//!     hence 0.3 %. Every pulse is chosen so that the lattice correction |c_lat − c|/c is
+//!     0.5–1.3 %, i.e. larger than the tolerance: a dispersion-free result would fail (a).
+//!
+//! Sensitivity: a code using the printed D = 1 − 2G/K would give vp ≈ 4.57 km/s (−23 %); a
+//! doubled shear modulus in the tangential law would give S speeds of 2vs (no rotation,
+//! +41 % on √2 vs) or √2 vs (with rotation), and an FCC P speed √((λ+3G)/ρ) ≈ 6.75 km/s
+//! (+13 %); every one of these is far outside the tolerance of the test that sees it.
+
+use glam::{DMat3, DVec3};
+use mdca::boundary::{Constraints, PrescribedMotion};
+use mdca::integrator::Simulation;
+use mdca::lattice::{FaceTopology, Lattice, LatticeSpec, Packing};
+use mdca::loading::TimeFunction;
+use mdca::material::{self, Material};
+use mdca::rotation::{Inertia, Rotation, RotationMode};
+use mdca::system::System;
+use std::f64::consts::{PI, SQRT_2};
+use std::ops::{Add, Mul, Sub};
+use std::time::Instant;
+
+/// Automaton size d (m).
+const D: f64 = 2.5e-3;
+/// Time step in units of d/vp (physics.md §0.5, §7.2).
+const COURANT: f64 = 0.2;
+/// Drive amplitude (m/s): strain ~ v0/c ≈ 2e-7, linear.
+const V0: f64 = 1e-3;
+/// Relative measurement tolerance on the centroid speed (see the module comment).
+const MEASUREMENT_TOL: f64 = 3e-3;
+
+fn steel() -> Material {
+    material::preset("steel").expect("steel preset")
+}
+
+// ---------------------------------------------------------------------------------------
+// Minimal complex arithmetic for the Bloch analysis.
+
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct C {
+    re: f64,
+    im: f64,
+}
+
+impl C {
+    const ONE: C = C { re: 1.0, im: 0.0 };
+    fn cis(phi: f64) -> C {
+        C {
+            re: phi.cos(),
+            im: phi.sin(),
+        }
+    }
+    fn conj(self) -> C {
+        C {
+            re: self.re,
+            im: -self.im,
+        }
+    }
+    fn abs(self) -> f64 {
+        self.re.hypot(self.im)
+    }
+}
+
+impl Add for C {
+    type Output = C;
+    fn add(self, o: C) -> C {
+        C {
+            re: self.re + o.re,
+            im: self.im + o.im,
+        }
+    }
+}
+
+impl Sub for C {
+    type Output = C;
+    fn sub(self, o: C) -> C {
+        C {
+            re: self.re - o.re,
+            im: self.im - o.im,
+        }
+    }
+}
+
+impl Mul for C {
+    type Output = C;
+    fn mul(self, o: C) -> C {
+        C {
+            re: self.re * o.re - self.im * o.im,
+            im: self.re * o.im + self.im * o.re,
+        }
+    }
+}
+
+impl Mul<f64> for C {
+    type Output = C;
+    fn mul(self, f: f64) -> C {
+        C {
+            re: self.re * f,
+            im: self.im * f,
+        }
+    }
+}
+
+/// A complex 3-vector `re + i·im`.
+#[derive(Clone, Copy, Debug, Default)]
+struct CV {
+    re: DVec3,
+    im: DVec3,
+}
+
+impl CV {
+    const ZERO: CV = CV {
+        re: DVec3::ZERO,
+        im: DVec3::ZERO,
+    };
+    fn real(v: DVec3) -> CV {
+        CV {
+            re: v,
+            im: DVec3::ZERO,
+        }
+    }
+    fn scale(self, c: C) -> CV {
+        CV {
+            re: self.re * c.re - self.im * c.im,
+            im: self.im * c.re + self.re * c.im,
+        }
+    }
+    fn dot(self, n: DVec3) -> C {
+        C {
+            re: self.re.dot(n),
+            im: self.im.dot(n),
+        }
+    }
+    /// self × n
+    fn cross(self, n: DVec3) -> CV {
+        CV {
+            re: self.re.cross(n),
+            im: self.im.cross(n),
+        }
+    }
+    fn transform(self, m: DMat3) -> CV {
+        CV {
+            re: m * self.re,
+            im: m * self.im,
+        }
+    }
+    fn component(self, a: usize) -> C {
+        C {
+            re: self.re[a],
+            im: self.im[a],
+        }
+    }
+}
+
+impl Add for CV {
+    type Output = CV;
+    fn add(self, o: CV) -> CV {
+        CV {
+            re: self.re + o.re,
+            im: self.im + o.im,
+        }
+    }
+}
+
+impl Sub for CV {
+    type Output = CV;
+    fn sub(self, o: CV) -> CV {
+        CV {
+            re: self.re - o.re,
+            im: self.im - o.im,
+        }
+    }
+}
+
+impl Mul<f64> for CV {
+    type Output = CV;
+    fn mul(self, f: f64) -> CV {
+        CV {
+            re: self.re * f,
+            im: self.im * f,
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Exact linearised Bloch analysis of the pair law (independent of the simulator's code).
+
+/// The linearised MCA law of identical automata on a perfect lattice (physics.md §1.4–1.7,
+/// §2.4 EV form, §3 modes a–c), for Bloch waves `u_j = U e^{ik·R_j}`, `θ_j = Θ e^{ik·R_j}`.
+struct BlochModel {
+    /// Neighbour vectors r (|r| = d).
+    neighbours: Vec<DVec3>,
+    d: f64,
+    area: f64,
+    volume: f64,
+    mass: f64,
+    inertia: f64,
+    g: f64,
+    lambda: f64,
+    c_t: f64,
+    c_b: f64,
+    mode: RotationMode,
+    /// A⁻¹ with A = Σ (r²𝟙 − r⊗r) (physics.md §3c).
+    a_inv: DMat3,
+}
+
+impl BlochModel {
+    fn new(packing: Packing, d: f64, m: Material, rot: Rotation) -> Self {
+        let neighbours: Vec<DVec3> = match packing {
+            Packing::Cubic => vec![
+                DVec3::X,
+                -DVec3::X,
+                DVec3::Y,
+                -DVec3::Y,
+                DVec3::Z,
+                -DVec3::Z,
+            ]
+            .into_iter()
+            .map(|v| v * d)
+            .collect(),
+            Packing::Fcc => {
+                let mut v = Vec::new();
+                for a in [-1.0, 1.0] {
+                    for b in [-1.0, 1.0] {
+                        v.push(DVec3::new(a, b, 0.0));
+                        v.push(DVec3::new(a, 0.0, b));
+                        v.push(DVec3::new(0.0, a, b));
+                    }
+                }
+                v.into_iter().map(|x| x * (d / SQRT_2)).collect()
+            }
+        };
+        let (volume, area) = match packing {
+            Packing::Cubic => (d * d * d, d * d),
+            Packing::Fcc => (d * d * d / SQRT_2, d * d / (2.0 * SQRT_2)),
+        };
+        let mut a = DMat3::ZERO;
+        for r in &neighbours {
+            a += DMat3::IDENTITY * r.length_squared()
+                - DMat3::from_cols(*r * r.x, *r * r.y, *r * r.z);
+        }
+        let mass = m.density * volume;
+        let inertia = match rot.inertia {
+            Inertia::Cube => mass * d * d / 6.0,
+            Inertia::Sphere => mass * d * d / 10.0,
+            Inertia::Value(j) => j,
+        };
+        BlochModel {
+            neighbours,
+            d,
+            area,
+            volume,
+            mass,
+            inertia,
+            g: m.shear_modulus,
+            lambda: m.bulk_modulus - 2.0 / 3.0 * m.shear_modulus,
+            c_t: rot.c_t,
+            c_b: rot.c_b,
+            mode: rot.mode,
+            a_inv: a.inverse(),
+        }
+    }
+
+    /// Force and moment on the automaton at the origin for the Bloch amplitudes (U, Θ).
+    fn generalized_force(&self, k: DVec3, u: CV, th: CV) -> [C; 6] {
+        let (d, s, g, lam) = (self.d, self.area, self.g, self.lambda);
+        let q = 0.5 * d;
+        let phases: Vec<C> = self.neighbours.iter().map(|r| C::cis(k.dot(*r))).collect();
+        // εv_0 = (1/V) Σ_j q S ε_0j  (physics.md §2.4); εv_j = p_j εv_0.
+        let mut ev = C::default();
+        // Σ_j r × (u_j − u_0) for the averaged rotation Ω_0 (physics.md §3c).
+        let mut ang = CV::ZERO;
+        for (r, &p) in self.neighbours.iter().zip(&phases) {
+            let du = u.scale(p - C::ONE);
+            ev = ev + du.dot(*r / d) * (q * s / (self.volume * d));
+            ang = ang + CV::real(*r).cross_left(du);
+        }
+        let omega_avg = ang.transform(self.a_inv);
+        let mut f = CV::ZERO;
+        let mut m = CV::ZERO;
+        for (r, &p) in self.neighbours.iter().zip(&phases) {
+            let n = *r / d;
+            let du = u.scale(p - C::ONE);
+            let eps = du.dot(n) * (1.0 / d);
+            let sigma = eps * (2.0 * g) + (ev + ev * p) * (0.5 * lam);
+            // ω̃_i + ω̃_j integrated: the rotations that the mode assigns (§1.4, §3).
+            let rot = match self.mode {
+                RotationMode::None => CV::ZERO,
+                RotationMode::Independent => th + th.scale(p),
+                RotationMode::Averaged => omega_avg + omega_avg.scale(p),
+            };
+            let du_perp = du - CV::real(n).scale(du.dot(n));
+            // Tangential displacement at the contact (§1.4): l = (Δu)⊥ − q(θ_i + θ_j) × n.
+            let l = du_perp - rot.cross(n) * q;
+            let tau = l * (2.0 * g / d);
+            let force = (CV::real(n).scale(sigma) + tau) * s;
+            f = f + force;
+            if self.mode == RotationMode::Independent {
+                // q n × F + K, K = −S r [c_t P_n + c_b(𝟙 − P_n)](θ_i − θ_j) (§1.7, §3b).
+                let phi = th.scale(C::ONE - p);
+                let twist = CV::real(n).scale(phi.dot(n));
+                let k_rel = (twist * self.c_t + (phi - twist) * self.c_b) * (-s * d);
+                m = m + CV::real(n).cross_left(force) * q + k_rel;
+            }
+        }
+        [
+            f.component(0),
+            f.component(1),
+            f.component(2),
+            m.component(0),
+            m.component(1),
+            m.component(2),
+        ]
+    }
+
+    /// Stiffness (dynamical) matrix K(k): ω² M X = K X with M = diag(m, m, m, J, J, J).
+    fn matrix(&self, k: DVec3) -> [[C; 6]; 6] {
+        let mut out = [[C::default(); 6]; 6];
+        for col in 0..6 {
+            let mut e = [DVec3::ZERO; 2];
+            e[col / 3][col % 3] = 1.0;
+            let f = self.generalized_force(k, CV::real(e[0]), CV::real(e[1]));
+            for row in 0..6 {
+                out[row][col] = f[row] * -1.0;
+            }
+        }
+        out
+    }
+
+    /// ω_lat² of the plane wave along z with polarisation axis `pol` (2: P, 0: S along x),
+    /// acoustic branch. In the own-rotation mode the S wave couples u_x with θ_y.
+    fn omega2(&self, k: f64, pol: usize) -> f64 {
+        let km = self.matrix(DVec3::new(0.0, 0.0, k));
+        let a = km[pol][pol].re;
+        if pol == 2 || self.mode != RotationMode::Independent {
+            return a / self.mass;
+        }
+        // (u_x, θ_y): rows/cols 0 and 4.
+        let (b, c) = (km[0][4], km[4][4].re);
+        let (m, j) = (self.mass, self.inertia);
+        let tr = a * j + c * m;
+        let det = a * c - b.abs().powi(2);
+        (tr - (tr * tr - 4.0 * m * j * det).max(0.0).sqrt()) / (2.0 * m * j)
+    }
+}
+
+impl CV {
+    /// a × self for a real vector a given as CV::real(a): (CV::real(a)).cross_left(v) = a × v.
+    fn cross_left(self, v: CV) -> CV {
+        // self is real here.
+        CV {
+            re: self.re.cross(v.re),
+            im: self.re.cross(v.im),
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Spectral theory of the centroid speed.
+
+/// Power spectrum |Σ f_n e^{−iω t_n}|² of a sampled signal (direct DTFT).
+fn power(samples: &[f64], dt: f64, omega: f64) -> f64 {
+    let mut acc = C::default();
+    for (n, &f) in samples.iter().enumerate() {
+        if f != 0.0 {
+            acc = acc + C::cis(-omega * n as f64 * dt) * f;
+        }
+    }
+    acc.re * acc.re + acc.im * acc.im
+}
+
+/// Centroid speed predictions for a branch ω_lat(k), k ∈ (0, π/h].
+struct Prediction {
+    /// 1/⟨1/v_g⟩ with the integrator's dispersion (the prediction that is tested).
+    c_lat: f64,
+    /// The same without the integrator correction (lattice only).
+    c_lat_space: f64,
+    /// 1/⟨1/v_g⟩ weighted with the spectrum recorded at the first receiver (diagnostic).
+    c_lat_rx: f64,
+    /// Fraction of the drive's spectral energy above the top of the branch (not carried).
+    above_band: f64,
+}
+
+fn predict(
+    omega_lat: &dyn Fn(f64) -> f64,
+    h: f64,
+    dt: f64,
+    drive: &[f64],
+    received: &[f64],
+) -> Prediction {
+    let k_max = PI / h;
+    let n = 3000;
+    let dk = k_max / n as f64;
+    let num_of = |k: f64| (2.0 / dt) * (0.5 * dt * omega_lat(k)).asin();
+    // Σ P(ω(k)) dk / Σ P(ω(k)) v_g(k) dk = ⟨1/v_g⟩ over the power spectrum (dω = v_g dk).
+    let centroid_speed = |w: &dyn Fn(f64) -> f64, samples: &[f64]| {
+        let (mut a, mut b) = (0.0, 0.0);
+        for i in 0..n {
+            let k = (i as f64 + 0.5) * dk;
+            let e = 1e-4 * dk;
+            let vg = (w(k + e) - w(k - e)) / (2.0 * e);
+            assert!(vg > 0.0, "branch not monotonic at k h = {}", k * h);
+            let p = power(samples, dt, w(k));
+            a += p;
+            b += p * vg;
+        }
+        b / a
+    };
+    let c_lat = centroid_speed(&num_of, drive);
+    let c_lat_space = centroid_speed(omega_lat, drive);
+    let c_lat_rx = centroid_speed(&num_of, received);
+    // Spectral energy of the drive above the branch top, up to the Nyquist frequency.
+    let top = num_of(k_max);
+    let nyq = PI / dt;
+    let m = 20000;
+    let (mut inside, mut outside) = (0.0, 0.0);
+    for i in 0..m {
+        let w = (i as f64 + 0.5) * nyq / m as f64;
+        let p = power(drive, dt, w);
+        if w < top {
+            inside += p;
+        } else {
+            outside += p;
+        }
+    }
+    Prediction {
+        c_lat,
+        c_lat_space,
+        c_lat_rx,
+        above_band: outside / (inside + outside),
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Simulation.
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Wave {
+    P,
+    S,
+}
+
+struct Case {
+    name: &'static str,
+    packing: Packing,
+    mode: RotationMode,
+    wave: Wave,
+    /// Continuum speed the test expects (m/s).
+    c: f64,
+    /// Pulse duration in units of (layer spacing)/c.
+    pulse_layers: f64,
+    /// Receiver layers and the number of layers.
+    receivers: [usize; 2],
+    nz: usize,
+}
+
+struct Outcome {
+    c_meas: f64,
+    pred: Prediction,
+    elapsed: f64,
+}
+
+fn rotation(packing: Packing, mode: RotationMode) -> Rotation {
+    let g = steel().shear_modulus;
+    Rotation {
+        mode,
+        c_t: g,
+        c_b: g,
+        inertia: match packing {
+            Packing::Cubic => Inertia::Cube,
+            Packing::Fcc => Inertia::Sphere,
+        },
+    }
+}
+
+fn centroid(samples: &[f64], dt: f64, stride: usize) -> f64 {
+    let (mut a, mut b) = (0.0, 0.0);
+    for (n, v) in samples.iter().enumerate().step_by(stride) {
+        a += n as f64 * dt * v * v;
+        b += v * v;
+    }
+    a / b
+}
+
+fn run(case: &Case) -> Outcome {
+    let start = Instant::now();
+    let steel = steel();
+    let rot = rotation(case.packing, case.mode);
+    let h = case.packing.layer_spacing(D);
+    let spec = LatticeSpec {
+        packing: case.packing,
+        size: D,
+        origin: DVec3::ZERO,
+        layers: [4, 4, case.nz],
+        faces: [
+            [FaceTopology::Periodic; 2],
+            [FaceTopology::Periodic; 2],
+            [FaceTopology::Open; 2],
+        ],
+    };
+    let lat = Lattice::build(&spec).expect("lattice");
+    let sys = System::from_lattice(&lat, steel, rot);
+    let dt = COURANT * D / steel.vp();
+    let duration = case.pulse_layers * h / case.c;
+    let pulse = TimeFunction::Bell { duration };
+    let (pol, axis) = match case.wave {
+        Wave::P => (DVec3::Z, 2),
+        Wave::S => (DVec3::X, 0),
+    };
+    let constraints = Constraints {
+        prescribed: vec![PrescribedMotion {
+            automata: lat.face_layer(2, 0),
+            value: pol * V0,
+            function: pulse,
+            start: 0.0,
+            angular: false,
+        }],
+        ..Constraints::default()
+    };
+    let receivers: Vec<Vec<usize>> = case
+        .receivers
+        .iter()
+        .map(|&l| {
+            (0..lat.n_real)
+                .filter(|&i| lat.grid[i][2] as usize == l)
+                .collect()
+        })
+        .collect();
+    assert!(receivers.iter().all(|r| !r.is_empty()));
+    // Window end: halfway between the end of the direct pulse and the start of the
+    // reflection from the free end (at distance L from the source), the same for both
+    // receivers: ((z_r/c + T) + (2L − z_r)/c)/2 = L/c + T/2.
+    let length = (case.nz - 1) as f64 * h;
+    let t_window = length / case.c + 0.5 * duration;
+    let steps = (t_window / dt).ceil() as usize;
+    let mut sim = Simulation::new(sys, constraints, vec![], dt);
+    let mut rec = vec![vec![0.0; steps + 1]; 2];
+    for n in 1..=steps {
+        sim.step().expect("stable run");
+        for (r, list) in receivers.iter().enumerate() {
+            rec[r][n] = list.iter().map(|&i| sim.sys.vel[i][axis]).sum::<f64>() / list.len() as f64;
+        }
+    }
+    let drive: Vec<f64> = (0..=(duration / dt).ceil() as usize)
+        .map(|n| pulse.value(n as f64 * dt))
+        .collect();
+
+    // Window checks: the edges carry no pulse energy (the whole pulse is inside and the
+    // reflection is outside).
+    for (r, s) in rec.iter().enumerate() {
+        let peak = s.iter().fold(0.0_f64, |m, v| m.max(v * v));
+        let edge = s[s.len() - s.len() / 20..]
+            .iter()
+            .fold(0.0_f64, |m, v| m.max(v * v));
+        println!(
+            "  receiver {} (layer {}): peak v = {:.4e} m/s, edge power / peak = {:.2e}",
+            r,
+            case.receivers[r],
+            peak.sqrt(),
+            edge / peak
+        );
+        assert!(
+            edge < 1e-6 * peak,
+            "{}: window edge not quiet at receiver {r}",
+            case.name
+        );
+    }
+    let dz = (case.receivers[1] - case.receivers[0]) as f64 * h;
+    assert!(dz >= 40.0 * D - 1e-12);
+    let t1 = centroid(&rec[0], dt, 1);
+    let t2 = centroid(&rec[1], dt, 1);
+    let c_meas = dz / (t2 - t1);
+    let c_meas2 = dz / (centroid(&rec[1], dt, 2) - centroid(&rec[0], dt, 2));
+    let e1: f64 = rec[0].iter().map(|v| v * v).sum();
+    let e2: f64 = rec[1].iter().map(|v| v * v).sum();
+
+    let model = BlochModel::new(case.packing, D, steel, rot);
+    let pol_index = axis;
+    let omega_lat = |k: f64| model.omega2(k, pol_index).sqrt();
+    let pred = predict(&omega_lat, h, dt, &drive, &rec[0]);
+    let elapsed = start.elapsed().as_secs_f64();
+    println!(
+        "  steps {steps}, T = {:.3} µs, dt = {:.4} µs, Δz = {:.1} d, t_c = {:.4} / {:.4} µs",
+        duration * 1e6,
+        dt * 1e6,
+        dz / D,
+        t1 * 1e6,
+        t2 * 1e6
+    );
+    println!(
+        "  c_meas with every 2nd sample = {:.3} m/s (rel. diff {:.1e}); ∫v² rx2/rx1 = {:.6}",
+        c_meas2,
+        c_meas2 / c_meas - 1.0,
+        e2 / e1
+    );
+    println!(
+        "  c_lat(space) = {:.3}, c_lat(rx) = {:.3}, drive energy above band = {:.1e}",
+        pred.c_lat_space, pred.c_lat_rx, pred.above_band
+    );
+    Outcome {
+        c_meas,
+        pred,
+        elapsed,
+    }
+}
+
+/// Run a case, print the numbers and assert (a) agreement with the lattice prediction and
+/// (b) that the deviation from the continuum is the lattice dispersion.
+fn check(case: &Case) -> Outcome {
+    println!("{}:", case.name);
+    let o = run(case);
+    let (c, c_lat, c_meas) = (case.c, o.pred.c_lat, o.c_meas);
+    let err_lat = (c_meas - c_lat).abs() / c_lat;
+    let err_cont = (c_meas - c).abs() / c;
+    let disp = (c_lat - c).abs() / c;
+    println!(
+        "  c = {c:.3} m/s, c_lat = {c_lat:.3} m/s, c_meas = {c_meas:.3} m/s | \
+         |c_meas−c_lat|/c_lat = {:.4} %, |c_meas−c|/c = {:.4} %, |c_lat−c|/c = {:.4} %, {:.2} s",
+        100.0 * err_lat,
+        100.0 * err_cont,
+        100.0 * disp,
+        o.elapsed
+    );
+    assert!(
+        o.pred.above_band < 1e-6,
+        "{}: the pulse is too short for the lattice",
+        case.name
+    );
+    assert!(
+        err_lat < MEASUREMENT_TOL,
+        "{}: c_meas = {c_meas} m/s vs lattice prediction {c_lat} m/s ({:.3} % > {:.1} %)",
+        case.name,
+        100.0 * err_lat,
+        100.0 * MEASUREMENT_TOL
+    );
+    assert!(
+        err_cont <= disp + MEASUREMENT_TOL,
+        "{}: c_meas = {c_meas} m/s vs continuum {c} m/s: {:.3} % is not explained by the lattice dispersion {:.3} %",
+        case.name,
+        100.0 * err_cont,
+        100.0 * disp
+    );
+    o
+}
+
+fn sc(name: &'static str, mode: RotationMode, wave: Wave, c: f64, pulse_layers: f64) -> Case {
+    Case {
+        name,
+        packing: Packing::Cubic,
+        mode,
+        wave,
+        c,
+        pulse_layers,
+        receivers: [40, 100],
+        nz: 160,
+    }
+}
+
+fn fcc(name: &'static str, mode: RotationMode, wave: Wave, c: f64, pulse_layers: f64) -> Case {
+    Case {
+        name,
+        packing: Packing::Fcc,
+        mode,
+        wave,
+        c,
+        pulse_layers,
+        // 60 layers of d/√2 = 42.4 d.
+        receivers: [40, 100],
+        nz: 160,
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Tests.
+
+#[test]
+fn bloch_analysis_reproduces_physics_md_4_5() {
+    let m = steel();
+    let (g, lam, rho) = (m.shear_modulus, m.lambda(), m.density);
+    let d = D;
+    for mode in [
+        RotationMode::None,
+        RotationMode::Independent,
+        RotationMode::Averaged,
+    ] {
+        let model = BlochModel::new(Packing::Cubic, d, m, rotation(Packing::Cubic, mode));
+        for &s in &[0.2, 0.52, 0.98, PI / 2.0, 2.5] {
+            let k = s / d;
+            let p = model.omega2(k, 2) * rho * d * d;
+            let p_exact = 4.0 * g * (1.0 - s.cos()) + lam * s.sin().powi(2);
+            assert!((p / p_exact - 1.0).abs() < 1e-12, "{mode:?} P at s = {s}");
+            let sw = model.omega2(k, 0) * rho * d * d;
+            let s_exact = match mode {
+                RotationMode::None => 4.0 * g * (1.0 - s.cos()),
+                RotationMode::Averaged => {
+                    g * (4.0 * (1.0 - s.cos()) - 0.5 * (1.0 - (2.0 * s).cos()))
+                }
+                RotationMode::Independent => {
+                    // physics.md §4.5, 2×2 Hermitian problem (S = d², q = d/2, m = ρd³,
+                    // J = m d²/6, k_b = c_b S d).
+                    let (area, q, mass) = (d * d, 0.5 * d, rho * d * d * d);
+                    let j = mass * d * d / 6.0;
+                    let kb = g * area * d;
+                    let a = 4.0 * area * g / d * (1.0 - s.cos());
+                    let b = 2.0 * area * g * s.sin();
+                    let c = q * area * g * (6.0 + 2.0 * s.cos()) + 2.0 * kb * (1.0 - s.cos());
+                    let tr = a * j + c * mass;
+                    let det = a * c - b * b;
+                    (tr - (tr * tr - 4.0 * mass * j * det).sqrt()) / (2.0 * mass * j) * rho * d * d
+                }
+            };
+            assert!(
+                (sw / s_exact - 1.0).abs() < 1e-10,
+                "{mode:?} S at s = {s}: {sw} vs {s_exact}"
+            );
+        }
+        // Table of §4.5 (phase speeds, 4 digits).
+        let table = [
+            (0.20, 0.9962, 1.4119, 1.0033, 1.0049),
+            (0.52, 0.9748, 1.3983, 1.0209, 1.0301),
+            (0.98, 0.9141, 1.3583, 1.0615, 1.0816),
+            (PI / 2.0, 0.7989, 1.2732, 1.1027, 1.1222),
+        ];
+        for (s, p, sa, sc_, sb) in table {
+            let k = s / d;
+            let cp = (model.omega2(k, 2)).sqrt() / k / m.vp();
+            assert!((cp - p).abs() < 6e-5, "P at {s}: {cp}");
+            let cs = (model.omega2(k, 0)).sqrt() / k / m.vs();
+            let want = match mode {
+                RotationMode::None => sa,
+                RotationMode::Averaged => sc_,
+                RotationMode::Independent => sb,
+            };
+            assert!(
+                (cs - want).abs() < 6e-5,
+                "{mode:?} S at {s}: {cs} vs {want}"
+            );
+        }
+    }
+    // FCC: Hermitian matrix, decoupled (u_x, θ_y) and u_z sectors along [001], and the
+    // hand-derived layer chains (module comment) for P and for S without rotation.
+    let h = d / SQRT_2;
+    for mode in [RotationMode::None, RotationMode::Independent] {
+        let model = BlochModel::new(Packing::Fcc, d, m, rotation(Packing::Fcc, mode));
+        for &sh in &[0.1, 0.7, 2.0] {
+            let km = model.matrix(DVec3::new(0.0, 0.0, sh / h));
+            let scale = km[2][2].abs();
+            for r in 0..6 {
+                for c in 0..6 {
+                    let herm = (km[r][c] - km[c][r].conj()).abs();
+                    assert!(
+                        herm < 1e-12 * scale,
+                        "FCC {mode:?} not Hermitian at {r},{c}"
+                    );
+                    let sector = |i: usize| match i {
+                        0 | 4 => 0,
+                        2 => 1,
+                        _ => 2,
+                    };
+                    if sector(r) != sector(c) && sector(r) < 2 && sector(c) < 2 {
+                        assert!(km[r][c].abs() < 1e-12 * scale, "FCC coupling {r},{c}");
+                    }
+                    if (sector(r) < 2) != (sector(c) < 2) {
+                        assert!(km[r][c].abs() < 1e-12 * scale, "FCC coupling {r},{c}");
+                    }
+                }
+            }
+            let p = model.omega2(sh / h, 2) * rho * h * h;
+            let p_exact = 4.0 * g * (1.0 - sh.cos()) + lam * sh.sin().powi(2);
+            assert!((p / p_exact - 1.0).abs() < 1e-12, "FCC {mode:?} P at {sh}");
+            if mode == RotationMode::None {
+                let sw = model.omega2(sh / h, 0) * rho * h * h;
+                let s_exact = 4.0 * g * (1.0 - sh.cos());
+                assert!((sw / s_exact - 1.0).abs() < 1e-12, "FCC S none at {sh}");
+            }
+        }
+        // Long-wave limit: vs with rotation, √2 vs without.
+        let k = 1e-3 / h;
+        let cs = model.omega2(k, 0).sqrt() / k / m.vs();
+        let want = if mode == RotationMode::None {
+            SQRT_2
+        } else {
+            1.0
+        };
+        assert!((cs - want).abs() < 1e-5, "FCC {mode:?} long-wave S: {cs}");
+    }
+}
+
+#[test]
+fn p_wave_cubic_no_rotation() {
+    check(&sc(
+        "P, sc, none",
+        RotationMode::None,
+        Wave::P,
+        steel().vp(),
+        20.0,
+    ));
+}
+
+#[test]
+fn p_wave_cubic_independent_rotation() {
+    check(&sc(
+        "P, sc, independent",
+        RotationMode::Independent,
+        Wave::P,
+        steel().vp(),
+        20.0,
+    ));
+}
+
+#[test]
+fn p_wave_cubic_averaged_rotation() {
+    check(&sc(
+        "P, sc, averaged",
+        RotationMode::Averaged,
+        Wave::P,
+        steel().vp(),
+        20.0,
+    ));
+}
+
+/// The paper's claim (physics.md §2.6): without rotation the S wave travels at √2·vs.
+#[test]
+fn s_wave_without_rotation_is_root2_vs() {
+    let vs = steel().vs();
+    let o = check(&sc(
+        "S, sc, none",
+        RotationMode::None,
+        Wave::S,
+        SQRT_2 * vs,
+        16.0,
+    ));
+    // Explicitly: not vs.
+    assert!(o.c_meas > 1.3 * vs, "c_meas = {} m/s", o.c_meas);
+}
+
+#[test]
+fn s_wave_cubic_independent_rotation() {
+    check(&sc(
+        "S, sc, independent",
+        RotationMode::Independent,
+        Wave::S,
+        steel().vs(),
+        24.0,
+    ));
+}
+
+#[test]
+fn s_wave_cubic_averaged_rotation() {
+    check(&sc(
+        "S, sc, averaged",
+        RotationMode::Averaged,
+        Wave::S,
+        steel().vs(),
+        20.0,
+    ));
+}
+
+#[test]
+fn p_wave_fcc_independent_rotation() {
+    check(&fcc(
+        "P, fcc, independent",
+        RotationMode::Independent,
+        Wave::P,
+        steel().vp(),
+        20.0,
+    ));
+}
+
+#[test]
+fn s_wave_fcc_independent_rotation() {
+    check(&fcc(
+        "S, fcc, independent",
+        RotationMode::Independent,
+        Wave::S,
+        steel().vs(),
+        24.0,
+    ));
+}
