@@ -600,6 +600,17 @@ fn run(case: &Case) -> Outcome {
         .map(|n| pulse.value(n as f64 * dt))
         .collect();
 
+    if std::env::var("WAVES_DUMP").is_ok() {
+        let mut out = String::new();
+        for n in 0..=steps {
+            out += &format!("{} {} {}\n", n as f64 * dt, rec[0][n], rec[1][n]);
+        }
+        std::fs::write(
+            format!("/tmp/wave_{}.txt", case.name.replace([' ', ','], "")),
+            out,
+        )
+        .unwrap();
+    }
     // Window checks: the edges carry no pulse energy (the whole pulse is inside and the
     // reflection is outside).
     for (r, s) in rec.iter().enumerate() {

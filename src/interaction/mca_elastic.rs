@@ -157,19 +157,24 @@ impl StepKernels {
             let dv = vel[j] - vel[i];
             let len = r.length();
             let n = r / len;
-            // Positions before the drift: r − Δt Δv (no stored normal needed).
+            // Positions before the drift are r − Δt Δv (no stored normal needed); the
+            // increment is evaluated at mid-step, which keeps the update second order
+            // (an end-of-step normal leaves an O(Δt²) error per step in a rotating pair).
             let n_old = (r - dv * dt).normalize();
+            let r_mid = r - dv * (0.5 * dt);
+            let len_mid = r_mid.length();
+            let n_mid = r_mid / len_mid;
             let (wi, wj) = match MODE {
                 MODE_NONE => (DVec3::ZERO, DVec3::ZERO),
                 _ => (omega[i], omega[j]),
             };
-            let spin = 0.5 * (wi + wj).dot(n) * dt;
+            let spin = 0.5 * (wi + wj).dot(n_mid) * dt;
             let mut t = rotate_from_to(*tau, n_old, n);
             if MODE != MODE_NONE {
                 t = rotate_about(t, n, spin);
             }
-            let dl = (dv - n * dv.dot(n) - ((wi + wj) * (0.5 * len)).cross(n)) * dt;
-            t += dl * (g2 / len);
+            let dl = (dv - n_mid * dv.dot(n_mid) - ((wi + wj) * (0.5 * len_mid)).cross(n_mid)) * dt;
+            t += dl * (g2 / len_mid);
             *tau = t - n * t.dot(n);
             if let Some(p) = phi {
                 let q = rotate_about(rotate_from_to(*p, n_old, n), n, spin);

@@ -1,0 +1,322 @@
+//! Homogeneous deformations against continuum theory (physics.md §2.2, §2.6, §3, §6):
+//! the automaton stress (Love–Weber, §1.8) of interior automata under a kinematically
+//! imposed affine motion. Strains are ~1e-4, so geometric nonlinearity is O(1e-4) relative;
+//! the tolerance 2e-3 leaves a margin of 20 while catching any modulus error above 0.2 %.
+
+mod common;
+
+use common::*;
+use glam::{DMat3, DQuat, DVec3};
+use mdca::interaction::StepKernels;
+use mdca::lattice::{FaceTopology, Lattice, Packing};
+use mdca::observables::automaton_stress;
+use mdca::rotation::RotationMode;
+use mdca::system::System;
+
+const TOL: f64 = 2e-3;
+const STEPS: usize = 20;
+
+struct Block {
+    sys: System,
+    interior: Vec<usize>,
+}
+
+/// A free block; `interior` holds automata two layers or more from every face, whose
+/// neighbours all have complete shells (so their εv is exact too).
+fn block(packing: Packing, mode: RotationMode) -> Block {
+    let n = 8;
+    let lat: Lattice = lattice(packing, [n; 3], [[FaceTopology::Open; 2]; 3]);
+    let sys = System::from_lattice(&lat, steel(), rotation(mode, packing));
+    let interior = lat
+        .grid
+        .iter()
+        .enumerate()
+        .filter(|(_, g)| g.iter().all(|&c| c >= 2 && c as usize <= n - 3))
+        .map(|(i, _)| i)
+        .collect::<Vec<_>>();
+    assert!(!interior.is_empty());
+    Block { sys, interior }
+}
+
+fn forces(sys: &mut System) {
+    StepKernels::strain_and_average(sys);
+    StepKernels::gather_forces(sys);
+}
+
+/// Impose v = L (x − c) (and ω = spin where the automata have an own DOF) for `STEPS`
+/// steps of Δt, so that the total displacement gradient is L·STEPS·Δt.
+fn drive_affine(sys: &mut System, l: DMat3, spin: DVec3) {
+    let dt = dt_default();
+    let c = sys.pos[..sys.n_real].iter().sum::<DVec3>() / sys.n_real as f64;
+    for _ in 0..STEPS {
+        for i in 0..sys.n_real {
+            sys.vel[i] = l * (sys.pos[i] - c);
+            if sys.rotation.mode.has_own_dof() {
+                sys.omega[i] = spin;
+            }
+            sys.pos[i] += sys.vel[i] * dt;
+        }
+        StepKernels::strain_and_average(sys);
+        StepKernels::update_bonds(sys, dt);
+    }
+    forces(sys);
+}
+
+/// σ^{αβ} (face normal α, force component β) of automaton i.
+fn sigma(sys: &System, i: usize, a: usize, b: usize) -> f64 {
+    automaton_stress(sys, i).col(b)[a]
+}
+
+fn check_stress(blk: &Block, expected: [[f64; 3]; 3], scale: f64, what: &str) {
+    for &i in &blk.interior {
+        for a in 0..3 {
+            for b in 0..3 {
+                let s = sigma(&blk.sys, i, a, b);
+                assert!(
+                    (s - expected[a][b]).abs() <= TOL * scale,
+                    "{what}: automaton {i} σ[{a}][{b}] = {s:.6e}, expected {:.6e} (scale {scale:.3e})",
+                    expected[a][b]
+                );
+            }
+        }
+    }
+}
+
+fn gradient(rate: f64, entries: &[(usize, usize)]) -> DMat3 {
+    // DMat3 is column-major: L[(row α, col β)] = ∂v_α/∂x_β lives in col(β)[α].
+    let mut cols = [[0.0; 3]; 3];
+    for &(a, b) in entries {
+        cols[b][a] = rate;
+    }
+    DMat3::from_cols_array_2d(&cols)
+}
+
+const MODES: [RotationMode; 3] = [
+    RotationMode::None,
+    RotationMode::Independent,
+    RotationMode::Averaged,
+];
+
+#[test]
+fn uniaxial_strain_slope_is_lambda_plus_2g() {
+    // D = λ/K: C11 = λ + 2G = 276.1 GPa, C12 = λ = 117.4 GPa (the printed 1 − 2G/K gives 2.056 G).
+    let m = steel();
+    for p in [Packing::Cubic, Packing::Fcc] {
+        for mode in MODES {
+            let mut blk = block(p, mode);
+            let eps = 1e-4;
+            let rate = eps / (STEPS as f64 * dt_default());
+            drive_affine(&mut blk.sys, gradient(rate, &[(0, 0)]), DVec3::ZERO);
+            let (c11, c12) = (m.p_wave_modulus() * eps, m.lambda() * eps);
+            let expected = [[c11, 0.0, 0.0], [0.0, c12, 0.0], [0.0, 0.0, c12]];
+            check_stress(
+                &blk,
+                expected,
+                c11,
+                &format!("{p:?} {mode:?} uniaxial strain"),
+            );
+            let i = blk.interior[0];
+            println!(
+                "{p:?} {mode:?}: σxx/ε = {:.4} GPa (λ+2G = {:.4}), σyy/ε = {:.4} GPa (λ = {:.4})",
+                sigma(&blk.sys, i, 0, 0) / eps / 1e9,
+                m.p_wave_modulus() / 1e9,
+                sigma(&blk.sys, i, 1, 1) / eps / 1e9,
+                m.lambda() / 1e9
+            );
+        }
+    }
+}
+
+#[test]
+fn hydrostatic_strain_gives_the_bulk_modulus() {
+    let m = steel();
+    for p in [Packing::Cubic, Packing::Fcc] {
+        let mut blk = block(p, RotationMode::Independent);
+        let ev = 3e-4;
+        let rate = ev / 3.0 / (STEPS as f64 * dt_default());
+        drive_affine(
+            &mut blk.sys,
+            gradient(rate, &[(0, 0), (1, 1), (2, 2)]),
+            DVec3::ZERO,
+        );
+        let s = m.bulk_modulus * ev;
+        check_stress(
+            &blk,
+            [[s, 0.0, 0.0], [0.0, s, 0.0], [0.0, 0.0, s]],
+            s,
+            &format!("{p:?} hydrostatic"),
+        );
+        // The trace identity σm = K εv of physics.md §2.3 holds automaton by automaton.
+        let i = blk.interior[0];
+        assert!(
+            (blk.sys.eps_v[i] - ev).abs() < 1e-3 * ev,
+            "εv = {}",
+            blk.sys.eps_v[i]
+        );
+    }
+}
+
+#[test]
+fn simple_shear_slope_is_g_with_rotation_and_2g_without() {
+    // u_x = γ y. Without rotation σ_yx = 2Gγ and σ_xy = 0 (§2.6); with rotation σ_xy = σ_yx = Gγ,
+    // the automata turning by the continuum spin −γ/2 about z (imposed in independent mode,
+    // computed from the neighbours in averaged mode).
+    let g = steel().shear_modulus;
+    for p in [Packing::Cubic, Packing::Fcc] {
+        for mode in MODES {
+            let mut blk = block(p, mode);
+            let gamma = 1e-4;
+            let rate = gamma / (STEPS as f64 * dt_default());
+            drive_affine(
+                &mut blk.sys,
+                gradient(rate, &[(0, 1)]),
+                DVec3::new(0.0, 0.0, -0.5 * rate),
+            );
+            let expected = if mode == RotationMode::None {
+                [[0.0, 0.0, 0.0], [2.0 * g * gamma, 0.0, 0.0], [0.0; 3]]
+            } else {
+                [[0.0, g * gamma, 0.0], [g * gamma, 0.0, 0.0], [0.0; 3]]
+            };
+            check_stress(
+                &blk,
+                expected,
+                g * gamma,
+                &format!("{p:?} {mode:?} simple shear"),
+            );
+            let i = blk.interior[0];
+            println!(
+                "{p:?} {mode:?}: σyx/γ = {:.4} GPa, σxy/γ = {:.4} GPa (G = {:.4} GPa)",
+                sigma(&blk.sys, i, 1, 0) / gamma / 1e9,
+                sigma(&blk.sys, i, 0, 1) / gamma / 1e9,
+                g / 1e9
+            );
+        }
+    }
+}
+
+#[test]
+fn rotation_by_half_the_shear_angle_is_the_equilibrium() {
+    // physics.md §3b: rotational balance in simple shear gives θ = −γ/2. With that spin the
+    // interior moments vanish; without any rotation they do not (so this test can fail).
+    let g = steel().shear_modulus;
+    for p in [Packing::Cubic, Packing::Fcc] {
+        let gamma = 1e-4;
+        let rate = gamma / (STEPS as f64 * dt_default());
+        let scale = g * gamma * D * D * D;
+        let mut turned = block(p, RotationMode::Independent);
+        drive_affine(
+            &mut turned.sys,
+            gradient(rate, &[(0, 1)]),
+            DVec3::new(0.0, 0.0, -0.5 * rate),
+        );
+        let mut fixed = block(p, RotationMode::Independent);
+        drive_affine(&mut fixed.sys, gradient(rate, &[(0, 1)]), DVec3::ZERO);
+        for &i in &turned.interior {
+            let m = turned.sys.moment[i].length();
+            assert!(
+                m < TOL * scale,
+                "{p:?}: |M| = {m:e} at θ = −γ/2 (scale {scale:e})"
+            );
+        }
+        let m0 = fixed.sys.moment[fixed.interior[0]].z;
+        assert!(
+            m0 < -0.1 * scale,
+            "{p:?}: without rotation the moment should turn the automaton negatively, M_z = {m0:e}"
+        );
+    }
+}
+
+#[test]
+fn rigid_rotation_is_stress_free_except_without_rotation() {
+    // Objectivity (physics.md §1.6): a rigid rotation by 0.05 rad leaves no stress in modes
+    // with rotation; without rotation it produces the spurious stress 2G·angle (§2.6).
+    let g = steel().shear_modulus;
+    let angle = 0.05;
+    let axis = DVec3::new(0.3, -0.5, 0.8).normalize();
+    for p in [Packing::Cubic, Packing::Fcc] {
+        for mode in MODES {
+            let mut blk = block(p, mode);
+            let sys = &mut blk.sys;
+            let dt = dt_default();
+            let steps = 500;
+            let x0: Vec<DVec3> = sys.pos[..sys.n_real].to_vec();
+            let c = x0.iter().sum::<DVec3>() / x0.len() as f64;
+            let rate = angle / (steps as f64 * dt);
+            for k in 1..=steps {
+                let q = DQuat::from_axis_angle(axis, angle * k as f64 / steps as f64);
+                for i in 0..sys.n_real {
+                    let x = c + q * (x0[i] - c);
+                    sys.vel[i] = (x - sys.pos[i]) / dt;
+                    sys.pos[i] = x;
+                    if mode.has_own_dof() {
+                        sys.omega[i] = axis * rate;
+                    }
+                }
+                StepKernels::strain_and_average(sys);
+                StepKernels::update_bonds(sys, dt);
+            }
+            forces(sys);
+            let worst = blk
+                .interior
+                .iter()
+                .map(|&i| {
+                    let s = automaton_stress(&blk.sys, i);
+                    (0..3)
+                        .map(|b| s.col(b).abs().max_element())
+                        .fold(0.0, f64::max)
+                })
+                .fold(0.0, f64::max);
+            println!(
+                "{p:?} {mode:?}: max |σ| after a rigid rotation of {angle} rad = {worst:.3e} Pa (2G·angle = {:.3e})",
+                2.0 * g * angle
+            );
+            if mode == RotationMode::None {
+                assert!(
+                    worst > 0.5 * g * angle,
+                    "{p:?}: no spurious stress without rotation? {worst:e}"
+                );
+            } else {
+                assert!(
+                    worst < 1e-6 * g * angle,
+                    "{p:?} {mode:?}: stress {worst:e} after a rigid rotation"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn tau_points_along_the_motion_of_j_relative_to_i() {
+    // physics.md §1.6 sign test: translate j by +t ⊥ n relative to i; the shear force on i is along +t.
+    let mut sys = system(
+        Packing::Cubic,
+        RotationMode::None,
+        [2, 1 + 1, 2],
+        [[FaceTopology::Open; 2]; 3],
+    );
+    let dt = dt_default();
+    let t = DVec3::Y * 1e-3;
+    // Bond 0 joins automaton 0 and 1 along x.
+    let [i, j] = sys.ends[0];
+    assert!(
+        (sys.pos[j as usize] - sys.pos[i as usize])
+            .normalize()
+            .abs_diff_eq(DVec3::X, 1e-12)
+    );
+    sys.vel[j as usize] = t;
+    sys.pos[j as usize] += t * dt;
+    StepKernels::strain_and_average(&mut sys);
+    StepKernels::update_bonds(&mut sys, dt);
+    assert!(
+        sys.tau[0].y > 0.0 && sys.tau[0].x.abs() < 1e-6 * sys.tau[0].y,
+        "τ = {}",
+        sys.tau[0]
+    );
+    StepKernels::gather_forces(&mut sys);
+    assert!(
+        sys.force[i as usize].y > 0.0,
+        "force on i = {}",
+        sys.force[i as usize]
+    );
+    assert!(sys.force[j as usize].y < 0.0);
+}
