@@ -77,7 +77,7 @@ fn load(path: &Path, set: &[String]) -> Result<(ScenarioText, mdca::scenario::Se
         ScenarioText::new(original, set).map_err(|e| Failure::BadInput(e.render(&name, "")))?;
     let setup = text
         .setup()
-        .map_err(|e| Failure::BadInput(e.render(&name, &text.effective)))?;
+        .map_err(|e| Failure::BadInput(text.render(&e, &name)))?;
     Ok((text, setup))
 }
 

@@ -1,6 +1,8 @@
 //! Invariants: Newton's third law, momentum, angular momentum, energy drift, swap(i, j)
 //! symmetry and thread-count independence.
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use common::*;

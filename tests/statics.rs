@@ -3,6 +3,8 @@
 //! imposed affine motion. Strains are ~1e-4, so geometric nonlinearity is O(1e-4) relative;
 //! the tolerance 2e-3 leaves a margin of 20 while catching any modulus error above 0.2 %.
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use common::*;

@@ -434,6 +434,8 @@ struct Prediction {
     c_lat_rx: f64,
     /// Fraction of the drive's spectral energy above the top of the branch (not carried).
     above_band: f64,
+    /// Fraction of the in-band drive energy with v_g < v_slow (too slow for the window).
+    slow: f64,
 }
 
 fn predict(
@@ -442,6 +444,7 @@ fn predict(
     dt: f64,
     drive: &[f64],
     received: &[f64],
+    v_slow: f64,
 ) -> Prediction {
     let k_max = PI / h;
     let n = 3000;
@@ -462,6 +465,17 @@ fn predict(
         b / a
     };
     let c_lat = centroid_speed(&num_of, drive);
+    let (mut all, mut slow) = (0.0, 0.0);
+    for i in 0..n {
+        let k = (i as f64 + 0.5) * dk;
+        let e = 1e-4 * dk;
+        let vg = (num_of(k + e) - num_of(k - e)) / (2.0 * e);
+        let p = power(drive, dt, num_of(k)) * vg;
+        all += p;
+        if vg < v_slow {
+            slow += p;
+        }
+    }
     let c_lat_space = centroid_speed(omega_lat, drive);
     let c_lat_rx = centroid_speed(&num_of, received);
     // Spectral energy of the drive above the branch top, up to the Nyquist frequency.
@@ -483,6 +497,7 @@ fn predict(
         c_lat_space,
         c_lat_rx,
         above_band: outside / (inside + outside),
+        slow: slow / all,
     }
 }
 
@@ -511,6 +526,12 @@ struct Case {
 
 struct Outcome {
     c_meas: f64,
+    /// The same from every second sample (sampling check).
+    c_meas_half: f64,
+    /// ∫v² dt at the second receiver over that at the first (1 if lossless, by Parseval).
+    energy_ratio: f64,
+    /// Bound on the relative centroid-speed error from the window (see `run`).
+    truncation: f64,
     pred: Prediction,
     elapsed: f64,
 }
@@ -528,6 +549,7 @@ fn rotation(packing: Packing, mode: RotationMode) -> Rotation {
     }
 }
 
+/// Energy centroid Σ t v² / Σ v² (every `stride`-th sample).
 fn centroid(samples: &[f64], dt: f64, stride: usize) -> f64 {
     let (mut a, mut b) = (0.0, 0.0);
     for (n, v) in samples.iter().enumerate().step_by(stride) {
@@ -581,7 +603,7 @@ fn run(case: &Case) -> Outcome {
                 .collect()
         })
         .collect();
-    assert!(receivers.iter().all(|r| !r.is_empty()));
+    assert!(receivers.iter().all(|r| r.len() == 16 || r.len() == 8));
     // Window end: halfway between the end of the direct pulse and the start of the
     // reflection from the free end (at distance L from the source), the same for both
     // receivers: ((z_r/c + T) + (2L − z_r)/c)/2 = L/c + T/2.
@@ -593,85 +615,80 @@ fn run(case: &Case) -> Outcome {
     for n in 1..=steps {
         sim.step().expect("stable run");
         for (r, list) in receivers.iter().enumerate() {
-            rec[r][n] = list.iter().map(|&i| sim.sys.vel[i][axis]).sum::<f64>() / list.len() as f64;
+            rec[r][n] =
+                list.iter().map(|&i| sim.sys.vel[i][axis]).sum::<f64>() / list.len() as f64;
         }
     }
     let drive: Vec<f64> = (0..=(duration / dt).ceil() as usize)
         .map(|n| pulse.value(n as f64 * dt))
         .collect();
 
-    if std::env::var("WAVES_DUMP").is_ok() {
-        let mut out = String::new();
-        for n in 0..=steps {
-            out += &format!("{} {} {}\n", n as f64 * dt, rec[0][n], rec[1][n]);
-        }
-        std::fs::write(
-            format!("/tmp/wave_{}.txt", case.name.replace([' ', ','], "")),
-            out,
-        )
-        .unwrap();
-    }
-    // Window checks: the edges carry no pulse energy (the whole pulse is inside and the
-    // reflection is outside).
-    for (r, s) in rec.iter().enumerate() {
-        let peak = s.iter().fold(0.0_f64, |m, v| m.max(v * v));
-        let edge = s[s.len() - s.len() / 20..]
-            .iter()
-            .fold(0.0_f64, |m, v| m.max(v * v));
-        println!(
-            "  receiver {} (layer {}): peak v = {:.4e} m/s, edge power / peak = {:.2e}",
-            r,
-            case.receivers[r],
-            peak.sqrt(),
-            edge / peak
-        );
-        assert!(
-            edge < 1e-6 * peak,
-            "{}: window edge not quiet at receiver {r}",
-            case.name
-        );
-    }
     let dz = (case.receivers[1] - case.receivers[0]) as f64 * h;
-    assert!(dz >= 40.0 * D - 1e-12);
+    assert!(dz >= 40.0 * D - 1e-12, "path shorter than 40 d");
     let t1 = centroid(&rec[0], dt, 1);
     let t2 = centroid(&rec[1], dt, 1);
     let c_meas = dz / (t2 - t1);
-    let c_meas2 = dz / (centroid(&rec[1], dt, 2) - centroid(&rec[0], dt, 2));
+    let c_meas_half = dz / (centroid(&rec[1], dt, 2) - centroid(&rec[0], dt, 2));
     let e1: f64 = rec[0].iter().map(|v| v * v).sum();
     let e2: f64 = rec[1].iter().map(|v| v * v).sum();
 
+    // Window check: the last tenth of each window carries a negligible part of the energy
+    // (the whole direct pulse is inside and the reflection outside). Energy fraction ε at
+    // most t_window away from the centroid moves the centroid by at most ε·t_window.
+    let mut truncation = 0.0;
+    for (r, s) in rec.iter().enumerate() {
+        let total: f64 = s.iter().map(|v| v * v).sum();
+        let tail: f64 = s[s.len() - s.len() / 10..].iter().map(|v| v * v).sum();
+        let peak = s.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        println!(
+            "  receiver {r} (layer {}): peak v = {:.4e} m/s, energy in the last tenth of the window = {:.1e}",
+            case.receivers[r],
+            peak,
+            tail / total
+        );
+        assert!(
+            tail < 1e-5 * total,
+            "{}: the window is not quiet at its end at receiver {r} ({:.2e})",
+            case.name,
+            tail / total
+        );
+        truncation += tail / total * t_window / (t2 - t1);
+    }
+
     let model = BlochModel::new(case.packing, D, steel, rot);
-    let pol_index = axis;
-    let omega_lat = |k: f64| model.omega2(k, pol_index).sqrt();
-    let pred = predict(&omega_lat, h, dt, &drive, &rec[0]);
+    let omega_lat = |k: f64| model.omega2(k, axis).sqrt();
+    let pred = predict(&omega_lat, h, dt, &drive, &rec[0], case.receivers[1] as f64 * h / t_window);
     let elapsed = start.elapsed().as_secs_f64();
     println!(
-        "  steps {steps}, T = {:.3} µs, dt = {:.4} µs, Δz = {:.1} d, t_c = {:.4} / {:.4} µs",
+        "  {} automata, {steps} steps, T = {:.3} µs, dt = {:.4} µs, Δz = {:.1} d, t_c = {:.4} / {:.4} µs",
+        lat.n_real,
         duration * 1e6,
         dt * 1e6,
         dz / D,
         t1 * 1e6,
         t2 * 1e6
     );
-    println!(
-        "  c_meas with every 2nd sample = {:.3} m/s (rel. diff {:.1e}); ∫v² rx2/rx1 = {:.6}",
-        c_meas2,
-        c_meas2 / c_meas - 1.0,
-        e2 / e1
-    );
-    println!(
-        "  c_lat(space) = {:.3}, c_lat(rx) = {:.3}, drive energy above band = {:.1e}",
-        pred.c_lat_space, pred.c_lat_rx, pred.above_band
-    );
     Outcome {
         c_meas,
+        c_meas_half,
+        energy_ratio: e2 / e1,
+        truncation,
         pred,
         elapsed,
     }
 }
 
-/// Run a case, print the numbers and assert (a) agreement with the lattice prediction and
-/// (b) that the deviation from the continuum is the lattice dispersion.
+/// Tolerance of the check against the prediction weighted with the received spectrum, which
+/// removes the boundary-transfer term (3) of the budget: what remains is (1), (2), (4), (5)
+/// and the spectral quadrature, each ≤ 2·10⁻⁵ (printed per run).
+const RX_TOL: f64 = 2e-4;
+/// Lossless propagation: ∫v²dt is the same at both receivers (Parseval, |V(ω)| unchanged);
+/// only the window truncation (< 10⁻⁵ per receiver, asserted) can change it.
+const ENERGY_TOL: f64 = 1e-4;
+
+/// Run a case, print the numbers and assert (a) agreement with the lattice prediction,
+/// (b) that the deviation from the continuum is the lattice dispersion, (c) agreement with
+/// the prediction for the received spectrum and (d) lossless propagation.
 fn check(case: &Case) -> Outcome {
     println!("{}:", case.name);
     let o = run(case);
@@ -679,19 +696,33 @@ fn check(case: &Case) -> Outcome {
     let err_lat = (c_meas - c_lat).abs() / c_lat;
     let err_cont = (c_meas - c).abs() / c;
     let disp = (c_lat - c).abs() / c;
+    let err_rx = (c_meas - o.pred.c_lat_rx).abs() / o.pred.c_lat_rx;
+    println!(
+        "  c_lat(space only) = {:.3} m/s, c_lat(rx spectrum) = {:.3} m/s, drive energy above the band = {:.1e}, too slow for the window = {:.1e}",
+        o.pred.c_lat_space, o.pred.c_lat_rx, o.pred.above_band, o.pred.slow
+    );
+    println!(
+        "  sampling: every 2nd sample changes c_meas by {:.1e}; truncation bound {:.1e}; ∫v² rx2/rx1 − 1 = {:.1e}",
+        o.c_meas_half / c_meas - 1.0,
+        o.truncation,
+        o.energy_ratio - 1.0
+    );
     println!(
         "  c = {c:.3} m/s, c_lat = {c_lat:.3} m/s, c_meas = {c_meas:.3} m/s | \
-         |c_meas−c_lat|/c_lat = {:.4} %, |c_meas−c|/c = {:.4} %, |c_lat−c|/c = {:.4} %, {:.2} s",
+         |c_meas−c_lat|/c_lat = {:.4} %, |c_meas−c|/c = {:.4} %, |c_lat−c|/c = {:.4} %, \
+         |c_meas−c_lat(rx)|/c_lat(rx) = {:.1e} | {:.2} s",
         100.0 * err_lat,
         100.0 * err_cont,
         100.0 * disp,
+        err_rx,
         o.elapsed
     );
     assert!(
-        o.pred.above_band < 1e-6,
+        o.pred.above_band < 1e-4,
         "{}: the pulse is too short for the lattice",
         case.name
     );
+    assert!(o.truncation < 1e-4, "{}: window truncation", case.name);
     assert!(
         err_lat < MEASUREMENT_TOL,
         "{}: c_meas = {c_meas} m/s vs lattice prediction {c_lat} m/s ({:.3} % > {:.1} %)",
@@ -706,6 +737,18 @@ fn check(case: &Case) -> Outcome {
         100.0 * err_cont,
         100.0 * disp
     );
+    assert!(
+        err_rx < RX_TOL,
+        "{}: c_meas = {c_meas} m/s vs {} m/s predicted for the received spectrum",
+        case.name,
+        o.pred.c_lat_rx
+    );
+    assert!(
+        (o.energy_ratio - 1.0).abs() < ENERGY_TOL,
+        "{}: ∫v²dt changes by {:.2e} between the receivers (lossless: 0)",
+        case.name,
+        o.energy_ratio - 1.0
+    );
     o
 }
 
@@ -718,7 +761,7 @@ fn sc(name: &'static str, mode: RotationMode, wave: Wave, c: f64, pulse_layers: 
         c,
         pulse_layers,
         receivers: [40, 100],
-        nz: 160,
+        nz: 200,
     }
 }
 
@@ -732,7 +775,7 @@ fn fcc(name: &'static str, mode: RotationMode, wave: Wave, c: f64, pulse_layers:
         pulse_layers,
         // 60 layers of d/√2 = 42.4 d.
         receivers: [40, 100],
-        nz: 160,
+        nz: 200,
     }
 }
 

@@ -196,6 +196,18 @@ fn material(m: &MaterialSpec) -> Result<Material, ScenarioError> {
         ));
     }
     let err = |key: &'static str| move |e: material::MaterialError| ScenarioError::at(key, e.0);
+    // Check signs key by key, so that an error names the constant that is wrong.
+    for (key, v) in [
+        ("material.E", m.young.map(|q| q.si)),
+        ("material.K", m.bulk.map(|q| q.si)),
+        ("material.G", m.shear.map(|q| q.si)),
+        ("material.vp", m.vp.map(|q| q.si)),
+        ("material.vs", m.vs.map(|q| q.si)),
+    ] {
+        if let Some(v) = v {
+            positive(key, v)?;
+        }
+    }
     match given.first().map(|p| p.0) {
         Some("E") => {
             let nu = m.nu.unwrap_or(0.0);
@@ -390,7 +402,8 @@ impl Setup {
                 faces[a][1] == FaceCondition::Periodic,
             ];
             if per[0] != per[1] {
-                let bad = if per[0] { 1 } else { 0 };
+                // Name the face that says "periodic": it is the one in the file.
+                let bad = if per[0] { 0 } else { 1 };
                 return Err(ScenarioError::at(
                     format!("boundary.{}", FACE_KEYS[a][bad]),
                     format!(

@@ -112,6 +112,53 @@ pub fn span_of(text: &str, path: &str) -> Option<Range<usize>> {
     span
 }
 
+/// Dotted path of the innermost key whose value contains byte `offset`.
+pub fn key_at(text: &str, offset: usize) -> Option<String> {
+    use toml::de::{DeTable, DeValue};
+    fn walk(t: &DeTable, offset: usize, prefix: &str) -> Option<String> {
+        for (k, v) in t.iter() {
+            let path = if prefix.is_empty() {
+                k.get_ref().to_string()
+            } else {
+                format!("{prefix}.{}", k.get_ref())
+            };
+            let span = v.span();
+            let inside = span.start <= offset && offset < span.end.max(span.start + 1);
+            match v.get_ref() {
+                DeValue::Table(inner) => {
+                    if let Some(p) = walk(inner, offset, &path) {
+                        return Some(p);
+                    }
+                    if inside || k.span().contains(&offset) {
+                        return Some(path);
+                    }
+                }
+                DeValue::Array(items) => {
+                    for (n, item) in items.iter().enumerate() {
+                        let p = format!("{path}[{n}]");
+                        if let DeValue::Table(inner) = item.get_ref()
+                            && let Some(found) = walk(inner, offset, &p)
+                        {
+                            return Some(found);
+                        }
+                    }
+                    if inside || k.span().contains(&offset) {
+                        return Some(path);
+                    }
+                }
+                _ => {
+                    if inside || k.span().contains(&offset) {
+                        return Some(path);
+                    }
+                }
+            }
+        }
+        None
+    }
+    let root = DeTable::parse(text).ok()?;
+    walk(root.get_ref(), offset, "")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -123,6 +170,9 @@ mod tests {
         assert_eq!(line_col(text, s.start).0, 3);
         let s = span_of(text, "load[1].amplitude").unwrap();
         assert_eq!(line_col(text, s.start).0, 7);
+        assert_eq!(key_at(text, s.start).as_deref(), Some("load[1].amplitude"));
+        let nu = text.find("0.6").unwrap();
+        assert_eq!(key_at(text, nu).as_deref(), Some("material.nu"));
         assert!(span_of(text, "time.end").is_none());
     }
 }

@@ -56,16 +56,58 @@ impl ScenarioText {
                 )));
             }
             let mut item = doc.as_item_mut();
+            let mut continue_outer = false;
             for p in &parts[..parts.len() - 1] {
-                if item.get(p).is_none() {
-                    item[p] = toml_edit::table();
+                // `load[1]` selects an element of an array of tables.
+                let (name, index) = match p.split_once('[') {
+                    Some((n, rest)) => {
+                        let i = rest.trim_end_matches(']').parse::<usize>().map_err(|_| {
+                            ScenarioError::general(format!("--set `{o}`: bad index in `{p}`"))
+                        })?;
+                        (n, Some(i))
+                    }
+                    None => (*p, None),
+                };
+                if item.get(name).is_none() {
+                    if index.is_some() {
+                        return Err(ScenarioError::general(format!(
+                            "--set `{o}`: the scenario has no `{name}` array"
+                        )));
+                    }
+                    item[name] = toml_edit::table();
                 }
-                item = &mut item[p];
+                item = &mut item[name];
+                if let Some(i) = index {
+                    let len = item.as_array_of_tables().map_or(0, |a| a.len());
+                    match item.as_array_of_tables_mut().and_then(|a| a.get_mut(i)) {
+                        Some(t) => {
+                            // Re-enter through the table as an item.
+                            let t: &mut toml_edit::Table = t;
+                            let last = parts[parts.len() - 1];
+                            if parts.len() > 2 && !std::ptr::eq(p, &parts[parts.len() - 2]) {
+                                return Err(ScenarioError::general(format!(
+                                    "--set `{o}`: indices are supported on the last table only"
+                                )));
+                            }
+                            t[last] = toml_edit::value(parsed.clone());
+                        }
+                        None => {
+                            return Err(ScenarioError::general(format!(
+                                "--set `{o}`: `{name}` has {len} entries, no index {i}"
+                            )));
+                        }
+                    }
+                    continue_outer = true;
+                    break;
+                }
                 if !item.is_table_like() {
                     return Err(ScenarioError::general(format!(
                         "--set `{o}`: `{p}` is not a table"
                     )));
                 }
+            }
+            if continue_outer {
+                continue;
             }
             item[parts[parts.len() - 1]] = toml_edit::value(parsed);
         }
@@ -79,12 +121,39 @@ impl ScenarioText {
     /// Parse and validate.
     pub fn setup(&self) -> Result<Setup, ScenarioError> {
         let file: schema::ScenarioFile =
-            toml::from_str(&self.effective).map_err(|e| ScenarioError {
-                key: None,
-                message: e.message().trim().to_string(),
-                span: e.span(),
-            })?;
+            toml::from_str(&self.effective).map_err(|e| self.parse_error(&e))?;
         Setup::from_file(&file).map_err(|e| self.locate(e))
+    }
+
+    fn parse_error(&self, e: &toml::de::Error) -> ScenarioError {
+        let message = e.message().trim().to_string();
+        let span = e.span();
+        // A missing top-level table is reported at the start of the document: say what is missing.
+        if let (Some(s), Some(name)) = (&span, message.strip_prefix("missing field `"))
+            && s.start == 0
+        {
+            let name = name.trim_end_matches('`');
+            return ScenarioError::general(format!(
+                "missing the required `{name}` {} (see docs/scenario.md)",
+                if name == "version" { "key" } else { "table" }
+            ));
+        }
+        let key = span
+            .as_ref()
+            .and_then(|s| error::key_at(&self.effective, s.start));
+        ScenarioError { key, message, span }
+    }
+
+    /// Render an error; with overrides, say that lines refer to the overridden text.
+    pub fn render(&self, e: &ScenarioError, source_name: &str) -> String {
+        let mut r = e.render(source_name, &self.effective);
+        if !self.overrides.is_empty() {
+            r.push_str(&format!(
+                "\n(line numbers refer to the scenario after the --set overrides: {})",
+                self.overrides.join(", ")
+            ));
+        }
+        r
     }
 
     /// Attach the span of the error's key.
