@@ -23,45 +23,61 @@
 //!
 //! The lattice dispersion ω_lat(k) along [001] comes from an exact linearised Bloch analysis
 //! of the pair law of physics.md §1.4–§1.7, §2.4, §3 (`BlochModel`, written independently of
-//! the simulator). For simple cubic it reproduces the closed forms of physics.md §4.5
-//! (checked in `bloch_analysis_reproduces_physics_md_4_5`):
+//! the simulator). For simple cubic (s = k d) it reproduces the closed forms of physics.md
+//! §4.5 (checked in `bloch_analysis_reproduces_physics_md_4_5`):
 //!
 //! * P, EV form:               ρω²d² = 4G(1 − cos s) + λ sin² s           (all rotation modes)
 //! * S, no rotation:           ρω²d² = 4G(1 − cos s)
 //! * S, averaged rotation:     ρω²d² = G[4(1 − cos s) − (1 − cos 2s)/2]
-//! * S, own rotation DOF:      acoustic root of the 2×2 problem of §4.5 (u_x, θ_y).
+//! * S, own rotation DOF:      acoustic root of the 2×2 problem of §4.5 in (u_x, θ_y),
+//!   [a − mω², b; b*, c − Jω²] with a = 4Gd(1 − cos s), b = 2iGd² sin s,
+//!   c = d³(G(3 + cos s) + 2c_b(1 − cos s)) (m = ρd³, J = m d²/6).
 //!
-//! For FCC the same analysis, written out by hand for the (001) layers (spacing h = d/√2,
-//! each automaton has 4 bonds n = (±1,0,1)/√2, (0,±1,1)/√2 into each adjacent layer and 4
-//! in-plane bonds; S = d²/(2√2), V = d³/√2, (q S/V) = 1/4, so εv_n = (u_{n+1} − u_{n−1})/(2h)),
-//! gives with s_h = k h:
+//! FCC along [001] (derived here; the same algebra done symbolically and checked against
+//! `BlochModel` in the test above). The (001) layers are spaced h = d/√2; each automaton has
+//! four bonds n = (±1,0,1)/√2, (0,±1,1)/√2 into each adjacent layer and four in-plane bonds;
+//! S = d²/(2√2), V = d³/√2, m = ρV, qS/V = 1/4, hence εv_n = (u_{n+1} − u_{n−1})/(2h). With
+//! s = k h:
 //!
-//! * P (any mode: the four inclined bonds of a layer pair exert no net moment or lateral
-//!   force, and Ω = 0):        ρω²h² = 4G(1 − cos s_h) + λ sin² s_h      (the sc law with d → h)
-//! * S, no rotation: every inclined bond gives the x-force 2GSδ/d (normal + tangential parts
-//!   add to a direction-independent value), so ρω²h² = 4G(1 − cos s_h)
-//! * S, own rotation DOF: a 2×2 problem in (u_x, θ_y) with in-plane bonds contributing to the
-//!   rotational stiffness; the acoustic root is taken from the Bloch matrix.
+//! * P, any mode (the four inclined bonds of a layer pair exert no net lateral force or moment
+//!   and Ω = 0): each bond gives the z-force S(Gδ/d + Gδ/d + λ ε̄v/√2), so
+//!   ρω²h² = 4G(1 − cos s) + λ sin² s                                      (the sc law, d → h)
+//! * S, no rotation: normal (Ga²δ/d) and tangential (2Gδ(1 − a²/2)/d) x-forces of a bond with
+//!   n = (a, b, 1)/√2 add to 2Gδ/d for every bond, so ρω²h² = 4G(1 − cos s) (long wave √2 vs)
+//! * S, averaged rotation:     ρω²h² = G[4(1 − cos s) − (1 − cos 2s)/2]   (the sc law, d → h)
+//! * S, own rotation DOF: the in-plane bonds add rotational stiffness, and the twist modulus
+//!   c_t enters because the inclined pair axes are not ⊥ y. In (u_x, θ_y) the 2×2 problem is
+//!   [a − mω², b; b*, c − Jω²] with a = 4√2 Gd(1 − cos s), b = 2iGd² sin s,
+//!   c = (√2d³/4)(G(5 + 3 cos s) + (6c_b + 2c_t)(1 − cos s)) (long wave: ω² → (a − |b|²/c)/m
+//!   = Gk²/ρ, i.e. vs).
 //!
 //! Tolerances. `MEASUREMENT_TOL` covers only what the measurement itself can get wrong; the
-//! physics (dispersion) is in c_lat. Budget (every item is also checked or printed below):
-//! (1) time sampling: v(t) is sampled ≥ 100 times per pulse duration; the Riemann sums of
-//!     the smooth centroid integrals are spectrally accurate (error ≪ 10⁻⁵, the run is
-//!     repeated with every other sample as a check); (2) window truncation: the window edges
-//!     carry < 10⁻⁶ of the peak power (asserted), so the centroid moves by < 10⁻⁶·window,
-//!     < 10⁻⁵ relative; (3) near field and boundary transfer: evanescent modes of the driven
-//!     end decay within a few layers, receivers are ≥ 40 layers in; the transfer |A(ω)|²
-//!     re-weights 1/v_g at second order, i.e. ≲ (|A|²−1 over the band ≈ 10 %)·(spread of
-//!     1/v_g ≈ 2 %) ≈ 0.2 %, its actual size is printed as c_lat(rx) − c_lat; (4) the drive
-//!     spectrum above the top of the branch (evanescent, not carried) is < 10⁻⁶ of the
-//!     total (asserted); (5) nonlinearity: strain ~ v0/c ≈ 2·10⁻⁷. The sum is dominated by (3),
-//!     hence 0.3 %. Every pulse is chosen so that the lattice correction |c_lat − c|/c is
-//!     0.5–1.3 %, i.e. larger than the tolerance: a dispersion-free result would fail (a).
+//! physics (dispersion) is in c_lat. Error budget, every item checked or printed per run:
+//! (1) time sampling: ≥ 70 samples per pulse duration; the Riemann sums of the smooth centroid
+//!     integrals are spectrally accurate (using every 2nd sample changes c_meas by < 10⁻⁷);
+//! (2) window: the last tenth of each window holds < 10⁻⁵ of its energy (asserted); energy
+//!     fraction ε at most t_window from the centroid moves it by ≤ ε·t_window, i.e.
+//!     ≤ 10⁻⁴ of Δt_c (asserted; ≤ 2.5·10⁻⁵ in practice);
+//! (3) boundary transfer: the chains with second-neighbour coupling (EV P wave, averaged S)
+//!     or two DOF (own rotation) do not pass the drive spectrum unchanged; a transfer A(ω)
+//!     re-weights 1/v_g at second order, ≲ (|A|² − 1 over the band, ~10 %)·(spread of 1/v_g
+//!     over the band, ~2 %) ≈ 0.2 %; the actual size is c_lat(rx) − c_lat (printed; ≤ 0.04 %);
+//! (4) drive energy above the top of the branch (< 10⁻⁴, asserted) is evanescent, reaches
+//!     neither receiver and is excluded from the prediction: it does not bias the result;
+//! (5) near field and nonlinearity: receivers are ≥ 40 layers from the source (evanescent
+//!     modes decay within a few layers); strain ~ v0/c ≈ 2·10⁻⁷.
+//! The sum is dominated by (3): 0.3 %. The pulse durations are chosen so that the lattice
+//! correction |c_lat − c|/c is 0.6–1.0 %, larger than the tolerance: a dispersion-free result
+//! (c_meas = c) would fail (a). Sharper checks: (c) against c_lat(rx), which removes (3)
+//! (`RX_TOL`), and (d) lossless propagation, ∫v²dt equal at both receivers (`ENERGY_TOL`).
 //!
-//! Sensitivity: a code using the printed D = 1 − 2G/K would give vp ≈ 4.57 km/s (−23 %); a
-//! doubled shear modulus in the tangential law would give S speeds of 2vs (no rotation,
-//! +41 % on √2 vs) or √2 vs (with rotation), and an FCC P speed √((λ+3G)/ρ) ≈ 6.75 km/s
-//! (+13 %); every one of these is far outside the tolerance of the test that sees it.
+//! Sensitivity (checked by running these tests on mutated copies of the simulator): the
+//! printed D = 1 − 2G/K (λ_eff = (K − 2G)/3 in the EV form) gives P at 4532 m/s (−23 %, all
+//! four P tests fail); a doubled shear modulus in the tangential law gives S at 4.50 km/s
+//! with rotation and 6.36 km/s without (+40 %) and an FCC P speed of 6.71 km/s (+14 %; the sc
+//! P wave along an axis has no tangential part, so the sc P tests cannot see this one); a
+//! one-step lag of the averaged rotation Ω (pass A after the bond update) damps the averaged
+//! S wave (∫v² −13 % over 60 layers, c_meas −0.34 % from c_lat) and fails (a), (c) and (d).
 
 use glam::{DMat3, DVec3};
 use mdca::boundary::{Constraints, PrescribedMotion};
@@ -72,6 +88,7 @@ use mdca::material::{self, Material};
 use mdca::rotation::{Inertia, Rotation, RotationMode};
 use mdca::system::System;
 use std::f64::consts::{PI, SQRT_2};
+use std::fmt::Write;
 use std::ops::{Add, Mul, Sub};
 use std::time::Instant;
 
@@ -328,7 +345,7 @@ impl BlochModel {
         for (r, &p) in self.neighbours.iter().zip(&phases) {
             let du = u.scale(p - C::ONE);
             ev = ev + du.dot(*r / d) * (q * s / (self.volume * d));
-            ang = ang + CV::real(*r).cross_left(du);
+            ang = ang + cross_real(*r, du);
         }
         let omega_avg = ang.transform(self.a_inv);
         let mut f = CV::ZERO;
@@ -355,7 +372,7 @@ impl BlochModel {
                 let phi = th.scale(C::ONE - p);
                 let twist = CV::real(n).scale(phi.dot(n));
                 let k_rel = (twist * self.c_t + (phi - twist) * self.c_b) * (-s * d);
-                m = m + CV::real(n).cross_left(force) * q + k_rel;
+                m = m + cross_real(n, force) * q + k_rel;
             }
         }
         [
@@ -399,14 +416,11 @@ impl BlochModel {
     }
 }
 
-impl CV {
-    /// a × self for a real vector a given as CV::real(a): (CV::real(a)).cross_left(v) = a × v.
-    fn cross_left(self, v: CV) -> CV {
-        // self is real here.
-        CV {
-            re: self.re.cross(v.re),
-            im: self.re.cross(v.im),
-        }
+/// a × v for a real vector a.
+fn cross_real(a: DVec3, v: CV) -> CV {
+    CV {
+        re: a.cross(v.re),
+        im: a.cross(v.im),
     }
 }
 
@@ -532,8 +546,12 @@ struct Outcome {
     energy_ratio: f64,
     /// Bound on the relative centroid-speed error from the window (see `run`).
     truncation: f64,
+    /// Energy fraction in the last tenth of each window.
+    tails: [f64; 2],
     pred: Prediction,
     elapsed: f64,
+    /// Per-run details, printed with the result.
+    log: String,
 }
 
 fn rotation(packing: Packing, mode: RotationMode) -> Rotation {
@@ -611,12 +629,13 @@ fn run(case: &Case) -> Outcome {
     let t_window = length / case.c + 0.5 * duration;
     let steps = (t_window / dt).ceil() as usize;
     let mut sim = Simulation::new(sys, constraints, vec![], dt);
-    let mut rec = vec![vec![0.0; steps + 1]; 2];
-    for n in 1..=steps {
+    // Layer-averaged velocity at t_n = n Δt, n = 0..=steps (at rest at n = 0).
+    let mut rec = vec![vec![0.0]; 2];
+    for _ in 0..steps {
         sim.step().expect("stable run");
         for (r, list) in receivers.iter().enumerate() {
-            rec[r][n] =
-                list.iter().map(|&i| sim.sys.vel[i][axis]).sum::<f64>() / list.len() as f64;
+            let v = list.iter().map(|&i| sim.sys.vel[i][axis]).sum::<f64>();
+            rec[r].push(v / list.len() as f64);
         }
     }
     let drive: Vec<f64> = (0..=(duration / dt).ceil() as usize)
@@ -635,31 +654,36 @@ fn run(case: &Case) -> Outcome {
     // Window check: the last tenth of each window carries a negligible part of the energy
     // (the whole direct pulse is inside and the reflection outside). Energy fraction ε at
     // most t_window away from the centroid moves the centroid by at most ε·t_window.
+    let mut log = String::new();
     let mut truncation = 0.0;
+    let mut tails = [0.0; 2];
     for (r, s) in rec.iter().enumerate() {
         let total: f64 = s.iter().map(|v| v * v).sum();
         let tail: f64 = s[s.len() - s.len() / 10..].iter().map(|v| v * v).sum();
         let peak = s.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        println!(
+        tails[r] = tail / total;
+        truncation += tails[r] * t_window / (t2 - t1);
+        writeln!(
+            log,
             "  receiver {r} (layer {}): peak v = {:.4e} m/s, energy in the last tenth of the window = {:.1e}",
-            case.receivers[r],
-            peak,
-            tail / total
-        );
-        assert!(
-            tail < 1e-5 * total,
-            "{}: the window is not quiet at its end at receiver {r} ({:.2e})",
-            case.name,
-            tail / total
-        );
-        truncation += tail / total * t_window / (t2 - t1);
+            case.receivers[r], peak, tails[r]
+        )
+        .unwrap();
     }
 
     let model = BlochModel::new(case.packing, D, steel, rot);
     let omega_lat = |k: f64| model.omega2(k, axis).sqrt();
-    let pred = predict(&omega_lat, h, dt, &drive, &rec[0], case.receivers[1] as f64 * h / t_window);
+    let pred = predict(
+        &omega_lat,
+        h,
+        dt,
+        &drive,
+        &rec[0],
+        case.receivers[1] as f64 * h / t_window,
+    );
     let elapsed = start.elapsed().as_secs_f64();
-    println!(
+    writeln!(
+        log,
         "  {} automata, {steps} steps, T = {:.3} µs, dt = {:.4} µs, Δz = {:.1} d, t_c = {:.4} / {:.4} µs",
         lat.n_real,
         duration * 1e6,
@@ -667,47 +691,58 @@ fn run(case: &Case) -> Outcome {
         dz / D,
         t1 * 1e6,
         t2 * 1e6
-    );
+    )
+    .unwrap();
     Outcome {
         c_meas,
         c_meas_half,
         energy_ratio: e2 / e1,
         truncation,
+        tails,
         pred,
         elapsed,
+        log,
     }
 }
 
-/// Tolerance of the check against the prediction weighted with the received spectrum, which
-/// removes the boundary-transfer term (3) of the budget: what remains is (1), (2), (4), (5)
-/// and the spectral quadrature, each ≤ 2·10⁻⁵ (printed per run).
-const RX_TOL: f64 = 2e-4;
-/// Lossless propagation: ∫v²dt is the same at both receivers (Parseval, |V(ω)| unchanged);
-/// only the window truncation (< 10⁻⁵ per receiver, asserted) can change it.
-const ENERGY_TOL: f64 = 1e-4;
+/// Lossless propagation: ∫v²dt is the same at both receivers (Parseval: |V(ω)| does not
+/// change along the bar). Only the window can change the ratio: the energy outside it
+/// (< 10⁻⁵ per receiver, asserted) and the components too slow to reach the second receiver
+/// inside its window (< 2·10⁻⁵ of the drive spectrum, computed and asserted).
+const ENERGY_TOL: f64 = 5e-5;
+/// Check against the prediction weighted with the spectrum recorded at the first receiver,
+/// which removes item (3) of the budget. What remains: (1), (2) ≤ 10⁻⁴, and the slow
+/// components recorded at the first receiver but missing at the second: fraction
+/// ≤ ENERGY_TOL, each with c/v_g − 1 ≤ t_window·c/z_1 − 1 ≈ 4.3, i.e. ≤ 2.2·10⁻⁴.
+const RX_TOL: f64 = 4e-4;
 
 /// Run a case, print the numbers and assert (a) agreement with the lattice prediction,
 /// (b) that the deviation from the continuum is the lattice dispersion, (c) agreement with
 /// the prediction for the received spectrum and (d) lossless propagation.
 fn check(case: &Case) -> Outcome {
-    println!("{}:", case.name);
     let o = run(case);
     let (c, c_lat, c_meas) = (case.c, o.pred.c_lat, o.c_meas);
     let err_lat = (c_meas - c_lat).abs() / c_lat;
     let err_cont = (c_meas - c).abs() / c;
     let disp = (c_lat - c).abs() / c;
     let err_rx = (c_meas - o.pred.c_lat_rx).abs() / o.pred.c_lat_rx;
-    println!(
+    let mut log = format!("{}:\n{}", case.name, o.log);
+    writeln!(
+        log,
         "  c_lat(space only) = {:.3} m/s, c_lat(rx spectrum) = {:.3} m/s, drive energy above the band = {:.1e}, too slow for the window = {:.1e}",
         o.pred.c_lat_space, o.pred.c_lat_rx, o.pred.above_band, o.pred.slow
-    );
-    println!(
+    )
+    .unwrap();
+    writeln!(
+        log,
         "  sampling: every 2nd sample changes c_meas by {:.1e}; truncation bound {:.1e}; ∫v² rx2/rx1 − 1 = {:.1e}",
         o.c_meas_half / c_meas - 1.0,
         o.truncation,
         o.energy_ratio - 1.0
-    );
-    println!(
+    )
+    .unwrap();
+    write!(
+        log,
         "  c = {c:.3} m/s, c_lat = {c_lat:.3} m/s, c_meas = {c_meas:.3} m/s | \
          |c_meas−c_lat|/c_lat = {:.4} %, |c_meas−c|/c = {:.4} %, |c_lat−c|/c = {:.4} %, \
          |c_meas−c_lat(rx)|/c_lat(rx) = {:.1e} | {:.2} s",
@@ -716,13 +751,28 @@ fn check(case: &Case) -> Outcome {
         100.0 * disp,
         err_rx,
         o.elapsed
-    );
+    )
+    .unwrap();
+    // One print per case, so that parallel tests do not interleave their lines.
+    println!("{log}");
+    for (r, &t) in o.tails.iter().enumerate() {
+        assert!(
+            t < 1e-5,
+            "{}: the window is not quiet at its end at receiver {r} ({t:.2e})",
+            case.name
+        );
+    }
     assert!(
         o.pred.above_band < 1e-4,
         "{}: the pulse is too short for the lattice",
         case.name
     );
     assert!(o.truncation < 1e-4, "{}: window truncation", case.name);
+    assert!(
+        o.pred.slow < 2e-5,
+        "{}: too much of the pulse is slower than the window allows",
+        case.name
+    );
     assert!(
         err_lat < MEASUREMENT_TOL,
         "{}: c_meas = {c_meas} m/s vs lattice prediction {c_lat} m/s ({:.3} % > {:.1} %)",
@@ -846,42 +896,69 @@ fn bloch_analysis_reproduces_physics_md_4_5() {
             );
         }
     }
-    // FCC: Hermitian matrix, decoupled (u_x, θ_y) and u_z sectors along [001], and the
-    // hand-derived layer chains (module comment) for P and for S without rotation.
+    // FCC: Hermitian matrix, decoupled (u_x, θ_y), u_z and (u_y, θ_x, θ_z) sectors along
+    // [001], and the closed forms of the module comment (s = k h).
     let h = d / SQRT_2;
-    for mode in [RotationMode::None, RotationMode::Independent] {
+    let (ct, cb) = (g, g);
+    for mode in [
+        RotationMode::None,
+        RotationMode::Independent,
+        RotationMode::Averaged,
+    ] {
         let model = BlochModel::new(Packing::Fcc, d, m, rotation(Packing::Fcc, mode));
-        for &sh in &[0.1, 0.7, 2.0] {
+        for &sh in &[0.1, 0.7, 2.0, 3.0] {
             let km = model.matrix(DVec3::new(0.0, 0.0, sh / h));
-            let scale = km[2][2].abs();
+            let sector = |i: usize| match i {
+                0 | 4 => 0,
+                2 => 1,
+                _ => 2,
+            };
             for r in 0..6 {
                 for c in 0..6 {
+                    // Compare entries in consistent units (forces vs moments).
+                    let scale = (km[r][r].abs() * km[c][c].abs()).sqrt().max(1e-300);
                     let herm = (km[r][c] - km[c][r].conj()).abs();
                     assert!(
                         herm < 1e-12 * scale,
                         "FCC {mode:?} not Hermitian at {r},{c}"
                     );
-                    let sector = |i: usize| match i {
-                        0 | 4 => 0,
-                        2 => 1,
-                        _ => 2,
-                    };
-                    if sector(r) != sector(c) && sector(r) < 2 && sector(c) < 2 {
-                        assert!(km[r][c].abs() < 1e-12 * scale, "FCC coupling {r},{c}");
-                    }
-                    if (sector(r) < 2) != (sector(c) < 2) {
-                        assert!(km[r][c].abs() < 1e-12 * scale, "FCC coupling {r},{c}");
+                    if sector(r) != sector(c) {
+                        assert!(
+                            km[r][c].abs() < 1e-12 * scale,
+                            "FCC {mode:?} coupling {r},{c}"
+                        );
                     }
                 }
             }
-            let p = model.omega2(sh / h, 2) * rho * h * h;
-            let p_exact = 4.0 * g * (1.0 - sh.cos()) + lam * sh.sin().powi(2);
-            assert!((p / p_exact - 1.0).abs() < 1e-12, "FCC {mode:?} P at {sh}");
-            if mode == RotationMode::None {
-                let sw = model.omega2(sh / h, 0) * rho * h * h;
-                let s_exact = 4.0 * g * (1.0 - sh.cos());
-                assert!((sw / s_exact - 1.0).abs() < 1e-12, "FCC S none at {sh}");
+            let (cs, sn) = (sh.cos(), sh.sin());
+            let close = |x: f64, y: f64, what: &str| {
+                assert!(
+                    (x / y - 1.0).abs() < 1e-12,
+                    "FCC {mode:?} {what} at {sh}: {x} vs {y}"
+                )
+            };
+            close(
+                km[2][2].re,
+                SQRT_2 * d * (4.0 * g * (1.0 - cs) + lam * sn * sn),
+                "k_zz",
+            );
+            let kxx = match mode {
+                RotationMode::Averaged => {
+                    SQRT_2 * g * d * (4.0 * (1.0 - cs) - 0.5 * (1.0 - (2.0 * sh).cos()))
+                }
+                _ => 4.0 * SQRT_2 * g * d * (1.0 - cs),
+            };
+            close(km[0][0].re, kxx, "k_xx");
+            if mode == RotationMode::Independent {
+                close(km[0][4].im, 2.0 * g * d * d * sn, "k_x,θy");
+                assert!(km[0][4].re.abs() < 1e-12 * km[0][4].im.abs());
+                let ktt = SQRT_2 * d.powi(3) / 4.0
+                    * (g * (5.0 + 3.0 * cs) + (6.0 * cb + 2.0 * ct) * (1.0 - cs));
+                close(km[4][4].re, ktt, "k_θyθy");
             }
+            // The layer chains in the form ρω²h² = …
+            let p = model.omega2(sh / h, 2) * rho * h * h;
+            close(p, 4.0 * g * (1.0 - cs) + lam * sn * sn, "P chain");
         }
         // Long-wave limit: vs with rotation, √2 vs without.
         let k = 1e-3 / h;
@@ -983,6 +1060,6 @@ fn s_wave_fcc_independent_rotation() {
         RotationMode::Independent,
         Wave::S,
         steel().vs(),
-        24.0,
+        28.0,
     ));
 }

@@ -149,35 +149,41 @@ impl StepKernels {
         let g2 = 2.0 * sys.material.shear_modulus;
         let (pos, vel, omega) = (&sys.pos, &sys.vel, &sys.omega);
         let (ends, image, shifts) = (&sys.ends, &sys.image, &sys.image_shifts);
-        // Returns the rotated τ (with increment) and the pair-frame rotation for Δφ.
         let bond = move |b: usize, tau: &mut DVec3, phi: Option<&mut DVec3>| {
             let e = ends[b];
             let (i, j) = (e[0] as usize, e[1] as usize);
             let r = pair_vector(pos, shifts, e, image[b]);
-            let dv = vel[j] - vel[i];
-            let len = r.length();
-            let n = r / len;
-            // Positions before the drift are r − Δt Δv (no stored normal needed); the
-            // increment is evaluated at mid-step, which keeps the update second order
-            // (an end-of-step normal leaves an O(Δt²) error per step in a rotating pair).
-            let n_old = (r - dv * dt).normalize();
-            let r_mid = r - dv * (0.5 * dt);
-            let len_mid = r_mid.length();
-            let n_mid = r_mid / len_mid;
+            let du = (vel[j] - vel[i]) * dt;
+            let inv_len = 1.0 / r.length();
+            let n = r * inv_len;
+            // The axis before the drift is r − Δu (no stored normal needed). The increment
+            // uses the mid-step vector r − Δu/2, which keeps it second order (an end-of-step
+            // axis leaves an O(Δt²) error per step in a rotating pair).
+            let n_old = (r - du).normalize();
+            let r_mid = r - du * 0.5;
             let (wi, wj) = match MODE {
                 MODE_NONE => (DVec3::ZERO, DVec3::ZERO),
                 _ => (omega[i], omega[j]),
             };
-            let spin = 0.5 * (wi + wj).dot(n_mid) * dt;
-            let mut t = rotate_from_to(*tau, n_old, n);
+            let w_sum = wi + wj;
+            // Δl = Δu⊥ − (r/2)(ω̃_i + ω̃_j)Δt × n at mid-step, written without normalising r_mid.
+            let dl = du
+                - r_mid * (r_mid.dot(du) / r_mid.length_squared())
+                - (w_sum * (0.5 * dt)).cross(r_mid);
+            // τ ⊥ n_old, so the rotation n_old → n reduces to τ − (τ·n)(n_old + n)/(1 + n_old·n).
+            let inv_c1 = 1.0 / (1.0 + n_old.dot(n));
+            let mut t = *tau - (n_old + n) * (tau.dot(n) * inv_c1);
+            let spin = 0.5 * w_sum.dot(n) * dt;
             if MODE != MODE_NONE {
                 t = rotate_about(t, n, spin);
             }
-            let dl = (dv - n_mid * dv.dot(n_mid) - ((wi + wj) * (0.5 * len_mid)).cross(n_mid)) * dt;
-            t += dl * (g2 / len_mid);
+            t += dl * (g2 * inv_len);
             *tau = t - n * t.dot(n);
             if let Some(p) = phi {
-                let q = rotate_about(rotate_from_to(*p, n_old, n), n, spin);
+                // Δφ has a twist part along n_old, so it takes the full Rodrigues rotation.
+                let k = n_old.cross(n);
+                let kp = k.cross(*p);
+                let q = rotate_about(*p + kp + k.cross(kp) * inv_c1, n, spin);
                 *p = q + (omega[i] - omega[j]) * dt;
             }
         };
@@ -259,7 +265,7 @@ pub fn bond_force<const OWN: bool>(
     phi: DVec3,
 ) -> (DVec3, DVec3, DVec3) {
     let len = r.length();
-    let n = r / len;
+    let n = r * (1.0 / len);
     let eps = (len - r0) / r0;
     let sigma = 2.0 * p.shear_modulus * eps + 0.5 * p.lambda * eps_v_sum;
     let force = (n * sigma + tau) * area;

@@ -1,0 +1,127 @@
+"""Bloch-wave dispersion of the simple-cubic MCA lattice (physics.md 2.4, 3, 4.5)
+and the lattice-dispersed shape of a pulse, for deriving test tolerances.
+
+Linearised interior law for identical automata (spacing d, S = d^2, q = d/2,
+m = rho d^3), per bond j of i along the unit vector n:
+    normal      F = (2 G S/d) n n.(u_j - u_i)
+    tangential  F = (2 G S/d) [ (u_j - u_i)_perp - (d/2)(th~_i + th~_j) x n ]
+    many-body   F = S lambda (ev_i + ev_j)/2 n,  ev_i = (1/2d) sum_j n.(u_j - u_i)
+    moment      M = (d/2) n x F_tangential - S d [c_t P_n + c_b (1 - P_n)](th_i - th_j)
+with th~ = 0 (mode none), th (independent: own rotation, Euler equation with J),
+or Omega = (1/4d) sum_j n x (u_j - u_i) (averaged, no moments). A plane wave
+(U, Th) exp(i(k.x - w t)) gives w^2 M x = K(k) x with K Hermitian.
+"""
+
+import math
+
+import numpy as np
+from scipy.linalg import eigh
+
+_AXES = np.eye(3)
+
+
+def _cross_matrix(n):
+    """[n]_x with [n]_x v = n x v."""
+    return np.array([[0.0, -n[2], n[1]], [n[2], 0.0, -n[0]], [-n[1], n[0], 0.0]])
+
+
+def sc_stiffness(k, d, G, lam, mode, c_t=None, c_b=None):
+    """Stiffness matrix K(k) per automaton (3x3 for none/averaged, 6x6 with the
+    rotations for independent) so that w^2 m U = (K x)_U, w^2 J Th = (K x)_Th."""
+    c_t = G if c_t is None else c_t
+    c_b = G if c_b is None else c_b
+    S = d * d
+    k = np.asarray(k, dtype=float)
+    rot = mode == "independent"
+    nd = 6 if rot else 3
+    K = np.zeros((nd, nd), dtype=complex)
+    sin_k = np.sin(k * d)
+    # averaged mode: Omega = A U with A = (i/2d) sum_a sin(k_a d) [e_a]_x
+    A = sum((0.5j / d) * sin_k[a] * _cross_matrix(_AXES[a]) for a in range(3))
+    for a in range(3):
+        for sign in (1.0, -1.0):
+            n = sign * _AXES[a]
+            e = np.exp(1j * k.dot(n) * d)
+            Pn = np.outer(n, n)
+            Pt = np.eye(3) - Pn
+            N = _cross_matrix(n)
+            # force on i, F = Fu U + Fth Th (linear in the wave amplitudes)
+            Fu = (2 * G * S / d) * (e - 1.0) * (Pn + Pt)
+            Fth = np.zeros((3, 3), dtype=complex)
+            tang = -(2 * G * S / d) * (d / 2) * (1.0 + e)  # multiplies (th~ x n) = -[n]_x th~
+            if mode == "independent":
+                Fth += tang * (-N)
+            elif mode == "averaged":
+                Fu = Fu + tang * (-N) @ A
+            elif mode != "none":
+                raise ValueError(f"unknown rotation mode {mode!r}")
+            K[:3, :3] -= Fu
+            if rot:
+                K[:3, 3:] -= Fth
+                # moment of the tangential force plus the relative-rotation moment
+                Mu = (d / 2) * N @ ((2 * G * S / d) * (e - 1.0) * Pt)
+                Mth = (d / 2) * N @ (tang * (-N))
+                Mth = Mth - S * d * (c_t * Pn + c_b * Pt) * (1.0 - e)
+                K[3:, :3] -= Mu
+                K[3:, 3:] -= Mth
+    K[:3, :3] += (S * lam / d) * np.outer(sin_k, sin_k)
+    return K
+
+
+def sc_branch(direction, polarization, s, d, rho, G, lam, mode, inertia=None, **kw):
+    """Angular frequency w(s) of the branch polarised closest to `polarization`
+    for wave vectors k = (s/d) * direction (s = |k| d). inertia = J/(m d^2)
+    (default 1/6: cube)."""
+    n = np.asarray(direction, float) / np.linalg.norm(direction)
+    pol = np.asarray(polarization, float) / np.linalg.norm(polarization)
+    m = rho * d**3
+    J = m * d * d * (1.0 / 6.0 if inertia is None else inertia)
+    out = []
+    for si in np.atleast_1d(s):
+        K = sc_stiffness(si / d * n, d, G, lam, mode, **kw)
+        M = np.diag([m] * 3 + [J] * (K.shape[0] - 3))
+        w2, vec = eigh(K, M)
+        # vectors are M-normalised: sqrt(m)|pol.U| is the share of the mode in the
+        # wanted translation (optical modes are mostly rotation and score low)
+        overlap = np.abs(pol @ vec[:3, :])
+        out.append(math.sqrt(max(w2[int(np.argmax(overlap))], 0.0)))
+    return np.array(out)
+
+
+def sine_dome_spectrum(w, T, F0=1.0):
+    """F^(w) = int F(t) exp(-i w t) dt for F = F0 sin(pi t/T) on [0, T]."""
+    w = np.asarray(w, dtype=float)
+    w0 = math.pi / T
+    den = w0 * w0 - w * w
+    near = np.abs(den) < 1e-9 * w0 * w0
+    safe = np.where(near, 1.0, den)
+    val = F0 * w0 * (1.0 + np.exp(-1j * w * T)) / safe
+    return np.where(near, F0 * T / 2 * np.exp(-1j * w0 * T / 2) / 1j, val)  # limit at w = w0
+
+
+def dispersed_pulse(r, t, T, s, w, d):
+    """1-D far-field profile at time t of a pulse radiated with the time function
+    F(t) (sine dome of duration T, unit amplitude) through a branch w(s), k = s/d:
+    u(r) = (1/pi) Re int_0^kmax F^(w) exp(i(w t - k r)) (dw/dk) dk.
+    The branch is cut at its first frequency maximum (no propagation above)."""
+    s, w = np.asarray(s, float), np.asarray(w, float)
+    top = np.argmax(np.diff(w) <= 0) if np.any(np.diff(w) <= 0) else len(w) - 1
+    s, w = s[: top + 1], w[: top + 1]
+    k = s / d
+    dw = np.gradient(w, k)
+    r = np.asarray(r, float)
+    F = sine_dome_spectrum(w, T)
+    ph = np.exp(1j * (np.outer(np.ones_like(r), w * t) - np.outer(r, k)))
+    return np.trapezoid(F * dw * ph, k, axis=1).real / math.pi
+
+
+def dispersed_peak_radius(t, T, s, w, d, r_guess):
+    """Radius of the maximum of dispersed_pulse near r_guess (search +-1.5 pulse widths)."""
+    c0 = w[1] / (s[1] / d)  # long-wave speed from the first step
+    r = np.linspace(r_guess - 1.5 * c0 * T, r_guess + 1.5 * c0 * T, 3001)
+    u = dispersed_pulse(r, t, T, s, w, d)
+    i = int(np.argmax(u))
+    if 0 < i < len(r) - 1:  # parabola through the three top samples
+        y0, y1, y2 = u[i - 1 : i + 2]
+        return r[i] + 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2) * (r[1] - r[0])
+    return r[i]
