@@ -166,18 +166,20 @@ impl StepKernels {
                 _ => (omega[i], omega[j]),
             };
             let w_sum = wi + wj;
-            // Δl = Δu⊥ − (r/2)(ω̃_i + ω̃_j)Δt × n at mid-step, written without normalising r_mid.
+            // Δl = Δu⊥ − (r/2)(ω̃_i + ω̃_j)Δt × n at mid-step.
+            let inv_len_mid = 1.0 / r_mid.length();
             let dl = du
-                - r_mid * (r_mid.dot(du) / r_mid.length_squared())
+                - r_mid * (r_mid.dot(du) * inv_len_mid * inv_len_mid)
                 - (w_sum * (0.5 * dt)).cross(r_mid);
             // τ ⊥ n_old, so the rotation n_old → n reduces to τ − (τ·n)(n_old + n)/(1 + n_old·n).
             let inv_c1 = 1.0 / (1.0 + n_old.dot(n));
             let mut t = *tau - (n_old + n) * (tau.dot(n) * inv_c1);
-            let spin = 0.5 * w_sum.dot(n) * dt;
+            let spin = 0.5 * w_sum.dot(r_mid) * inv_len_mid * dt;
             if MODE != MODE_NONE {
                 t = rotate_about(t, n, spin);
             }
-            t += dl * (g2 * inv_len);
+            // Compliance q_ij/(2G) + q_ji/(2G) = r/(2G) at mid-step.
+            t += dl * (g2 * inv_len_mid);
             *tau = t - n * t.dot(n);
             if let Some(p) = phi {
                 // Δφ has a twist part along n_old, so it takes the full Rodrigues rotation.

@@ -2,5 +2,6 @@
 //! and its golden-force tests (docs/interaction.md describes them for users).
 
 pub mod mca_elastic;
+pub mod reference;
 
 pub use mca_elastic::{ElasticParams, StepKernels};

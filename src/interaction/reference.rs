@@ -1,0 +1,99 @@
+//! A plain, serial reference implementation of the `mca_elastic` passes B and C, written
+//! straight from physics.md (§1.4–1.7, §3) with no algebraic shortcuts: Rodrigues rotation
+//! of the stored vectors, explicit normals, per-bond forces scattered to both ends. The
+//! fast kernels are tested against it (tests/reference.rs).
+
+use crate::system::System;
+use glam::DVec3;
+
+fn rodrigues(x: DVec3, axis: DVec3, angle: f64) -> DVec3 {
+    if angle == 0.0 {
+        return x;
+    }
+    let (s, c) = angle.sin_cos();
+    x * c + axis.cross(x) * s + axis * (axis.dot(x) * (1.0 - c))
+}
+
+/// Rotation of x by the rotation that takes unit a to unit b (about a × b).
+fn rotate_between(x: DVec3, a: DVec3, b: DVec3) -> DVec3 {
+    let k = a.cross(b);
+    let s = k.length();
+    if s < 1e-300 {
+        return x;
+    }
+    rodrigues(x, k / s, s.atan2(a.dot(b)))
+}
+
+/// Pass B, reference: update τ (and Δφ) of every bond over one step.
+pub fn update_bonds(sys: &mut System, dt: f64) {
+    let g = sys.material.shear_modulus;
+    let mode = sys.rotation.mode;
+    for b in 0..sys.n_bonds() {
+        let [i, j] = sys.ends[b].map(|x| x as usize);
+        let r = sys.pair_vector(b);
+        let dv = sys.vel[j] - sys.vel[i];
+        let n = r.normalize();
+        let r_old = r - dv * dt;
+        let n_old = r_old.normalize();
+        let r_mid = 0.5 * (r + r_old);
+        let n_mid = r_mid.normalize();
+        let (q_i, q_j) = (0.5 * r_mid.length(), 0.5 * r_mid.length());
+        let (wi, wj) = if mode == crate::rotation::RotationMode::None {
+            (DVec3::ZERO, DVec3::ZERO)
+        } else {
+            (sys.omega[i], sys.omega[j])
+        };
+        // Pair-axis rate ω_ij = n × (v_j − v_i)/r and the contact-point slip (physics.md §1.4).
+        let w_pair = n_mid.cross(dv) / r_mid.length();
+        let dl = ((w_pair - wi) * q_i + (w_pair - wj) * q_j).cross(n_mid) * dt;
+        let spin = 0.5 * (wi + wj).dot(n_mid) * dt;
+        let mut t = rodrigues(rotate_between(sys.tau[b], n_old, n), n, spin);
+        t += dl / (q_i / (2.0 * g) + q_j / (2.0 * g));
+        t -= n * t.dot(n);
+        sys.tau[b] = t;
+        if mode.has_own_dof() {
+            let p = rodrigues(rotate_between(sys.phi[b], n_old, n), n, spin);
+            sys.phi[b] = p + (sys.omega[i] - sys.omega[j]) * dt;
+        }
+    }
+}
+
+/// Pass C, reference: forces and moments on the real automata from per-bond values.
+pub fn forces(sys: &System) -> (Vec<DVec3>, Vec<DVec3>) {
+    let m = &sys.material;
+    let rot = &sys.rotation;
+    let own = rot.mode.has_own_dof();
+    let n_real = sys.n_real;
+    let mut f = vec![DVec3::ZERO; n_real];
+    let mut mom = vec![DVec3::ZERO; n_real];
+    for b in 0..sys.n_bonds() {
+        let [i, j] = sys.ends[b].map(|x| x as usize);
+        let r = sys.pair_vector(b);
+        let len = r.length();
+        let n = r / len;
+        let strain = (len - sys.r0[b]) / sys.r0[b];
+        let sigma =
+            2.0 * m.shear_modulus * strain + m.lambda() * 0.5 * (sys.eps_v[i] + sys.eps_v[j]);
+        let force = (n * sigma + sys.tau[b]) * sys.area[b];
+        let (q_i, q_j) = (0.5 * len, 0.5 * len);
+        let k = if own {
+            let phi = sys.phi[b];
+            let twist = n * phi.dot(n);
+            -(twist * rot.c_t + (phi - twist) * rot.c_b) * (sys.area[b] * len)
+        } else {
+            DVec3::ZERO
+        };
+        f[i] += force;
+        if own {
+            mom[i] += (n * q_i).cross(force) + k;
+        }
+        if j < n_real {
+            f[j] -= force;
+            if own {
+                // The contact point seen from j is at −q_ji n; the force on j is −F.
+                mom[j] += (-n * q_j).cross(-force) - k;
+            }
+        }
+    }
+    (f, mom)
+}
