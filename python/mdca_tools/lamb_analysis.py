@@ -36,8 +36,8 @@ import numpy as np
 from scipy.interpolate import CloughTocher2DInterpolator
 
 from .lamb import lamb_sine_dome_surface_w
-from .lamb_axis import lamb_sine_dome_axis_w
-from .lattice_dispersion import dispersed_peak_radius, sc_branch
+from .lamb_axis import lamb_axis_response, lamb_sine_dome_axis_w
+from .lattice_dispersion import dispersed_peak_radius, dispersed_source, sc_branch
 from .rayleigh import rayleigh_speed
 
 _UNITS = {"N": 1.0, "kN": 1e3, "MN": 1e6, "mN": 1e-3,
@@ -167,16 +167,24 @@ def leading_edge(r, y, level):
     return float(r[j] + (a[j] - level) / (a[j] - a[j + 1]) * (r[j + 1] - r[j]))
 
 
-def _branch_shift(run, t, direction, polarization):
-    """(long-wave speed, peak shift from lattice dispersion) of the sc branch with
-    this polarisation; (None, 0) for packings without a model."""
+def _branch(run, direction, polarization):
+    """(s, w) of the sc branch with this polarisation, or None for other packings."""
     if run.packing != "cubic":
-        return None, 0.0
+        return None
     n = np.asarray(direction, float)
     # along [100] the zone edge is s = pi, along a face diagonal s = pi sqrt 2
     s_max = math.pi / np.max(np.abs(n / np.linalg.norm(n)))
     s = np.linspace(1e-4, s_max, 1500)
-    w = sc_branch(n, polarization, s, run.d, run.rho, run.G, run.lam, run.mode)
+    return s, sc_branch(n, polarization, s, run.d, run.rho, run.G, run.lam, run.mode)
+
+
+def _branch_shift(run, t, direction, polarization):
+    """(long-wave speed, peak shift of a far-field pulse by lattice dispersion);
+    (None, 0) for packings without a model."""
+    b = _branch(run, direction, polarization)
+    if b is None:
+        return None, 0.0
+    s, w = b
     c0 = w[0] / (s[0] / run.d)
     r0 = c0 * (t - run.T / 2)
     return c0, dispersed_peak_radius(t, run.T, s, w, run.d, r0) - r0
@@ -209,27 +217,44 @@ def measure_p_axis(run, frame):
     R = np.linalg.norm(run.x0[col], axis=1)
     uz = run.displacement(frame)[col, 2]
     win = (R >= vp * (t - T)) & (R <= vp * t + vp * T / 4)
-    hw = vp * T / 4
-    r_peak, y_peak = fit_peak(R[win], (R * uz)[win], hw)
+    Rw, hw = R[win], vp * T / 4
+    r_peak, y_peak = fit_peak(Rw, (R * uz)[win], hw)
     edge = leading_edge(R[R >= r_peak], (R * uz)[R >= r_peak], 0.05 * y_peak)
-    # the exact half-space solution at the same radii, through the same estimators
-    ue = np.array([lamb_sine_dome_axis_w([t], ri, vp, run.vs, run.rho, run.F0, T)[0]
-                   for ri in R[win]])
-    ex_peak, ex_val = fit_peak(R[win], R[win] * ue, hw)
-    ok = R[win] >= ex_peak
-    ex_edge = leading_edge(R[win][ok], (R[win] * ue)[ok], 0.05 * ex_val)
-    c0, shift = _branch_shift(run, t, [0, 0, 1], [0, 0, 1])
+
+    def estimates(u):  # the same estimators on a model sampled at the same radii
+        pk, val = fit_peak(Rw, Rw * u, hw)
+        return pk, val, leading_edge(Rw[Rw >= pk], (Rw * u)[Rw >= pk], 0.05 * val)
+
+    # exact half-space solution (near field included)
+    ue = np.array([lamb_sine_dome_axis_w([t], ri, vp, run.vs, run.rho, run.F0, T)[0] for ri in Rw])
+    ex_peak, ex_val, ex_edge = estimates(ue)
+    # the same with the load history dispersed by the lattice P branch over the
+    # travel distance: on the axis ahead of the S arrival the exact response is
+    # built from P paths only, so this keeps near field and dispersion together
+    # (adding the two shifts instead misses ~0.8 mm at 20 us, checked against a
+    # full-space lattice run)
+    b = _branch(run, [0, 0, 1], [0, 0, 1])
+    pred_peak, pred_val, pred_edge = ex_peak, ex_val, ex_edge
+    if b is not None and np.all(t + T < Rw / run.vs):
+        s, w = b
+        ud = []
+        for ri in Rw:
+            sg = np.linspace(-T, t - ri / vp + T / 50, 4001)
+            F = run.F0 * dispersed_source(ri, sg, T, s, w, run.d)
+            ud.append(lamb_axis_response(t, ri, vp, run.vs, run.rho, sg, F))
+        pred_peak, pred_val, pred_edge = estimates(np.array(ud))
     theory = vp * (t - T / 2)
-    pred = ex_peak + shift
     return {
         "peak_radius": r_peak, "peak_theory": theory,
         "peak_error": (r_peak - theory) / theory,
-        "peak_exact_continuum": ex_peak, "dispersion_shift": shift,
-        "peak_predicted": pred, "peak_error_predicted": (r_peak - pred) / pred,
+        "peak_exact_continuum": ex_peak,
+        "peak_predicted": pred_peak, "peak_error_predicted": (r_peak - pred_peak) / pred_peak,
+        "dispersion_shift": pred_peak - ex_peak,
         "peak_amplitude": y_peak / r_peak, "peak_amplitude_exact": ex_val / ex_peak,
+        "peak_amplitude_predicted": pred_val / pred_peak,
         "leading_edge": edge, "leading_edge_theory": vp * t,
         "leading_edge_error": (edge - vp * t) / (vp * t),
-        "leading_edge_exact_continuum": ex_edge,
+        "leading_edge_exact_continuum": ex_edge, "leading_edge_predicted": pred_edge,
         "column_offset": float(np.hypot(*run.x0[col[0], :2])),
     }
 
@@ -399,7 +424,7 @@ def format_table(res):
     p, s, su = res["p_axis"], res["s_ray"], res["surface"]
     rows = [
         ("P peak radius on axis [mm]", p["peak_theory"], p["peak_predicted"], p["peak_radius"]),
-        ("P leading edge (5 %) [mm]", p["leading_edge_theory"], p["leading_edge_exact_continuum"], p["leading_edge"]),
+        ("P leading edge (5 %) [mm]", p["leading_edge_theory"], p["leading_edge_predicted"], p["leading_edge"]),
         (f"S peak radius at {s['angle_deg']:g} deg [mm]", s["peak_theory"], s["peak_predicted"], s["peak_radius"]),
         ("Rayleigh peak x (surface) [mm]", su["peak_x_exact"], su["peak_x_exact_depth"], su["peak_x"]),
     ]
@@ -409,8 +434,9 @@ def format_table(res):
     for name, th, pr, me in rows:
         out.append(f"{name:34s}{mm(th)}{mm(pr)}{mm(me)}{pct(me, th)}{pct(me, pr)}")
     out += [
-        f"{'P peak u_z [nm]':34s}{p['peak_amplitude_exact'] * 1e9:10.3f}{'':10s}{p['peak_amplitude'] * 1e9:10.3f}"
-        f"{pct(p['peak_amplitude'], p['peak_amplitude_exact'])}",
+        f"{'P peak u_z [nm]':34s}{p['peak_amplitude_exact'] * 1e9:10.3f}{p['peak_amplitude_predicted'] * 1e9:10.3f}"
+        f"{p['peak_amplitude'] * 1e9:10.3f}{pct(p['peak_amplitude'], p['peak_amplitude_exact'])}"
+        f"{pct(p['peak_amplitude'], p['peak_amplitude_predicted'])}",
         f"{'S speed from the peak [m/s]':34s}{res['vs']:10.1f}{s['lattice_speed']:10.1f}{s['speed_measured']:10.1f}"
         f"{pct(s['speed_measured'], res['vs'])}{pct(s['speed_measured'], s['lattice_speed'])}",
         f"{'Rayleigh peak u_z [nm]':34s}{su['peak_value_exact'] * 1e9:10.3f}{su['peak_value_exact_depth'] * 1e9:10.3f}"

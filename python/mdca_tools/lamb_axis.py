@@ -71,3 +71,14 @@ def lamb_sine_dome_axis_w(t, z, vp, vs, rho, F0, T):
 
     t = np.asarray(t, dtype=float)
     return scale * np.array([one(ti) for ti in t.ravel()]).reshape(t.shape)
+
+
+def lamb_axis_response(t, z, vp, vs, rho, s, F):
+    """Axis displacement at time t for an arbitrary load history F sampled at
+    the times s (F ~ 0 at s[0]; s must extend past t - z/vp so that the P jump
+    of the step response lies inside): u = int F'(s) W(t - s) ds = -int F dW(t - s),
+    summed as a Stieltjes sum, which needs no derivative of F. Lets a
+    lattice-dispersed load (mdca_tools.lattice_dispersion) replace the dome."""
+    W = lamb_step_axis_w(t - np.asarray(s, float), z, vp, vs, rho)
+    F = np.asarray(F, float)
+    return float(-np.sum(0.5 * (F[1:] + F[:-1]) * np.diff(W)))

@@ -99,25 +99,38 @@ def sine_dome_spectrum(w, T, F0=1.0):
     return np.where(near, F0 * T / 2 * np.exp(-1j * w0 * T / 2) / 1j, val)  # limit at w = w0
 
 
-def dispersed_pulse(r, t, T, s, w, d):
-    """1-D far-field profile at time t of a pulse radiated with the time function
-    F(t) (sine dome of duration T, unit amplitude) through a branch w(s), k = s/d:
-    u(r) = (1/pi) Re int_0^kmax F^(w) exp(i(w t - k r)) (dw/dk) dk.
-    The branch is cut at its first frequency maximum (no propagation above)."""
+def _cut_branch(s, w):
+    """The branch up to its first frequency maximum (no propagation above)."""
     s, w = np.asarray(s, float), np.asarray(w, float)
-    top = np.argmax(np.diff(w) <= 0) if np.any(np.diff(w) <= 0) else len(w) - 1
-    s, w = s[: top + 1], w[: top + 1]
+    falls = np.flatnonzero(np.diff(w) <= 0)
+    top = falls[0] if len(falls) else len(w) - 1
+    return s[: top + 1], w[: top + 1]
+
+
+def dispersed_pulse(r, t, T, s, w, d):
+    """1-D far-field profile of a unit sine dome (duration T) radiated through a
+    branch w(s), k = s/d, at radii r and times t (broadcast against each other):
+    u(r, t) = (1/pi) Re int_0^kmax F^(w) exp(i(w t - k r)) (dw/dk) dk."""
+    s, w = _cut_branch(s, w)
     k = s / d
     dw = np.gradient(w, k)
-    r = np.asarray(r, float)
-    F = sine_dome_spectrum(w, T)
-    ph = np.exp(1j * (np.outer(np.ones_like(r), w * t) - np.outer(r, k)))
-    return np.trapezoid(F * dw * ph, k, axis=1).real / math.pi
+    r, t = np.broadcast_arrays(np.asarray(r, float), np.asarray(t, float))
+    F = sine_dome_spectrum(w, T) * dw
+    ph = np.exp(1j * (np.outer(t.ravel(), w) - np.outer(r.ravel(), k)))
+    return (np.trapezoid(F * ph, k, axis=1).real / math.pi).reshape(r.shape)
+
+
+def dispersed_source(r, tau, T, s, w, d):
+    """The sine dome as it arrives at distance r, against the retarded time
+    tau = t - r/c0 (c0 the long-wave speed of the branch); equals the dome for a
+    non-dispersive branch."""
+    c0 = w[0] / (s[0] / d)
+    return dispersed_pulse(r, np.asarray(tau, float) + r / c0, T, s, w, d)
 
 
 def dispersed_peak_radius(t, T, s, w, d, r_guess):
     """Radius of the maximum of dispersed_pulse near r_guess (search +-1.5 pulse widths)."""
-    c0 = w[1] / (s[1] / d)  # long-wave speed from the first step
+    c0 = w[0] / (s[0] / d)  # long-wave speed (s[0] is small)
     r = np.linspace(r_guess - 1.5 * c0 * T, r_guess + 1.5 * c0 * T, 3001)
     u = dispersed_pulse(r, t, T, s, w, d)
     i = int(np.argmax(u))
