@@ -17,11 +17,14 @@ duration T. At the frame time t the script measures
   RMS difference over the Rayleigh pulse;
 * time traces at surface receivers r = 5, 10, 15 cm if the frames allow it.
 
-"theory" is the continuum far-field or exact value; "predicted" adds what is
-known to move the measured numbers: the exact near field on the axis
-(mdca_tools.lamb_axis), the lattice dispersion of the sc MCA at the pulse scale
-(mdca_tools.lattice_dispersion, cubic packing only) and, for the surface, the
-depth d/2 of the automaton centres (source and receiver).
+"theory" is the continuum value (far field, or the exact solutions).
+"predicted" adds what is known to move the measured numbers on the sc lattice
+(cubic packing; mdca_tools.lattice_dispersion): on the axis the exact
+half-space solution (mdca_tools.lamb_axis, near field included) driven by the
+load as dispersed by the lattice P branch; along the S ray the dispersion shift
+of the lattice SV branch; on the surface the exact trace filtered by the
+Rayleigh branch and surface amplitude of the lattice half-space (which also
+accounts for the depth d/2 of source and receivers).
 """
 
 import argparse
@@ -30,14 +33,16 @@ import math
 import re
 import sys
 import tomllib
+import warnings
 
 import h5py
 import numpy as np
+from scipy.integrate import IntegrationWarning
 from scipy.interpolate import CloughTocher2DInterpolator
 
-from .lamb import lamb_sine_dome_surface_w
+from .lamb import _convolve, lamb_constants, lamb_sine_dome_surface_w
 from .lamb_axis import lamb_axis_response, lamb_sine_dome_axis_w
-from .lattice_dispersion import dispersed_peak_radius, dispersed_source, sc_branch
+from .lattice_dispersion import dispersed_peak_radius, dispersed_source, sc_branch, sc_surface_branch
 from .rayleigh import rayleigh_speed
 
 _UNITS = {"N": 1.0, "kN": 1e3, "MN": 1e6, "mN": 1e-3,
@@ -239,7 +244,7 @@ def measure_p_axis(run, frame):
         s, w = b
         ud = []
         for ri in Rw:
-            sg = np.linspace(-T, t - ri / vp + T / 50, 4001)
+            sg = np.linspace(-T, t - ri / vp + T / 50, 2001)
             F = run.F0 * dispersed_source(ri, sg, T, s, w, run.d)
             ud.append(lamb_axis_response(t, ri, vp, run.vs, run.rho, sg, F))
         pred_peak, pred_val, pred_edge = estimates(np.array(ud))
@@ -266,11 +271,11 @@ def measure_s_ray(run, frame, angle_deg=45.0):
     surface force is an undistorted copy of F: by reciprocity its amplitude is
     the free-surface response u_z to an incident plane SV wave, and at 45
     degrees 1/vs^2 - 2p^2 = 0, so that response is real (sqrt 2 per unit
-    incident amplitude, twice the full-space value). Between the critical angle
-    (32.4 degrees) and 90 degrees it is complex elsewhere, i.e. the pulse is
-    mixed with its Hilbert transform and its peak moves; below 32.4 degrees the
-    radiation is weak and vanishes on the axis. 45 degrees also lies in the
-    strong SV lobe beyond the critical angle (Miller & Pursey 1954)."""
+    incident amplitude, twice the full-space value). At the other angles
+    between the critical angle (32.4 degrees) and 90 degrees it is complex: the
+    pulse is mixed with its Hilbert transform and its peak moves. Below 32.4
+    degrees the radiation is weaker and it vanishes on the axis. 45 degrees also
+    lies in the strong SV lobe beyond the critical angle (Miller & Pursey 1954)."""
     t = float(run.times[frame])
     th = math.radians(angle_deg)
     er = np.array([math.sin(th), 0.0, math.cos(th)])
@@ -314,9 +319,26 @@ def rayleigh_depth_factor(kz, vp, vs):
     return (np.exp(-q * kz) - b * np.exp(-s * kz)) / (1.0 - b)
 
 
-def _exact_trace(run, t, x):
-    return np.array([lamb_sine_dome_surface_w([t], xi, run.vp, run.vs, run.rho, run.F0, run.T)[0]
-                     if xi > 0 else 0.0 for xi in x])
+def _exact_trace_parts(run, t, x, parts=5):
+    """The exact surface trace at time t split by emission time: the load rate
+    F' times a piecewise-linear partition of unity over [0, T] with nodes s_j.
+    Returns (s_j, traces [parts, len(x)]); the traces sum to the exact trace."""
+    c = lamb_constants(run.vp, run.vs, run.rho)
+    T, F0 = run.T, run.F0
+    w0 = math.pi / T
+    nodes = np.linspace(0.0, T, parts)
+    step = nodes[1] - nodes[0]
+    sg = np.linspace(0.0, T, 2001)
+    out = np.zeros((parts, len(x)))
+    for j, sj in enumerate(nodes):
+        # scalar lambdas: quad calls g a few hundred thousand times
+        g = lambda s, sj=sj: F0 * w0 * math.cos(w0 * s) * max(0.0, 1.0 - abs(s - sj) / step)
+        gv = F0 * w0 * np.cos(w0 * sg) * np.maximum(0.0, 1.0 - np.abs(sg - sj) / step)
+        cum = np.concatenate([[0.0], np.cumsum(np.diff(sg) * 0.5 * (gv[1:] + gv[:-1]))])
+        g_int = lambda s, cum=cum: float(np.interp(s, sg, cum))
+        for i, xi in enumerate(x):
+            out[j, i] = _convolve(t, xi, c, g, g_int, T) / (c.G * xi)
+    return nodes, out
 
 
 def measure_surface(run, frame):
@@ -328,11 +350,13 @@ def measure_surface(run, frame):
     win = (x >= max(cR * (t - 2 * T), 2 * d)) & (x <= cR * (t + T))
     # exact trace on a fine grid from 0 to beyond the P front (zero outside
     # [c_R (t - T), vp t]) so that the depth filter below sees the whole pulse
-    h = d / 10
+    h = d / 5
     xf = np.arange(h, run.vp * t + 2 * d, h)
     busy = xf >= cR * (t - T) - d
-    wf = np.zeros_like(xf)
-    wf[busy] = _exact_trace(run, t, xf[busy])
+    s_emit, parts_busy = _exact_trace_parts(run, t, xf[busy])
+    parts = np.zeros((len(s_emit), len(xf)))
+    parts[:, busy] = parts_busy
+    wf = parts.sum(axis=0)
     inwin = (xf >= x[win].min()) & (xf <= x[win].max())
     sign = 1.0 if wf[inwin].max() > -wf[inwin].min() else -1.0
     ex_x, ex_val = fit_peak(xf[inwin], wf[inwin], 3 * h, sign)
@@ -347,20 +371,68 @@ def measure_surface(run, frame):
     w_at = np.interp(x[win], xf, wf)
     wd_at = np.interp(x[win], xf, wd)
     rms = lambda a, b: float(np.sqrt(np.mean((a - b) ** 2)))
-    return {
+    # The lattice Rayleigh wave: branch w(k) and surface amplitude of the sc
+    # MCA half-space (mdca_tools.lattice_dispersion.sc_surface_branch; surface
+    # automata with their missing bonds). At fixed t each wavenumber k of the
+    # Rayleigh field is (mode shape at source x at receiver) / w times the load
+    # history seen through exp(-i w (t - s)). So the exact trace is filtered by
+    # A(k)/A(0), A = |phi_z(top)|^2 / w (constant in the continuum up to the
+    # depth factor, which this replaces), and each part of the load, emitted
+    # at s, by the phase exp(-i (w(k) - c_R k)(t - s)); wavenumbers beyond the
+    # zone edge do not exist on the lattice. No estimate without rotation: that
+    # medium has no Rayleigh wave (see tests/test_lamb_simulation.py).
+    pred = None
+    if run.packing == "cubic" and run.mode == "independent":
+        sb = np.linspace(0.1, math.pi, 40)
+        wb, uz_top = sc_surface_branch(sb, d, run.rho, run.G, run.lam, run.mode, top_uz=True)
+        A = uz_top / wb
+        h0 = (rayleigh_depth_factor(sb[0] / d * zr, run.vp, run.vs)
+              * rayleigh_depth_factor(sb[0] / d * zs, run.vp, run.vs))
+        gain = np.interp(k * d, np.r_[0.0, sb], np.r_[1.0, A / A[0] * h0])
+        # the full-space point load is shared by the four automata around the
+        # axis at x, y = +-d/2: form factor cos(k_x d/2) cos(k_y d/2)
+        gain = gain * np.cos(0.5 * k * d)
+        om = cR * k * np.interp(k * d, np.r_[0.0, sb], np.r_[1.0, wb / (sb / d) / cR])  # c - c_R is O(kd)
+        # each part of the load has travelled for its own time t - s_j
+        spec = sum(np.fft.rfft(pj, n) * np.exp(-1j * (om - cR * k) * (t - sj))
+                   for sj, pj in zip(s_emit, parts))
+        wp = np.fft.irfft(np.where(k * d <= math.pi, spec * gain, 0.0), n)[: len(xf)]
+        # sampled at the automata and through the same estimator as the measurement
+        wp_at = np.interp(x[win], xf, wp)
+        p_x, p_val = fit_peak(x[win], wp_at, cR * T / 4, sign)
+        # where the predicted pulse is within 10 % of its peak: a 10 % shape
+        # error can put the maximum anywhere in there
+        top = np.flatnonzero(sign * wp >= 0.9 * sign * p_val)
+        j = int(np.argmin(np.abs(xf[top] - p_x)))
+        run_ = np.split(top, np.flatnonzero(np.diff(top) > 1) + 1)
+        band = next(r for r in run_ if top[j] in r)
+        pred = {"peak_x_predicted": p_x, "peak_value_predicted": p_val,
+                "dispersion_shift": p_x - ex_x,
+                "peak_band_predicted": [float(xf[band[0]]), float(xf[band[-1]])],
+                "rms_norm_predicted": rms(uz[win], wp_at) / abs(p_val)}
+    out = {
         "window": [float(x[win].min()), float(x[win].max())],
         "peak_x": r_peak, "peak_x_exact": ex_x, "peak_x_theory_cR": cR * (t - T / 2),
         "peak_error": (r_peak - ex_x) / ex_x,
         "peak_value": y_peak, "peak_value_exact": ex_val, "amplitude_ratio": y_peak / ex_val,
+        "max_abs_in_rayleigh_support": float(np.max(np.abs(uz[(x >= cR * (t - T)) & (x <= cR * t)]))),
         "rms_norm": rms(uz[win], w_at) / abs(ex_val),
+        "rms_exact_norm": float(np.sqrt(np.mean(w_at**2)) / abs(ex_val)),
         "receiver_depth": zr, "source_depth": zs,
         "peak_x_exact_depth": dx_, "peak_value_exact_depth": d_val,
         "depth_factor_peak": d_val / ex_val,
         "amplitude_ratio_depth": y_peak / d_val,
         "rms_norm_depth": rms(uz[win], wd_at) / abs(d_val),
+        "peak_x_predicted": None, "peak_value_predicted": None, "dispersion_shift": None,
+        "peak_band_predicted": None, "rms_norm_predicted": None, "amplitude_ratio_predicted": None,
         "polarity": sign,
         "_x": x, "_uz": uz, "_xf": xf, "_wf": wf, "_wd": wd,
     }
+    if pred is not None:
+        out.update(pred)
+        out["amplitude_ratio_predicted"] = y_peak / pred["peak_value_predicted"]
+        out["_wp"] = wp
+    return out
 
 
 def measure_receivers(run, radii=(0.05, 0.10, 0.15)):
@@ -375,7 +447,7 @@ def measure_receivers(run, radii=(0.05, 0.10, 0.15)):
     out = {"frame_interval": dt, "coarse": dt > T / 10}
     for r in radii:
         key = f"r={r * 100:g}cm"
-        if not (x[0] <= r <= x[-1]) or r / cR + 1.5 * T > run.times[-1]:
+        if not (x[0] <= r <= x[-1]) or r / cR + T > run.times[-1]:
             out[key] = {"skipped": "outside the specimen or the Rayleigh pulse not complete by the end"}
             continue
         j = int(np.searchsorted(x, r)) - 1
@@ -391,7 +463,7 @@ def measure_receivers(run, radii=(0.05, 0.10, 0.15)):
         exf = lamb_sine_dome_surface_w(tf, r, run.vp, run.vs, run.rho, run.F0, T)
         sign = 1.0 if exf.max() > -exf.min() else -1.0
         te, ve = fit_peak(tf, exf, (tf[1] - tf[0]) * 3, sign)
-        w = (ts >= r / cR - T) & (ts <= r / cR + 2 * T)
+        w = (ts >= r / cR - T) & (ts <= r / cR + 2 * T)  # may end at the last frame
         tsim, vsim = fit_peak(ts[w], u[w], 0.6 * dt, sign)
         out[key] = {
             "peak_time": tsim, "peak_time_exact": te, "peak_value": vsim, "peak_value_exact": ve,
@@ -403,6 +475,14 @@ def measure_receivers(run, radii=(0.05, 0.10, 0.15)):
 
 def analyse(run, frame=-1, receivers=True):
     frame = run.frame_index(frame)
+    with warnings.catch_warnings():
+        # quad in mdca_tools.lamb reports round-off near the P and S arrivals
+        # of the exact trace at the 1e-11 level it asks for; harmless here
+        warnings.simplefilter("ignore", IntegrationWarning)
+        return _analyse(run, frame, receivers)
+
+
+def _analyse(run, frame, receivers):
     res = {
         "file": run.path, "frame": frame, "time": float(run.times[frame]),
         "mode": run.mode, "packing": run.packing, "d": run.d,
@@ -419,38 +499,46 @@ def analyse(run, frame=-1, receivers=True):
 # --- report -----------------------------------------------------------------
 
 def format_table(res):
-    mm = lambda v: f"{v * 1e3:10.2f}"
-    pct = lambda m, ref: f"{(m - ref) / ref * 100:+8.2f}%"
+    """A readable table: theory, prediction with the known corrections, measured."""
     p, s, su = res["p_axis"], res["s_ray"], res["surface"]
-    rows = [
-        ("P peak radius on axis [mm]", p["peak_theory"], p["peak_predicted"], p["peak_radius"]),
-        ("P leading edge (5 %) [mm]", p["leading_edge_theory"], p["leading_edge_predicted"], p["leading_edge"]),
-        (f"S peak radius at {s['angle_deg']:g} deg [mm]", s["peak_theory"], s["peak_predicted"], s["peak_radius"]),
-        ("Rayleigh peak x (surface) [mm]", su["peak_x_exact"], su["peak_x_exact_depth"], su["peak_x"]),
+
+    def num(v, scale, fmt="10.2f"):
+        return f"{v * scale:{fmt}}" if v is not None else f"{'-':>10s}"
+
+    def err(m, ref):
+        return f"{(m - ref) / ref * 100:+9.2f}%" if ref is not None else f"{'-':>10s}"
+
+    rows = [  # (name, scale, theory, predicted, measured)
+        ("P peak radius, axis [mm]", 1e3, p["peak_theory"], p["peak_predicted"], p["peak_radius"]),
+        ("P leading edge 5% [mm]", 1e3, p["leading_edge_theory"], p["leading_edge_predicted"], p["leading_edge"]),
+        ("P peak u_z [nm]", 1e9, p["peak_amplitude_exact"], p["peak_amplitude_predicted"], p["peak_amplitude"]),
+        (f"S peak radius, {s['angle_deg']:g} deg [mm]", 1e3, s["peak_theory"], s["peak_predicted"], s["peak_radius"]),
+        ("S speed from the peak [m/s]", 1.0, res["vs"], s["lattice_speed"], s["speed_measured"]),
+        ("Rayleigh peak x [mm]", 1e3, su["peak_x_exact"], su["peak_x_predicted"], su["peak_x"]),
+        ("Rayleigh peak u_z [nm]", 1e9, su["peak_value_exact"], su["peak_value_predicted"], su["peak_value"]),
     ]
     out = [f"Lamb analysis of {res['file']}: frame {res['frame']}, t = {res['time'] * 1e6:.3f} us, "
            f"{res['packing']} packing, rotation {res['mode']}, d = {res['d'] * 1e3:g} mm",
-           f"{'quantity':34s}{'theory':>10s}{'predicted':>10s}{'measured':>10s}{'err(th)':>10s}{'err(pred)':>10s}"]
-    for name, th, pr, me in rows:
-        out.append(f"{name:34s}{mm(th)}{mm(pr)}{mm(me)}{pct(me, th)}{pct(me, pr)}")
+           f"{'quantity':30s}{'theory':>10s}{'predicted':>10s}{'measured':>10s}{'err(th)':>10s}{'err(pred)':>10s}"]
+    for name, k, th, pr, me in rows:
+        out.append(f"{name:30s}{num(th, k)}{num(pr, k)}{num(me, k)}{err(me, th)}{err(me, pr)}")
+    pr = su["rms_norm_predicted"]
     out += [
-        f"{'P peak u_z [nm]':34s}{p['peak_amplitude_exact'] * 1e9:10.3f}{p['peak_amplitude_predicted'] * 1e9:10.3f}"
-        f"{p['peak_amplitude'] * 1e9:10.3f}{pct(p['peak_amplitude'], p['peak_amplitude_exact'])}"
-        f"{pct(p['peak_amplitude'], p['peak_amplitude_predicted'])}",
-        f"{'S speed from the peak [m/s]':34s}{res['vs']:10.1f}{s['lattice_speed']:10.1f}{s['speed_measured']:10.1f}"
-        f"{pct(s['speed_measured'], res['vs'])}{pct(s['speed_measured'], s['lattice_speed'])}",
-        f"{'Rayleigh peak u_z [nm]':34s}{su['peak_value_exact'] * 1e9:10.3f}{su['peak_value_exact_depth'] * 1e9:10.3f}"
-        f"{su['peak_value'] * 1e9:10.3f}{pct(su['peak_value'], su['peak_value_exact'])}"
-        f"{pct(su['peak_value'], su['peak_value_exact_depth'])}",
-        f"{'surface RMS / exact peak':34s}{0:10.3f}{0:10.3f}{su['rms_norm']:10.3f}{'':10s}"
-        f"{'':4s}(depth: {su['rms_norm_depth']:.3f})",
-        "theory: far field c (t - T/2), c t, exact surface solution; predicted: + exact axis near field and",
-        f"lattice dispersion (P {p['dispersion_shift'] * 1e3:+.2f} mm, S {s['dispersion_shift'] * 1e3:+.2f} mm; "
-        f"S at the lattice long-wave speed), surface: source and receivers at depth "
-        f"{su['source_depth'] * 1e3:g}/{su['receiver_depth'] * 1e3:g} mm (factor {su['depth_factor_peak']:.3f} at the peak).",
-        f"S near-field shift estimate (full-space Stokes): {s['near_field_shift_fullspace'] * 1e3:+.2f} mm; "
-        f"Rayleigh pulse window x = {su['window'][0] * 1e3:.1f}..{su['window'][1] * 1e3:.1f} mm; "
-        f"c_R (t - T/2) = {su['peak_x_theory_cR'] * 1e3:.2f} mm.",
+        f"surface RMS difference / exact peak over x = {su['window'][0] * 1e3:.1f}..{su['window'][1] * 1e3:.1f} mm: "
+        f"{su['rms_norm']:.3f} (vs exact at depth d/2: {su['rms_norm_depth']:.3f}"
+        + (f", vs predicted: {pr:.3f}" if pr is not None else "")
+        + f"; the exact trace itself: {su['rms_exact_norm']:.3f})",
+        f"Rayleigh amplitude ratio {su['amplitude_ratio']:.3f} (vs exact at depth: {su['amplitude_ratio_depth']:.3f}); "
+        f"max |u_z| on the exact pulse support / exact peak: {su['max_abs_in_rayleigh_support'] / abs(su['peak_value_exact']):.3f}",
+        "theory: far field c (t - T/2) and c t, exact axis and surface solutions; predicted: P exact axis solution",
+        "with the load dispersed by the lattice P branch; S at the lattice long-wave speed + dispersion shift "
+        f"({s['dispersion_shift'] * 1e3:+.2f} mm; full-space near-field estimate {s['near_field_shift_fullspace'] * 1e3:+.2f} mm "
+        "not included);",
+        f"Rayleigh: exact at depth: source and receivers at {su['source_depth'] * 1e3:g}/"
+        f"{su['receiver_depth'] * 1e3:g} mm (peak factor {su['depth_factor_peak']:.3f}); predicted: exact filtered "
+        + (f"by the lattice Rayleigh branch (shift {su['dispersion_shift'] * 1e3:+.2f} mm, amplitude "
+           f"{su['peak_value_predicted'] / su['peak_value_exact']:.3f} of exact)."
+           if su["dispersion_shift"] is not None else "- (no rotation: no Rayleigh wave)."),
     ]
     rec = res.get("receivers")
     if rec is not None:
@@ -502,11 +590,16 @@ def plot_plane(run, frame, path, res=None):
     a = np.linspace(0, math.pi / 2, 200)
     for c, name, style in ((run.vp, "P", "w--"), (run.vs, "S", "r--")):
         ax.plot(c * t * np.sin(a), c * t * np.cos(a), style, lw=1, label=f"{name} front {c * t * 1e3:.1f} mm")
+    c_lat = res["s_ray"]["lattice_speed"] if res else None
+    if c_lat and abs(c_lat / run.vs - 1) > 0.01:  # e.g. sqrt 2 vs without rotation
+        ax.plot(c_lat * t * np.sin(a), c_lat * t * np.cos(a), "r:", lw=1.2,
+                label=f"S front at the lattice speed {c_lat:.0f} m/s")
     ic = math.asin(run.vs / run.vp)
     rs = run.vs * t
     ax.plot([run.vp * t, rs * math.sin(ic)], [0, rs * math.cos(ic)], "m-", lw=1,
             label=f"head wave ({math.degrees(ic):.1f}° to the surface)")
-    ax.plot([run.c_R * t], [0], "v", color="orange", ms=9, label=f"Rayleigh front {run.c_R * t * 1e3:.1f} mm")
+    ax.plot([run.c_R * t], [0], "v", color="orange", ms=9, clip_on=False, zorder=5,
+            label=f"Rayleigh front {run.c_R * t * 1e3:.1f} mm")
     ax.set_xlim(0, gx[-1] + h / 2)
     ax.set_ylim(gz[-1] + h / 2, 0)
     ax.set_xlabel("x [m]")

@@ -96,7 +96,7 @@ def sine_dome_spectrum(w, T, F0=1.0):
     near = np.abs(den) < 1e-9 * w0 * w0
     safe = np.where(near, 1.0, den)
     val = F0 * w0 * (1.0 + np.exp(-1j * w * T)) / safe
-    return np.where(near, F0 * T / 2 * np.exp(-1j * w0 * T / 2) / 1j, val)  # limit at w = w0
+    return np.where(near, -0.5j * F0 * T, val)  # the limit at w = w0
 
 
 def _cut_branch(s, w):
@@ -107,25 +107,34 @@ def _cut_branch(s, w):
     return s[: top + 1], w[: top + 1]
 
 
+def _spectral_weights(T, s, w, d):
+    """k grid and the weights F^(w) (dw/dk) x trapezoid of the pulse integral."""
+    s, w = _cut_branch(s, w)
+    k = s / d
+    q = np.gradient(k)
+    q[[0, -1]] *= 0.5  # trapezoid: half steps at the ends (np.gradient gives full ones)
+    return k, w, sine_dome_spectrum(w, T) * np.gradient(w, k) * q
+
+
 def dispersed_pulse(r, t, T, s, w, d):
     """1-D far-field profile of a unit sine dome (duration T) radiated through a
     branch w(s), k = s/d, at radii r and times t (broadcast against each other):
     u(r, t) = (1/pi) Re int_0^kmax F^(w) exp(i(w t - k r)) (dw/dk) dk."""
-    s, w = _cut_branch(s, w)
-    k = s / d
-    dw = np.gradient(w, k)
+    k, w, a = _spectral_weights(T, s, w, d)
     r, t = np.broadcast_arrays(np.asarray(r, float), np.asarray(t, float))
-    F = sine_dome_spectrum(w, T) * dw
     ph = np.exp(1j * (np.outer(t.ravel(), w) - np.outer(r.ravel(), k)))
-    return (np.trapezoid(F * ph, k, axis=1).real / math.pi).reshape(r.shape)
+    return ((ph @ a).real / math.pi).reshape(r.shape)
 
 
 def dispersed_source(r, tau, T, s, w, d):
     """The sine dome as it arrives at distance r, against the retarded time
     tau = t - r/c0 (c0 the long-wave speed of the branch); equals the dome for a
     non-dispersive branch."""
+    k, wc, a = _spectral_weights(T, s, w, d)
     c0 = w[0] / (s[0] / d)
-    return dispersed_pulse(r, np.asarray(tau, float) + r / c0, T, s, w, d)
+    # exp(i(w t - k r)) with t = tau + r/c0 factorises into exp(i w tau) exp(i (w/c0 - k) r)
+    ph = np.exp(1j * np.outer(np.asarray(tau, float), wc))
+    return (ph @ (a * np.exp(1j * (wc / c0 - k) * r))).real / math.pi
 
 
 def dispersed_peak_radius(t, T, s, w, d, r_guess):
@@ -138,3 +147,96 @@ def dispersed_peak_radius(t, T, s, w, d, r_guess):
         y0, y1, y2 = u[i - 1 : i + 2]
         return r[i] + 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2) * (r[1] - r[0])
     return r[i]
+
+
+
+def sc_surface_branch(s, d, rho, G, lam, mode, layers=None, inertia=None, top_uz=False,
+                      direction=(1.0, 0.0)):
+    """Rayleigh branch w(s) of the sc MCA half-space: free surface z = 0, wave
+    vector k = s/d along x. A slab of automata with its bottom clamped (so that
+    only the top carries a surface wave), thick enough for the wave (default
+    60 + 12 pi/s layers, four wavelengths); surface automata keep the interior
+    law with their missing bonds left out, also in ev = (1/2d) sum n.du, as mdca
+    does. Returns the lowest eigenfrequency at each s (for mode none there is
+    no Rayleigh wave and this is the slowest bulk-like mode); with top_uz also
+    |phi_z|^2 of the surface automaton in the mass-normalised mode (phi^H M phi
+    = 1), which sets how strongly a vertical force on the surface excites the
+    mode and how much of it a surface receiver sees."""
+    from scipy.linalg import eig_banded, solve_banded
+
+    if mode not in ("none", "independent"):
+        raise ValueError("surface branch implemented for modes none and independent")
+    rot = mode == "independent"
+    nd = 6 if rot else 3
+    S = d * d
+    m = rho * d**3
+    J = m * d * d * (1.0 / 6.0 if inertia is None else inertia)
+    inv_sqrt_mass = 1.0 / np.sqrt(np.array([m] * 3 + ([J] * 3 if rot else [])))
+    out = []
+    for si in np.atleast_1d(s):
+        L = int(layers or 60 + 12 * math.pi / si)
+        cx, cy = np.asarray(direction, float) / np.hypot(*direction)
+        ex, ey = np.exp(1j * si * cx), np.exp(1j * si * cy)
+        # (unit vector, Bloch phase, layer offset): -z points to the surface
+        bonds = [(_AXES[0], ex, 0), (-_AXES[0], 1 / ex, 0), (_AXES[1], ey, 0),
+                 (-_AXES[1], 1 / ey, 0), (_AXES[2], 1.0, 1), (-_AXES[2], 1.0, -1)]
+        has = {0: np.ones(L), 1: np.ones(L), -1: np.r_[0.0, np.ones(L - 1)]}
+
+        def nb(A, phase, dl):  # neighbour values; below the bottom: clamped
+            B = np.zeros_like(A)
+            if dl == 0:
+                B[:] = A
+            elif dl == 1:
+                B[:-1] = A[1:]
+            else:
+                B[1:] = A[:-1]
+            return B * phase
+
+        def forces(X):
+            U = X[:, :3]
+            Th = X[:, 3:] if rot else np.zeros_like(U)
+            ev = sum(has[dl] * ((nb(U, ph, dl) - U) @ n) for n, ph, dl in bonds) / (2 * d)
+            F = np.zeros((L, 3), complex)
+            M = np.zeros((L, 3), complex)
+            for n, ph, dl in bonds:
+                ok = has[dl][:, None]
+                N = _cross_matrix(n)
+                pair = (2 * G * S / d) * (nb(U, ph, dl) - U + (d / 2) * (Th + nb(Th, ph, dl)) @ N.T)
+                F += ok * (pair + (S * lam / 2) * np.outer(ev + nb(ev, ph, dl), n))
+                if rot:
+                    tang = pair - np.outer(pair @ n, n)
+                    M += ok * ((d / 2) * tang @ N.T - S * d * G * (Th - nb(Th, ph, dl)))
+            return np.hstack([F, M]) if rot else F
+
+        # the coupling reaches two layers (ev of a neighbour): probing every
+        # fifth layer at once gives the columns without overlap; keep the upper
+        # band of the mass-scaled matrix (band[bw + i - j, j] = A[i, j], i <= j)
+        n_all = L * nd
+        bw = 3 * nd - 1
+        band = np.zeros((bw + 1, n_all), complex)
+        w = np.tile(inv_sqrt_mass, L)
+        for first in range(5):
+            for c in range(nd):
+                X = np.zeros((L, nd), complex)
+                X[first::5, c] = 1.0
+                Fx = -forces(X).ravel()
+                for l in range(first, L, 5):
+                    j = l * nd + c
+                    i = np.arange(max(l - 2, 0) * nd, j + 1)
+                    band[bw + i - j, j] = Fx[i] * w[i] * w[j]
+        w2 = eig_banded(band, eigvals_only=True, select="i", select_range=(0, 0))[0]
+        uz = 0.0
+        if top_uz:  # eigenvector by inverse iteration on the banded matrix
+            ab = np.zeros((2 * bw + 1, n_all), complex)
+            ab[: bw + 1] = band
+            for k in range(1, bw + 1):  # lower band: A[j + k, j] = conj(A[j, j + k])
+                ab[bw + k, : n_all - k] = np.conj(band[bw - k, k:])
+            ab[bw] -= w2 * (1 + 1e-10)
+            v = np.ones(n_all, complex)
+            for _ in range(3):
+                v = solve_banded((bw, bw), ab, v)
+                v /= np.linalg.norm(v)
+            uz = abs(v[2]) ** 2 / m
+        out.append((math.sqrt(max(w2, 0.0)), uz))
+    out = np.array(out)
+    return (out[:, 0], out[:, 1]) if top_uz else out[:, 0]
