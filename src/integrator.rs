@@ -37,7 +37,13 @@ impl StabilityEstimate {
 /// max_i 2 Σ_j (q² k_t + S r c)/J_i (rotation, k_t = 2GS/r).
 pub fn stability_estimate(sys: &System) -> StabilityEstimate {
     let m = &sys.material;
-    let c = sys.rotation.c_t.max(sys.rotation.c_b);
+    let p_modulus = sys.normal_law_lambda() + 2.0 * m.shear_modulus;
+    // In 2D the rotation vectors are along z, ⊥ every pair axis: only bending acts.
+    let c = if sys.dimension() == 2 {
+        sys.rotation.c_b
+    } else {
+        sys.rotation.c_t.max(sys.rotation.c_b)
+    };
     let own = sys.rotation.mode.has_own_dof();
     let mut wt: f64 = 0.0;
     let mut wr: f64 = 0.0;
@@ -45,7 +51,7 @@ pub fn stability_estimate(sys: &System) -> StabilityEstimate {
         let (mut st, mut sr) = (0.0, 0.0);
         for (b, _) in sys.bonds_of(i) {
             let (r, s) = (sys.r0[b], sys.area[b]);
-            let kn = s * m.p_wave_modulus() / r;
+            let kn = s * p_modulus / r;
             let kt = 2.0 * m.shear_modulus * s / r;
             st += kn.max(kt);
             sr += 0.25 * r * r * kt + s * r * c;

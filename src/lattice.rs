@@ -1,10 +1,20 @@
 //! Regular packings of identical automata, their Voronoi cell data, the nearest-neighbour
 //! bond list, periodic images and the ghost mirror automata of symmetry planes.
 //!
-//! Automata live on an integer grid (`h` = layer spacing): simple cubic uses every node,
-//! FCC the nodes with an even index sum. Symmetry planes pass between layers for simple
-//! cubic and through a layer for FCC (the only placement for which the mirror is a lattice
-//! symmetry of FCC); the ghosts are the mirror images of real automata within one layer.
+//! Automata live on an integer grid with a layer spacing `h_a` per axis: simple cubic and
+//! square use every node, FCC and hexagonal the nodes with an even index sum. Symmetry
+//! planes pass between layers for simple cubic and square, and through a layer for FCC and
+//! hexagonal (the only placements for which the mirror is a lattice symmetry); the ghosts are
+//! the mirror images of real automata within one layer.
+//!
+//! Two-dimensional packings (square, hexagonal) lie in the plane z = 0 with a single layer
+//! along z and in-plane bonds only; cell data are per unit thickness (physics.md §1.3).
+//! Hexagonal packing: rows along x with spacing d, alternate rows offset by d/2, row spacing
+//! (√3/2)d, i.e. the grid (i·d/2, j·(√3/2)d) with i + j even. A mirror x = const maps the
+//! lattice onto itself only through a grid column (i → 2i₀ − i keeps the parity of i + j);
+//! every such plane passes through the automata of alternate rows, and a plane between grid
+//! columns (x = (i₀ + ½)·d/2) would flip the parity. Likewise a mirror y = const must pass
+//! through a row: between two rows it maps a row onto the offset positions of its neighbour.
 
 use glam::DVec3;
 use std::collections::HashMap;
@@ -16,6 +26,10 @@ pub enum Packing {
     Cubic,
     /// 3D face-centred cubic: 12 neighbours.
     Fcc,
+    /// 2D square packing (per unit thickness): 4 neighbours.
+    Square,
+    /// 2D close-packed hexagonal (per unit thickness): 6 neighbours, rows along x.
+    Hexagonal,
 }
 
 impl Packing {
@@ -23,42 +37,75 @@ impl Packing {
         match self {
             Packing::Cubic => "cubic",
             Packing::Fcc => "fcc",
+            Packing::Square => "square",
+            Packing::Hexagonal => "hexagonal",
         }
     }
     pub fn coordination(self) -> usize {
         match self {
             Packing::Cubic => 6,
             Packing::Fcc => 12,
+            Packing::Square => 4,
+            Packing::Hexagonal => 6,
         }
     }
-    /// Layer spacing along a cube axis for nearest-neighbour distance d.
+    /// Dimension of the model: 3, or 2 for the in-plane packings (per unit thickness).
+    pub fn dimension(self) -> usize {
+        if self.is_2d() { 2 } else { 3 }
+    }
+    /// Whether this is a two-dimensional packing (plane z = 0, in-plane bonds only).
+    pub fn is_2d(self) -> bool {
+        matches!(self, Packing::Square | Packing::Hexagonal)
+    }
+    /// Layer spacing along axis x for nearest-neighbour distance d (3D packings: along every
+    /// cube axis). Use `layer_spacing_along` for the 2D packings.
     pub fn layer_spacing(self, d: f64) -> f64 {
-        match self {
-            Packing::Cubic => d,
-            Packing::Fcc => d / std::f64::consts::SQRT_2,
+        self.layer_spacing_along(0, d)
+    }
+    /// Layer (grid) spacing along an axis. Hexagonal: d/2 along x (grid columns, each holding
+    /// the automata of alternate rows), (√3/2)d along y (rows). The 2D packings have a single
+    /// layer along z; its spacing d only sets the nominal box.
+    pub fn layer_spacing_along(self, axis: usize, d: f64) -> f64 {
+        match (self, axis) {
+            (Packing::Cubic | Packing::Square, _) => d,
+            (Packing::Fcc, _) => d / std::f64::consts::SQRT_2,
+            (Packing::Hexagonal, 0) => 0.5 * d,
+            (Packing::Hexagonal, 1) => 0.5 * 3f64.sqrt() * d,
+            (Packing::Hexagonal, _) => d,
         }
     }
-    /// Voronoi cell volume (physics.md §1.3).
+    /// Voronoi cell volume (physics.md §1.3); the cell area (m², per unit thickness) in 2D.
     pub fn cell_volume(self, d: f64) -> f64 {
         match self {
             Packing::Cubic => d * d * d,
             Packing::Fcc => d * d * d / std::f64::consts::SQRT_2,
+            Packing::Square => d * d,
+            Packing::Hexagonal => 0.5 * 3f64.sqrt() * d * d,
         }
     }
-    /// Voronoi contact (face) area (physics.md §1.3).
+    /// Voronoi contact (face) area (physics.md §1.3); the contact length (m, per unit
+    /// thickness) in 2D: the cell side d (square) or d/√3 (hexagon side).
     pub fn contact_area(self, d: f64) -> f64 {
         match self {
             Packing::Cubic => d * d,
             Packing::Fcc => d * d / (2.0 * std::f64::consts::SQRT_2),
+            Packing::Square => d,
+            Packing::Hexagonal => d / 3f64.sqrt(),
         }
     }
-    /// Area of a free (100) face per surface automaton.
+    /// Area of a free (100) face per surface automaton; in 2D the face length per surface
+    /// automaton of a y face (a row of spacing d).
     pub fn face_area_per_automaton(self, d: f64) -> f64 {
-        d * d
+        if self.is_2d() { d } else { d * d }
     }
     /// Whether a symmetry plane passes through a layer of automata (else between layers).
     fn mirror_through_layer(self) -> bool {
-        matches!(self, Packing::Fcc)
+        matches!(self, Packing::Fcc | Packing::Hexagonal)
+    }
+    /// Whether only the nodes with an even index sum are occupied (FCC, hexagonal): a
+    /// periodic axis then needs an even number of layers.
+    pub fn alternating(self) -> bool {
+        matches!(self, Packing::Fcc | Packing::Hexagonal)
     }
     fn neighbour_offsets(self) -> &'static [[i32; 3]] {
         const SC: [[i32; 3]; 6] = [
@@ -83,15 +130,28 @@ impl Packing {
             [0, -1, 1],
             [0, -1, -1],
         ];
+        const SQUARE: [[i32; 3]; 4] = [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]];
+        // Grid (d/2, (√3/2)d): in-row neighbours two columns away, the others in the rows
+        // above and below.
+        const HEX: [[i32; 3]; 6] = [
+            [2, 0, 0],
+            [-2, 0, 0],
+            [1, 1, 0],
+            [-1, 1, 0],
+            [1, -1, 0],
+            [-1, -1, 0],
+        ];
         match self {
             Packing::Cubic => &SC,
             Packing::Fcc => &FCC,
+            Packing::Square => &SQUARE,
+            Packing::Hexagonal => &HEX,
         }
     }
     fn occupied(self, c: [i64; 3]) -> bool {
         match self {
-            Packing::Cubic => true,
-            Packing::Fcc => (c[0] + c[1] + c[2]).rem_euclid(2) == 0,
+            Packing::Cubic | Packing::Square => true,
+            Packing::Fcc | Packing::Hexagonal => (c[0] + c[1] + c[2]).rem_euclid(2) == 0,
         }
     }
 }
@@ -200,22 +260,34 @@ impl Lattice {
     /// Number of lattice nodes that the spec would hold (before building): used for estimates.
     pub fn count(spec: &LatticeSpec) -> usize {
         let [nx, ny, nz] = spec.layers;
-        match spec.packing {
-            Packing::Cubic => nx * ny * nz,
-            Packing::Fcc => (nx * ny * nz).div_ceil(2),
+        if spec.packing.alternating() {
+            (nx * ny * nz).div_ceil(2)
+        } else {
+            nx * ny * nz
         }
     }
 
     pub fn build(spec: &LatticeSpec) -> Result<Lattice, LatticeError> {
         let p = spec.packing;
-        let h = p.layer_spacing(spec.size);
+        let hs = [0, 1, 2].map(|a| p.layer_spacing_along(a, spec.size));
         if !(spec.size.is_finite() && spec.size > 0.0) {
             return Err(LatticeError(format!(
                 "automaton size must be positive, got {}",
                 spec.size
             )));
         }
+        let two_d = p.is_2d();
+        if two_d && (spec.layers[2] != 1 || spec.faces[2] != [FaceTopology::Open; 2]) {
+            return Err(LatticeError(format!(
+                "a 2D {} packing has a single layer along z with open z faces, got {} layers",
+                p.name(),
+                spec.layers[2]
+            )));
+        }
         for a in 0..3 {
+            if two_d && a == 2 {
+                continue;
+            }
             let n = spec.layers[a];
             let [lo, hi] = spec.faces[a];
             if (lo == FaceTopology::Periodic) != (hi == FaceTopology::Periodic) {
@@ -232,10 +304,15 @@ impl Lattice {
                     min_layers.max(2)
                 )));
             }
-            if lo == FaceTopology::Periodic && p == Packing::Fcc && !n.is_multiple_of(2) {
+            if lo == FaceTopology::Periodic && p.alternating() && !n.is_multiple_of(2) {
                 return Err(LatticeError(format!(
-                    "axis {}: an FCC lattice is periodic only with an even number of layers, got {n}",
-                    AXES[a]
+                    "axis {}: an {} lattice is periodic only with an even number of layers, got {n}",
+                    AXES[a],
+                    if p == Packing::Fcc {
+                        "FCC"
+                    } else {
+                        "hexagonal"
+                    }
                 )));
             }
         }
@@ -247,7 +324,14 @@ impl Lattice {
         let mut box_lo = spec.origin;
         let mut box_hi = spec.origin;
         for a in 0..3 {
+            let h = hs[a];
             let n = spec.layers[a] as f64;
+            if two_d && a == 2 {
+                // The plane z = origin.z, in the middle of a nominal layer of thickness d.
+                box_lo[a] = spec.origin[a] - 0.5 * h;
+                box_hi[a] = spec.origin[a] + 0.5 * h;
+                continue;
+            }
             let sym_lo = spec.faces[a][0] == FaceTopology::Symmetry;
             let sym_hi = spec.faces[a][1] == FaceTopology::Symmetry;
             offset[a] = if sym_lo && through { 0.0 } else { 0.5 * h };
@@ -266,7 +350,7 @@ impl Lattice {
             };
             box_lo[a] = spec.origin[a];
         }
-        let coord = |a: usize, i: i64| spec.origin[a] + offset[a] + i as f64 * h;
+        let coord = |a: usize, i: i64| spec.origin[a] + offset[a] + i as f64 * hs[a];
 
         let [nx, ny, nz] = spec.layers;
         let n_nodes = nx * ny * nz;
@@ -297,7 +381,7 @@ impl Lattice {
         }
         let n_real = positions.len();
 
-        let period = DVec3::new(nx as f64 * h, ny as f64 * h, nz as f64 * h);
+        let period = DVec3::new(nx as f64 * hs[0], ny as f64 * hs[1], nz as f64 * hs[2]);
         let mut image_shifts = [DVec3::ZERO; 27];
         for sx in -1..=1 {
             for sy in -1..=1 {
@@ -447,16 +531,25 @@ impl Lattice {
 
     /// Real automata in the outer layer of a face (axis 0..3, side 0 = min, 1 = max).
     pub fn face_layer(&self, axis: usize, side: usize) -> Vec<u32> {
-        let target = if side == 0 {
-            0
+        // An FCC (100) layer is a full square net of spacing d, like a cubic layer. A grid
+        // column of the hexagonal packing holds only alternate rows, so its x faces take the
+        // outermost automaton of every row: the two outer grid columns.
+        let width = if self.packing == Packing::Hexagonal && axis == 0 {
+            2
         } else {
-            self.layers[axis] as u32 - 1
+            1
         };
-        // An FCC (100) layer is a full square net of spacing d, like a cubic layer.
+        let n = self.layers[axis] as u32;
         self.grid
             .iter()
             .enumerate()
-            .filter(|(_, g)| g[axis] == target)
+            .filter(|(_, g)| {
+                if side == 0 {
+                    g[axis] < width
+                } else {
+                    g[axis] + width >= n
+                }
+            })
             .map(|(i, _)| i as u32)
             .collect()
     }
@@ -569,6 +662,163 @@ mod tests {
                 assert!(l.on_plane.is_empty());
             }
         }
+    }
+
+    fn spec_2d(p: Packing, n: [usize; 2], faces: [[FaceTopology; 2]; 2]) -> LatticeSpec {
+        LatticeSpec {
+            packing: p,
+            size: 1.0,
+            origin: DVec3::ZERO,
+            layers: [n[0], n[1], 1],
+            faces: [faces[0], faces[1], [Open; 2]],
+        }
+    }
+
+    #[test]
+    fn planar_lattices_lie_in_z_0_with_unit_in_plane_bonds() {
+        for p in [Packing::Square, Packing::Hexagonal] {
+            let l = Lattice::build(&spec_2d(p, [6, 6], [[Periodic; 2]; 2])).unwrap();
+            assert!(l.ghosts.is_empty());
+            assert!(l.positions.iter().all(|x| x.z == 0.0));
+            assert!(
+                coordination_counts(&l)
+                    .iter()
+                    .all(|&c| c == p.coordination()),
+                "{p:?}"
+            );
+            for b in &l.bonds {
+                let r = l.bond_vector(b);
+                assert!((r.length() - 1.0).abs() < 1e-12, "{p:?} {r}");
+                assert_eq!(r.z, 0.0);
+            }
+            assert_eq!(
+                l.n_real,
+                Lattice::count(&spec_2d(p, [6, 6], [[Open; 2]; 2]))
+            );
+        }
+        // Hexagonal rows: spacing d along x, offset d/2, rows (√3/2)d apart.
+        let l = Lattice::build(&spec_2d(Packing::Hexagonal, [6, 4], [[Open; 2]; 2])).unwrap();
+        let row = |j: u32| {
+            l.grid
+                .iter()
+                .zip(&l.positions)
+                .filter(|(g, _)| g[1] == j)
+                .map(|(_, x)| *x)
+                .collect::<Vec<_>>()
+        };
+        let (r0, r1) = (row(0), row(1));
+        assert!((r0[1].x - r0[0].x - 1.0).abs() < 1e-12);
+        assert!((r1[0].x - r0[0].x - 0.5).abs() < 1e-12);
+        assert!((r1[0].y - r0[0].y - 0.75f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn voronoi_identity_holds_for_interior_planar_automata() {
+        // (1/V) Σ q S n⊗n = 𝟙₂ in the plane (physics.md §1.3), nothing along z.
+        for p in [Packing::Square, Packing::Hexagonal] {
+            let l = Lattice::build(&spec_2d(p, [8, 8], [[Open; 2]; 2])).unwrap();
+            let (v, s) = (p.cell_volume(1.0), p.contact_area(1.0));
+            let mut t = vec![[[0.0; 3]; 3]; l.n_real];
+            for b in &l.bonds {
+                let n = l.bond_vector(b).normalize();
+                for e in [b.i as usize, b.j as usize] {
+                    for a in 0..3 {
+                        for c in 0..3 {
+                            t[e][a][c] += 0.5 * s * n[a] * n[c] / v;
+                        }
+                    }
+                }
+            }
+            let cnt = coordination_counts(&l);
+            let mut full = 0;
+            for (i, ti) in t.iter().enumerate() {
+                if cnt[i] == p.coordination() {
+                    full += 1;
+                    for a in 0..3 {
+                        for c in 0..3 {
+                            let want = if a == c && a < 2 { 1.0 } else { 0.0 };
+                            assert!((ti[a][c] - want).abs() < 1e-12, "{p:?} {i} {a}{c}");
+                        }
+                    }
+                } else {
+                    // A surface automaton misses part of its shell: the identity fails.
+                    assert!(ti[0][0] < 1.0 - 1e-3 || ti[1][1] < 1.0 - 1e-3, "{p:?} {i}");
+                }
+            }
+            assert!(full >= 12, "{p:?}: {full}");
+        }
+    }
+
+    #[test]
+    fn hexagonal_mirrors_map_the_lattice_onto_itself() {
+        // Symmetry at x_min and y_min: every ghost sits on a site of the infinite lattice
+        // (grid units (d/2, (√3/2)d), even index sum), the corner automaton sits on both
+        // planes with a full shell, and the planes pass through automata.
+        let l =
+            Lattice::build(&spec_2d(Packing::Hexagonal, [8, 6], [[Symmetry, Open]; 2])).unwrap();
+        let (hx, hy) = (0.5, 0.75f64.sqrt());
+        assert_eq!(l.mirror_planes[0][0], Some(0.0));
+        assert_eq!(l.mirror_planes[1][0], Some(0.0));
+        assert!(!l.ghosts.is_empty());
+        for x in &l.positions {
+            let (i, j) = (x.x / hx, x.y / hy);
+            assert!(
+                (i - i.round()).abs() < 1e-9 && (j - j.round()).abs() < 1e-9,
+                "{x}"
+            );
+            assert_eq!(
+                (i.round() as i64 + j.round() as i64).rem_euclid(2),
+                0,
+                "{x}"
+            );
+        }
+        let c = coordination_counts(&l);
+        assert_eq!(c[0], 6);
+        assert!(l.on_plane.iter().any(|&(i, m)| i == 0 && m == 0b11));
+        // Automata on x = 0 are those of the even rows only.
+        let on_x: Vec<u32> = l
+            .on_plane
+            .iter()
+            .filter(|(_, m)| m & 1 != 0)
+            .map(|(i, _)| *i)
+            .collect();
+        assert_eq!(on_x.len(), 3);
+        assert!(on_x.iter().all(|&i| l.grid[i as usize][1].is_multiple_of(2)));
+        for b in &l.bonds {
+            assert!((l.bond_vector(b).length() - 1.0).abs() < 1e-12);
+        }
+        // Square: planes half a spacing outside the first layer, no automaton on them.
+        let q = Lattice::build(&spec_2d(Packing::Square, [4, 4], [[Symmetry, Open]; 2])).unwrap();
+        assert_eq!(coordination_counts(&q)[0], 4);
+        assert!(q.on_plane.is_empty());
+        assert_eq!(q.mirror_planes[0][0], Some(0.0));
+        assert!((q.positions[0] - DVec3::new(0.5, 0.5, 0.0)).length() < 1e-12);
+    }
+
+    #[test]
+    fn hexagonal_x_faces_take_the_outermost_automaton_of_every_row() {
+        let l = Lattice::build(&spec_2d(Packing::Hexagonal, [7, 5], [[Open; 2]; 2])).unwrap();
+        for side in 0..2 {
+            let f = l.face_layer(0, side);
+            assert_eq!(f.len(), 5, "one per row");
+            let mut rows: Vec<u32> = f.iter().map(|&i| l.grid[i as usize][1]).collect();
+            rows.sort();
+            assert_eq!(rows, vec![0, 1, 2, 3, 4]);
+        }
+        assert_eq!(l.face_layer(1, 0).len(), 4);
+    }
+
+    #[test]
+    fn rejects_bad_planar_specs() {
+        assert!(Lattice::build(&spec_2d(Packing::Hexagonal, [5, 4], [[Periodic; 2]; 2])).is_err());
+        assert!(Lattice::build(&spec_2d(Packing::Hexagonal, [4, 5], [[Periodic; 2]; 2])).is_err());
+        assert!(Lattice::build(&spec_2d(Packing::Square, [5, 5], [[Periodic; 2]; 2])).is_ok());
+        let mut s = spec_2d(Packing::Square, [4, 4], [[Open; 2]; 2]);
+        s.layers[2] = 2;
+        assert!(Lattice::build(&s).is_err());
+        let mut s = spec_2d(Packing::Square, [4, 4], [[Open; 2]; 2]);
+        s.faces[2] = [Symmetry, Open];
+        assert!(Lattice::build(&s).is_err());
     }
 
     #[test]

@@ -12,6 +12,25 @@ pub struct Material {
     pub bulk_modulus: f64,
 }
 
+/// How a two-dimensional model treats the out-of-plane direction (physics.md §2.5).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Plane {
+    /// ε_zz = 0 (σ_zz = ν(σ_xx + σ_yy)): the EV form with the areal strain and λ unchanged.
+    #[default]
+    Strain,
+    /// σ_zz = 0: the EV form with λ* = 2Gλ/(λ + 2G) instead of λ.
+    Stress,
+}
+
+impl Plane {
+    pub fn name(self) -> &'static str {
+        match self {
+            Plane::Strain => "strain",
+            Plane::Stress => "stress",
+        }
+    }
+}
+
 /// Why a set of elastic constants is not physical.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MaterialError(pub String);
@@ -95,6 +114,20 @@ impl Material {
     }
     pub fn vs(&self) -> f64 {
         (self.shear_modulus / self.density).sqrt()
+    }
+    /// λ* = 2Gλ/(λ + 2G): the Lamé constant of plane stress (physics.md §2.5).
+    pub fn plane_stress_lambda(&self) -> f64 {
+        let (g, l) = (self.shear_modulus, self.lambda());
+        2.0 * g * l / (l + 2.0 * g)
+    }
+    /// The coefficient of the volumetric (areal) strain in the normal law of the EV form:
+    /// λ in 3D (`None`) and in plane strain, λ* in plane stress. The one place where the
+    /// choice is made; the kernels take it through `ElasticParams`.
+    pub fn normal_law_lambda(&self, plane: Option<Plane>) -> f64 {
+        match plane {
+            Some(Plane::Stress) => self.plane_stress_lambda(),
+            _ => self.lambda(),
+        }
     }
     /// The many-body coefficient D = λ/K (physics.md §2.2; not the printed 1 − 2G/K).
     pub fn many_body_d(&self) -> f64 {
@@ -196,6 +229,18 @@ mod tests {
         assert!(close(m.many_body_d(), 0.68929, 1e-4));
         assert!(close(m.rayleigh_speed(), 2957.6, 1e-4));
         assert!(close(m.rayleigh_speed() / m.vs(), 0.92715, 1e-4));
+    }
+
+    #[test]
+    fn plane_stress_constants() {
+        // λ* + 2G = E/(1 − ν²) and λ*/(λ* + 2G) = ν (the plane-stress Hooke law).
+        let m = Material::from_vp_vs(7800.0, 5950.0, 3190.0).unwrap();
+        let (e, nu, g) = (m.young_modulus(), m.poisson_ratio(), m.shear_modulus);
+        let ls = m.normal_law_lambda(Some(Plane::Stress));
+        assert!(close(ls + 2.0 * g, e / (1.0 - nu * nu), 1e-12));
+        assert!(close(ls / (ls + 2.0 * g), nu, 1e-12));
+        assert_eq!(m.normal_law_lambda(Some(Plane::Strain)), m.lambda());
+        assert_eq!(m.normal_law_lambda(None), m.lambda());
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! Sums use fixed-size chunks combined in order, so they do not depend on the thread count.
 
 use crate::interaction::mca_elastic::{ElasticParams, bond_energy, bond_force};
+use crate::material::Plane;
 use crate::system::System;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
@@ -114,9 +115,15 @@ pub fn automaton_stress(sys: &System, i: usize) -> DMat3 {
     s * sys.inv_volume[i]
 }
 
-/// Symmetric part of the automaton stress as (xx, yy, zz, xy, xz, yz).
+/// Symmetric part of the automaton stress as (xx, yy, zz, xy, xz, yz). In plane strain
+/// the out-of-plane stress is σzz = λ εs_i = ν(σxx + σyy) for homogeneous strain
+/// (physics.md §2.5); in plane stress it is zero.
 pub fn symmetric_stress(sys: &System, i: usize) -> [f64; 6] {
     let s = automaton_stress(sys, i);
     let e = |a: usize, b: usize| 0.5 * (s.col(b)[a] + s.col(a)[b]);
-    [e(0, 0), e(1, 1), e(2, 2), e(0, 1), e(0, 2), e(1, 2)]
+    let zz = match sys.plane {
+        Some(Plane::Strain) => sys.material.lambda() * sys.eps_v[i],
+        _ => e(2, 2),
+    };
+    [e(0, 0), e(1, 1), zz, e(0, 1), e(0, 2), e(1, 2)]
 }

@@ -1,5 +1,6 @@
 //! Human-readable summaries of a setup (`mdca check`) and the metadata stored with a run.
 
+use crate::material::Plane;
 use crate::output::h5md::RunMetadata;
 use crate::scenario::build::FACE_KEYS;
 use crate::scenario::{Built, ScenarioText, Setup};
@@ -29,6 +30,9 @@ pub fn derived_constants(setup: &Setup, built: &Built) -> Vec<(String, f64, Stri
     let m = &setup.material;
     let sys = &built.sim.sys;
     let d = setup.lattice.size;
+    // 2D values are per unit thickness.
+    let two_d = setup.plane.is_some();
+    let unit = |u3: &'static str, u2: &'static str| if two_d { u2 } else { u3 };
     let mut v = vec![
         ("density", m.density, "kg m-3"),
         ("young_modulus", m.young_modulus(), "Pa"),
@@ -41,14 +45,22 @@ pub fn derived_constants(setup: &Setup, built: &Built) -> Vec<(String, f64, Stri
         ("vs", m.vs(), "m s-1"),
         ("rayleigh_speed", m.rayleigh_speed(), "m s-1"),
         ("automaton_size", d, "m"),
-        ("cell_volume", 1.0 / sys.inv_volume[0], "m+3"),
+        ("cell_volume", 1.0 / sys.inv_volume[0], unit("m+3", "m+2")),
         (
             "contact_area",
             sys.area.first().copied().unwrap_or(0.0),
-            "m+2",
+            unit("m+2", "m"),
         ),
-        ("automaton_mass", 1.0 / sys.inv_mass[0], "kg"),
-        ("moment_of_inertia", 1.0 / sys.inv_inertia[0], "kg m+2"),
+        (
+            "automaton_mass",
+            1.0 / sys.inv_mass[0],
+            unit("kg", "kg m-1"),
+        ),
+        (
+            "moment_of_inertia",
+            1.0 / sys.inv_inertia[0],
+            unit("kg m+2", "kg m"),
+        ),
         ("c_t", setup.rotation.c_t, "Pa"),
         ("c_b", setup.rotation.c_b, "Pa"),
         ("dt", setup.dt, "s"),
@@ -60,11 +72,25 @@ pub fn derived_constants(setup: &Setup, built: &Built) -> Vec<(String, f64, Stri
         ("bonds", sys.n_bonds() as f64, ""),
         ("ghosts", sys.ghosts.len() as f64, ""),
     ];
+    if let Some(plane) = setup.plane {
+        let lam = m.normal_law_lambda(Some(plane));
+        v.push(("dimension_of_model", 2.0, ""));
+        v.push(("normal_law_lambda", lam, "Pa"));
+        v.push(("in_plane_p_wave_modulus", lam + 2.0 * m.shear_modulus, "Pa"));
+        v.push((
+            "in_plane_vp",
+            ((lam + 2.0 * m.shear_modulus) / m.density).sqrt(),
+            "m s-1",
+        ));
+    }
     if !matches!(
         setup.rotation.mode,
         crate::rotation::RotationMode::Independent
     ) {
         v.retain(|c| c.0 != "c_t" && c.0 != "c_b");
+    } else if two_d {
+        // Rotations are about z, ⊥ every pair axis: the torsion modulus does not act.
+        v.retain(|c| c.0 != "c_t");
     }
     v.into_iter()
         .map(|(a, b, c)| (a.to_string(), b, c.to_string()))
@@ -89,7 +115,14 @@ pub fn settings(setup: &Setup) -> Vec<(String, String)> {
                 setup.lattice.layers[0], setup.lattice.layers[1], setup.lattice.layers[2]
             ),
         ),
+        (
+            "dimension_of_model".to_string(),
+            setup.lattice.packing.dimension().to_string(),
+        ),
     ];
+    if let Some(plane) = setup.plane {
+        s.push(("plane".to_string(), plane.name().to_string()));
+    }
     for a in 0..3 {
         for side in 0..2 {
             s.push((
@@ -120,21 +153,36 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
         let _ = writeln!(r, "overrides: {}", text.overrides.join(", "));
     }
     let l = &setup.lattice;
-    let _ = writeln!(
-        r,
-        "specimen: {} packing, d = {}, {} x {} x {} layers, box {:.6} x {:.6} x {:.6} m from ({:.6}, {:.6}, {:.6})",
-        l.packing.name(),
-        si(d, "m"),
-        l.layers[0],
-        l.layers[1],
-        l.layers[2],
-        built.box_hi.x - built.box_lo.x,
-        built.box_hi.y - built.box_lo.y,
-        built.box_hi.z - built.box_lo.z,
-        built.box_lo.x,
-        built.box_lo.y,
-        built.box_lo.z
-    );
+    if setup.plane.is_some() {
+        let _ = writeln!(
+            r,
+            "specimen: {} packing (2D, plane z = 0), d = {}, {} x {} layers, box {:.6} x {:.6} m from ({:.6}, {:.6})",
+            l.packing.name(),
+            si(d, "m"),
+            l.layers[0],
+            l.layers[1],
+            built.box_hi.x - built.box_lo.x,
+            built.box_hi.y - built.box_lo.y,
+            built.box_lo.x,
+            built.box_lo.y
+        );
+    } else {
+        let _ = writeln!(
+            r,
+            "specimen: {} packing, d = {}, {} x {} x {} layers, box {:.6} x {:.6} x {:.6} m from ({:.6}, {:.6}, {:.6})",
+            l.packing.name(),
+            si(d, "m"),
+            l.layers[0],
+            l.layers[1],
+            l.layers[2],
+            built.box_hi.x - built.box_lo.x,
+            built.box_hi.y - built.box_lo.y,
+            built.box_hi.z - built.box_lo.z,
+            built.box_lo.x,
+            built.box_lo.y,
+            built.box_lo.z
+        );
+    }
     let _ = writeln!(
         r,
         "automata: {} (+{} mirror ghosts), bonds: {} ({:.2} per automaton)",
@@ -170,16 +218,51 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
         m.rayleigh_speed() / m.vs(),
         m.vp() / m.vs()
     );
+    match setup.plane {
+        Some(Plane::Strain) => {
+            let _ = writeln!(
+                r,
+                "model: 2D plane strain (eps_zz = 0): normal law 2G eps + lambda eps_s with the areal strain eps_s and lambda = {} (exact), sigma_zz = nu (sigma_xx + sigma_yy); in-plane P speed = vp",
+                si(m.lambda(), "Pa")
+            );
+        }
+        Some(Plane::Stress) => {
+            let ls = m.plane_stress_lambda();
+            let _ = writeln!(
+                r,
+                "model: 2D plane stress (sigma_zz = 0): normal law 2G eps + lambda* eps_s with lambda* = 2G lambda/(lambda + 2G) = {}, E/(1 - nu^2) = {}; in-plane P speed = {:.2} m/s",
+                si(ls, "Pa"),
+                si(ls + 2.0 * m.shear_modulus, "Pa"),
+                ((ls + 2.0 * m.shear_modulus) / m.density).sqrt()
+            );
+        }
+        None => {}
+    }
+    if setup.plane.is_some() {
+        let _ = writeln!(
+            r,
+            "note: 2D model per unit thickness (1 m): forces per unit thickness (N/m), cell areas m^2, contact lengths m, masses kg/m, moments of inertia kg m, energies J/m"
+        );
+    }
     let rot = &setup.rotation;
     let _ = write!(r, "rotation: mode {}", rot.mode.name());
     if rot.mode.has_own_dof() {
-        let _ = write!(
-            r,
-            ", c_t = {}, c_b = {}, inertia {}",
-            si(rot.c_t, "Pa"),
-            si(rot.c_b, "Pa"),
-            rot.inertia.describe()
-        );
+        if setup.plane.is_some() {
+            let _ = write!(
+                r,
+                ", c_b = {} (rotations about z: no torsion), inertia {}",
+                si(rot.c_b, "Pa"),
+                rot.inertia.describe()
+            );
+        } else {
+            let _ = write!(
+                r,
+                ", c_t = {}, c_b = {}, inertia {}",
+                si(rot.c_t, "Pa"),
+                si(rot.c_b, "Pa"),
+                rot.inertia.describe()
+            );
+        }
     }
     let _ = writeln!(r);
     let limit = built.stability.dt_limit();
@@ -245,6 +328,7 @@ pub fn run_metadata(text: &ScenarioText, setup: &Setup, built: &Built) -> RunMet
     RunMetadata {
         title: setup.title.clone(),
         packing: setup.lattice.packing.name().to_string(),
+        dimension: setup.lattice.packing.dimension() as u8,
         size: setup.lattice.size,
         initial_position: sys.pos0.clone(),
         mass: sys.inv_mass.iter().map(|x| 1.0 / x).collect(),

@@ -38,6 +38,8 @@ pub enum Inertia {
     Cube,
     /// Sphere: J = m d²/10.
     Sphere,
+    /// Disc (2D packings, per unit thickness): J = m d²/8.
+    Disc,
     /// An explicit value (kg·m²).
     Value(f64),
 }
@@ -47,13 +49,24 @@ impl Inertia {
         match self {
             Inertia::Cube => mass * d * d / 6.0,
             Inertia::Sphere => mass * d * d / 10.0,
+            Inertia::Disc => mass * d * d / 8.0,
             Inertia::Value(j) => j,
+        }
+    }
+    /// The default of a packing: cube for simple cubic, sphere for FCC, disc in 2D.
+    pub fn default_for(packing: crate::lattice::Packing) -> Inertia {
+        use crate::lattice::Packing;
+        match packing {
+            Packing::Cubic => Inertia::Cube,
+            Packing::Fcc => Inertia::Sphere,
+            Packing::Square | Packing::Hexagonal => Inertia::Disc,
         }
     }
     pub fn describe(self) -> String {
         match self {
             Inertia::Cube => "cube (m d^2/6)".into(),
             Inertia::Sphere => "sphere (m d^2/10)".into(),
+            Inertia::Disc => "disc (m d^2/8)".into(),
             Inertia::Value(j) => format!("{j:e} kg m^2"),
         }
     }

@@ -6,7 +6,7 @@
 //! that bonds across symmetry planes read.
 
 use crate::lattice::{Ghost, Lattice};
-use crate::material::Material;
+use crate::material::{Material, Plane};
 use crate::rotation::{Rotation, RotationMode};
 use glam::DVec3;
 
@@ -19,6 +19,9 @@ pub struct System {
     pub size: f64,
     pub material: Material,
     pub rotation: Rotation,
+    /// Two-dimensional model: plane strain (the default of the 2D packings) or plane
+    /// stress; `None` for 3D packings.
+    pub plane: Option<Plane>,
 
     // Per automaton, real and ghost.
     pub pos: Vec<DVec3>,
@@ -114,6 +117,7 @@ impl System {
             size: d,
             material,
             rotation,
+            plane: lat.packing.is_2d().then_some(Plane::Strain),
             pos: lat.positions.clone(),
             vel: vec![DVec3::ZERO; n_all],
             omega: vec![DVec3::ZERO; n_all],
@@ -148,6 +152,16 @@ impl System {
         }
         sys.set_symmetry_weights(lat);
         sys
+    }
+
+    /// λ of the normal law (λ, or λ* in plane stress; `Material::normal_law_lambda`).
+    pub fn normal_law_lambda(&self) -> f64 {
+        self.material.normal_law_lambda(self.plane)
+    }
+
+    /// Dimension of the model: 3, or 2 for the planar packings (values per unit thickness).
+    pub fn dimension(&self) -> usize {
+        if self.plane.is_some() { 2 } else { 3 }
     }
 
     pub fn n_bonds(&self) -> usize {

@@ -38,6 +38,10 @@ impl Dim {
     pub const MOMENT: Dim = Dim::new(1, 2, -2);
     /// kg m^2.
     pub const MOMENT_OF_INERTIA: Dim = Dim::new(1, 2, 0);
+    /// N/m: a force per unit thickness (2D loads).
+    pub const FORCE_PER_LENGTH: Dim = Dim::new(1, 0, -2);
+    /// kg m: a moment of inertia per unit thickness (2D automata).
+    pub const INERTIA_PER_LENGTH: Dim = Dim::new(1, 1, 0);
     pub const AREA: Dim = Dim::new(0, 2, 0);
     pub const VOLUME: Dim = Dim::new(0, 3, 0);
     const POWER: Dim = Dim::new(1, 2, -3);
@@ -61,6 +65,8 @@ impl Dim {
             Dim::ENERGY => "energy or moment (J, N·m)",
             Dim::FREQUENCY => "frequency or angular velocity (1/s, Hz, rad/s)",
             Dim::MOMENT_OF_INERTIA => "moment of inertia (kg m^2)",
+            Dim::FORCE_PER_LENGTH => "force per unit thickness (N/m)",
+            Dim::INERTIA_PER_LENGTH => "moment of inertia per unit thickness (kg m)",
             Dim::AREA => "area (m^2)",
             Dim::VOLUME => "volume (m^3)",
             Dim::POWER => "power (W)",

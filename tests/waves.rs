@@ -301,10 +301,12 @@ impl BlochModel {
                 }
                 v.into_iter().map(|x| x * (d / SQRT_2)).collect()
             }
+            _ => unreachable!("3D packings only (2D: tests/twod_waves.rs)"),
         };
         let (volume, area) = match packing {
             Packing::Cubic => (d * d * d, d * d),
             Packing::Fcc => (d * d * d / SQRT_2, d * d / (2.0 * SQRT_2)),
+            _ => unreachable!("3D packings only"),
         };
         let mut a = DMat3::ZERO;
         for r in &neighbours {
@@ -315,6 +317,7 @@ impl BlochModel {
         let inertia = match rot.inertia {
             Inertia::Cube => mass * d * d / 6.0,
             Inertia::Sphere => mass * d * d / 10.0,
+            Inertia::Disc => mass * d * d / 8.0,
             Inertia::Value(j) => j,
         };
         BlochModel {
@@ -560,10 +563,7 @@ fn rotation(packing: Packing, mode: RotationMode) -> Rotation {
         mode,
         c_t: g,
         c_b: g,
-        inertia: match packing {
-            Packing::Cubic => Inertia::Cube,
-            Packing::Fcc => Inertia::Sphere,
-        },
+        inertia: Inertia::default_for(packing),
     }
 }
 

@@ -25,6 +25,7 @@ use rayon::prelude::*;
 #[derive(Clone, Copy, Debug)]
 pub struct ElasticParams {
     pub shear_modulus: f64,
+    /// Coefficient of the volumetric strain: λ, or λ* in plane stress.
     pub lambda: f64,
     pub c_t: f64,
     pub c_b: f64,
@@ -34,7 +35,7 @@ impl ElasticParams {
     pub fn of(sys: &System) -> Self {
         ElasticParams {
             shear_modulus: sys.material.shear_modulus,
-            lambda: sys.material.lambda(),
+            lambda: sys.normal_law_lambda(),
             c_t: sys.rotation.c_t,
             c_b: sys.rotation.c_b,
         }

@@ -61,6 +61,7 @@ pub fn update_bonds(sys: &mut System, dt: f64) {
 /// Pass C, reference: forces and moments on the real automata from per-bond values.
 pub fn forces(sys: &System) -> (Vec<DVec3>, Vec<DVec3>) {
     let m = &sys.material;
+    let lambda = sys.normal_law_lambda();
     let rot = &sys.rotation;
     let own = rot.mode.has_own_dof();
     let n_real = sys.n_real;
@@ -72,8 +73,7 @@ pub fn forces(sys: &System) -> (Vec<DVec3>, Vec<DVec3>) {
         let len = r.length();
         let n = r / len;
         let strain = (len - sys.r0[b]) / sys.r0[b];
-        let sigma =
-            2.0 * m.shear_modulus * strain + m.lambda() * 0.5 * (sys.eps_v[i] + sys.eps_v[j]);
+        let sigma = 2.0 * m.shear_modulus * strain + lambda * 0.5 * (sys.eps_v[i] + sys.eps_v[j]);
         let force = (n * sigma + sys.tau[b]) * sys.area[b];
         let (q_i, q_j) = (0.5 * len, 0.5 * len);
         let k = if own {

@@ -17,6 +17,8 @@ use std::thread::JoinHandle;
 pub struct RunMetadata {
     pub title: String,
     pub packing: String,
+    /// Dimension of the model: 3, or 2 for the planar packings (values per unit thickness).
+    pub dimension: u8,
     pub size: f64,
     pub initial_position: Vec<DVec3>,
     pub mass: Vec<f64>,
@@ -225,18 +227,25 @@ impl State {
             .new_dataset_builder()
             .with_data(&meta.mass)
             .create("mass")?;
-        str_attr(&m, "unit", "kg")?;
+        // 2D models are per unit thickness.
+        let two_d = meta.dimension == 2;
+        str_attr(&m, "unit", if two_d { "kg m-1" } else { "kg" })?;
         let j = automata
             .new_dataset_builder()
             .with_data(&meta.inertia)
             .create("moment_of_inertia")?;
-        str_attr(&j, "unit", "kg m+2")?;
+        str_attr(&j, "unit", if two_d { "kg m" } else { "kg m+2" })?;
         let ids: Vec<i64> = (0..n as i64).collect();
         automata
             .new_dataset_builder()
             .with_data(&ids)
             .create("id")?;
         str_attr(&automata, "packing", &meta.packing)?;
+        automata
+            .new_attr::<i32>()
+            .shape(())
+            .create("dimension_of_model")?
+            .write_scalar(&i32::from(meta.dimension))?;
         f64_attr(&automata, "size", meta.size)?;
 
         let conn = file.create_group("connectivity")?;
@@ -279,6 +288,12 @@ impl State {
                 .shape((0..,))
                 .chunk(1024)
                 .create("value")?;
+            // Energies of a 2D model are per unit thickness.
+            let unit = if meta.dimension == 2 && unit == "J" {
+                "J m-1"
+            } else {
+                unit
+            };
             str_attr(&v, "unit", unit)?;
             observables.push(v);
         }

@@ -8,10 +8,11 @@ use crate::boundary::{Constraints, PrescribedMotion};
 use crate::integrator::{Simulation, StabilityEstimate, stability_estimate};
 use crate::lattice::{FaceTopology, Lattice, LatticeSpec, Packing};
 use crate::loading::{ForceLoad, TimeFunction};
-use crate::material::{self, Material};
+use crate::material::{self, Material, Plane};
 use crate::output::{Field, OutputSettings};
 use crate::rotation::{Inertia, Rotation, RotationMode};
 use crate::system::System;
+use crate::units::Dim;
 use glam::DVec3;
 use std::path::PathBuf;
 
@@ -79,6 +80,8 @@ pub struct LoadRequest {
 pub struct Setup {
     pub title: String,
     pub lattice: LatticeSpec,
+    /// 2D packings: plane strain or plane stress; `None` in 3D.
+    pub plane: Option<Plane>,
     pub material: Material,
     pub rotation: Rotation,
     pub faces: [[FaceCondition; 2]; 3],
@@ -283,9 +286,47 @@ impl Setup {
         let packing = match sp.packing {
             PackingName::Cubic => Packing::Cubic,
             PackingName::Fcc => Packing::Fcc,
+            PackingName::Square => Packing::Square,
+            PackingName::Hexagonal => Packing::Hexagonal,
+        };
+        let two_d = packing.is_2d();
+        let plane = match (two_d, sp.plane) {
+            (true, None | Some(PlaneName::Strain)) => Some(Plane::Strain),
+            (true, Some(PlaneName::Stress)) => Some(Plane::Stress),
+            (false, None) => None,
+            (false, Some(_)) => {
+                return Err(ScenarioError::at(
+                    "specimen.plane",
+                    format!(
+                        "plane strain or stress applies only to the 2D packings \"square\" and \"hexagonal\", not \"{}\"",
+                        packing.name()
+                    ),
+                ));
+            }
         };
         let d = positive("specimen.size", sp.size.si)?;
-        let h = packing.layer_spacing(d);
+        let dims = packing.dimension();
+        for (key, len) in [
+            ("specimen.extent", sp.extent.as_ref().map(Vec::len)),
+            ("specimen.layers", sp.layers.as_ref().map(Vec::len)),
+            ("specimen.origin", sp.origin.as_ref().map(Vec::len)),
+        ] {
+            if let Some(len) = len
+                && len != dims
+            {
+                return Err(ScenarioError::at(
+                    key,
+                    if two_d {
+                        format!(
+                            "a 2D {} packing takes 2 values [x, y] (the plane z = 0, per unit thickness), got {len}",
+                            packing.name()
+                        )
+                    } else {
+                        format!("expected 3 values [x, y, z], got {len}")
+                    },
+                ));
+            }
+        }
         let layers = match (&sp.extent, &sp.layers) {
             (Some(_), Some(_)) => {
                 return Err(ScenarioError::at(
@@ -300,8 +341,9 @@ impl Setup {
                 ));
             }
             (Some(e), None) => {
-                let mut n = [0usize; 3];
-                for a in 0..3 {
+                let mut n = [1usize; 3];
+                for a in 0..dims {
+                    let h = packing.layer_spacing_along(a, d);
                     let l = positive(&format!("specimen.extent[{a}]"), e[a].si)?;
                     let k = (l / h).round();
                     if k < 2.0 {
@@ -316,7 +358,11 @@ impl Setup {
                 }
                 n
             }
-            (None, Some(n)) => *n,
+            (None, Some(n)) => {
+                let mut out = [1usize; 3];
+                out[..dims].copy_from_slice(n);
+                out
+            }
         };
         let count = Lattice::count(&LatticeSpec {
             packing,
@@ -331,7 +377,13 @@ impl Setup {
                 format!("{count} automata is more than this build supports (2^30)"),
             ));
         }
-        let origin = sp.origin.as_ref().map_or(DVec3::ZERO, vec3);
+        let origin = sp.origin.as_ref().map_or(DVec3::ZERO, |o| {
+            let mut v = DVec3::ZERO;
+            for (a, q) in o.iter().enumerate() {
+                v[a] = q.si;
+            }
+            v
+        });
 
         // Rotation.
         let r = &f.rotation;
@@ -349,7 +401,7 @@ impl Setup {
             Some(q) => positive("rotation.c_b", q.si)?,
             None => g,
         };
-        let inertia = match (r.inertia, r.inertia_value) {
+        let inertia = match (r.inertia, &r.inertia_value) {
             (Some(_), Some(_)) => {
                 return Err(ScenarioError::at(
                     "rotation.inertia_value",
@@ -357,13 +409,48 @@ impl Setup {
                 ));
             }
             (Some(InertiaName::Cube), None) => Inertia::Cube,
+            (Some(InertiaName::Sphere), None) if two_d => {
+                return Err(ScenarioError::at(
+                    "rotation.inertia",
+                    format!(
+                        "\"sphere\" is a 3D inertia; a 2D {} automaton takes \"disc\" (m d^2/8, default) or \"cube\" (a square cell, m d^2/6)",
+                        packing.name()
+                    ),
+                ));
+            }
             (Some(InertiaName::Sphere), None) => Inertia::Sphere,
-            (None, Some(j)) => Inertia::Value(positive("rotation.inertia_value", j.si)?),
-            (None, None) => match packing {
-                Packing::Cubic => Inertia::Cube,
-                Packing::Fcc => Inertia::Sphere,
-            },
+            (Some(InertiaName::Disc), None) if !two_d => {
+                return Err(ScenarioError::at(
+                    "rotation.inertia",
+                    format!(
+                        "\"disc\" is the inertia of the 2D packings; a 3D {} automaton takes \"cube\" or \"sphere\"",
+                        packing.name()
+                    ),
+                ));
+            }
+            (Some(InertiaName::Disc), None) => Inertia::Disc,
+            (None, Some(j)) => {
+                let (dim, per) = if two_d {
+                    (Dim::INERTIA_PER_LENGTH, " per unit thickness")
+                } else {
+                    (Dim::MOMENT_OF_INERTIA, "")
+                };
+                let v = j.expect(dim).map_err(|e| {
+                    ScenarioError::at(
+                        "rotation.inertia_value",
+                        format!("{e} (the moment of inertia of one automaton{per})"),
+                    )
+                })?;
+                Inertia::Value(positive("rotation.inertia_value", v)?)
+            }
+            (None, None) => Inertia::default_for(packing),
         };
+        if two_d && r.c_t.is_some() {
+            return Err(ScenarioError::at(
+                "rotation.c_t",
+                "the torsion modulus is 3D-only: in a 2D packing every rotation is about z, perpendicular to every pair axis, so only the bending modulus `c_b` acts",
+            ));
+        }
         if mode != RotationMode::Independent && (r.c_t.is_some() || r.c_b.is_some()) {
             return Err(ScenarioError::at(
                 if r.c_t.is_some() {
@@ -396,6 +483,27 @@ impl Setup {
             for s in 0..2 {
                 let key = format!("boundary.{}", FACE_KEYS[a][s]);
                 faces[a][s] = face(&key, specs[a][s])?;
+                if two_d && a == 2 && faces[a][s] != FaceCondition::Free {
+                    return Err(ScenarioError::at(
+                        key,
+                        format!(
+                            "a 2D {} packing has no z faces (the model is per unit thickness); `{}` can only be \"free\"",
+                            packing.name(),
+                            FACE_KEYS[a][s]
+                        ),
+                    ));
+                }
+                if let (true, FaceCondition::Velocity { velocity, .. }) = (two_d, &faces[a][s])
+                    && velocity.z != 0.0
+                {
+                    return Err(ScenarioError::at(
+                        format!("{key}.velocity"),
+                        "a 2D packing moves in the plane z = 0: the z component must be 0",
+                    ));
+                }
+            }
+            if two_d && a == 2 {
+                continue;
             }
             let per = [
                 faces[a][0] == FaceCondition::Periodic,
@@ -414,11 +522,16 @@ impl Setup {
                     ),
                 ));
             }
-            if per[0] && packing == Packing::Fcc && layers[a] % 2 != 0 {
+            if per[0] && packing.alternating() && layers[a] % 2 != 0 {
                 return Err(ScenarioError::at(
                     "specimen",
                     format!(
-                        "a periodic FCC axis needs an even number of layers; axis {} has {}",
+                        "a periodic {} axis needs an even number of layers; axis {} has {}",
+                        if packing == Packing::Fcc {
+                            "FCC"
+                        } else {
+                            "hexagonal"
+                        },
                         ["x", "y", "z"][a],
                         layers[a]
                     ),
@@ -446,7 +559,7 @@ impl Setup {
         // Loads.
         let mut loads = Vec::new();
         for (k, l) in f.loads.iter().enumerate() {
-            loads.push(load(k, l, mode)?);
+            loads.push(load(k, l, mode, packing)?);
         }
 
         // Time.
@@ -551,6 +664,7 @@ impl Setup {
         Ok(Setup {
             title: f.title.clone().unwrap_or_default(),
             lattice,
+            plane,
             material,
             rotation,
             faces,
@@ -574,7 +688,8 @@ impl Setup {
     /// Build the lattice, the system, the constraints and the loads; check the time step.
     pub fn build(&self) -> Result<Built, ScenarioError> {
         let lat = Lattice::build(&self.lattice).map_err(|e| ScenarioError::at("specimen", e.0))?;
-        let sys = System::from_lattice(&lat, self.material, self.rotation);
+        let mut sys = System::from_lattice(&lat, self.material, self.rotation);
+        sys.plane = self.plane;
         let stability = stability_estimate(&sys);
         let limit = stability.dt_limit();
         if self.dt > limit {
@@ -662,6 +777,7 @@ impl Setup {
                 value.y,
                 value.z,
                 match l.kind {
+                    LoadKind::Force if lat.packing.is_2d() => "N/m",
                     LoadKind::Force => "N",
                     LoadKind::Velocity => "m/s",
                     LoadKind::AngularVelocity => "rad/s",
@@ -809,7 +925,71 @@ fn load_parts(
     })
 }
 
-fn load(k: usize, l: &LoadSpec, mode: RotationMode) -> Result<LoadRequest, ScenarioError> {
+/// A 2D packing lies in the plane z = 0 and moves in it: points and translations have no z
+/// component, rotations are about z, and there are no z faces.
+fn check_planar(r: &LoadRequest, at_z: Option<f64>, packing: Packing) -> Result<(), ScenarioError> {
+    if !packing.is_2d() {
+        return Ok(());
+    }
+    let name = packing.name();
+    if let Target::Face(2, s) = r.target {
+        return Err(ScenarioError::at(
+            format!("{}.face", r.key),
+            format!(
+                "a 2D {name} packing has no z faces; `{}` is not a face of the model",
+                FACE_KEYS[2][s]
+            ),
+        ));
+    }
+    if let Some(z) = at_z
+        && z != 0.0
+    {
+        return Err(ScenarioError::at(
+            format!("{}.at", r.key),
+            format!("a 2D {name} packing lies in the plane z = 0: the z coordinate must be 0"),
+        ));
+    }
+    let d = r.direction;
+    if r.kind == LoadKind::AngularVelocity {
+        if d.x != 0.0 || d.y != 0.0 {
+            return Err(ScenarioError::at(
+                format!("{}.direction", r.key),
+                format!(
+                    "in a 2D {name} packing automata rotate about z only: use [0, 0, 1] or [0, 0, -1]"
+                ),
+            ));
+        }
+    } else if d.z != 0.0 {
+        return Err(ScenarioError::at(
+            format!("{}.direction", r.key),
+            format!("a 2D {name} packing moves in the plane z = 0: the z component must be 0"),
+        ));
+    }
+    Ok(())
+}
+
+fn load(
+    k: usize,
+    l: &LoadSpec,
+    mode: RotationMode,
+    packing: Packing,
+) -> Result<LoadRequest, ScenarioError> {
+    let at_z = match l {
+        LoadSpec::Force { at, .. }
+        | LoadSpec::Velocity { at, .. }
+        | LoadSpec::AngularVelocity { at, .. } => at.as_ref().map(|p| p[2].si),
+    };
+    let r = load_unchecked(k, l, mode, packing)?;
+    check_planar(&r, at_z, packing)?;
+    Ok(r)
+}
+
+fn load_unchecked(
+    k: usize,
+    l: &LoadSpec,
+    mode: RotationMode,
+    packing: Packing,
+) -> Result<LoadRequest, ScenarioError> {
     match l {
         LoadSpec::Force {
             at,
@@ -819,17 +999,33 @@ fn load(k: usize, l: &LoadSpec, mode: RotationMode) -> Result<LoadRequest, Scena
             direction,
             function,
             start,
-        } => load_parts(
-            k,
-            LoadKind::Force,
-            at,
-            face,
-            automaton,
-            amplitude.si,
-            direction,
-            function,
-            start,
-        ),
+        } => {
+            let (dim, what) = if packing.is_2d() {
+                (
+                    Dim::FORCE_PER_LENGTH,
+                    format!(
+                        "a 2D {} model is per unit thickness: give the force per unit thickness, e.g. \"4 MN/m\"",
+                        packing.name()
+                    ),
+                )
+            } else {
+                (Dim::FORCE, "give a force, e.g. \"10 kN\"".to_string())
+            };
+            let amplitude = amplitude.expect(dim).map_err(|e| {
+                ScenarioError::at(format!("load[{k}].amplitude"), format!("{e}; {what}"))
+            })?;
+            load_parts(
+                k,
+                LoadKind::Force,
+                at,
+                face,
+                automaton,
+                amplitude,
+                direction,
+                function,
+                start,
+            )
+        }
         LoadSpec::Velocity {
             at,
             face,

@@ -28,9 +28,7 @@ dimensions! {
     Pressure => Dim::PRESSURE,
     Density => Dim::DENSITY,
     Velocity => Dim::VELOCITY,
-    Force => Dim::FORCE,
     Frequency => Dim::FREQUENCY,
-    Inertia => Dim::MOMENT_OF_INERTIA,
     Dimensionless => Dim::DIMENSIONLESS,
 }
 
@@ -105,5 +103,66 @@ fn example(d: Dim) -> &'static str {
 impl<'de, D: Dimension> Deserialize<'de> for Q<D> {
     fn deserialize<De: Deserializer<'de>>(de: De) -> Result<Self, De::Error> {
         de.deserialize_any(QVisitor(PhantomData))
+    }
+}
+
+/// A quantity whose dimension depends on the model (e.g. a force in 3D, a force per unit
+/// thickness in 2D): the SI value and the dimension of its unit, checked in `build`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AnyQ {
+    pub si: f64,
+    /// The dimension of the unit and the text as written; `None` for a plain number (SI).
+    pub unit: Option<(Dim, String)>,
+}
+
+impl AnyQ {
+    /// The SI value if the dimension is `expected` (a plain number always is).
+    pub fn expect(&self, expected: Dim) -> Result<f64, units::UnitError> {
+        match &self.unit {
+            Some((dim, text)) if *dim != expected => Err(units::UnitError::WrongDimension {
+                text: text.clone(),
+                found: *dim,
+                expected,
+            }),
+            _ => Ok(self.si),
+        }
+    }
+}
+
+struct AnyVisitor;
+
+impl Visitor<'_> for AnyVisitor {
+    type Value = AnyQ;
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(
+            f,
+            "a number in SI units or a string with units such as \"1 kN\""
+        )
+    }
+    fn visit_i64<E: de::Error>(self, v: i64) -> Result<AnyQ, E> {
+        self.visit_f64(v as f64)
+    }
+    fn visit_u64<E: de::Error>(self, v: u64) -> Result<AnyQ, E> {
+        self.visit_f64(v as f64)
+    }
+    fn visit_f64<E: de::Error>(self, v: f64) -> Result<AnyQ, E> {
+        if v.is_finite() {
+            Ok(AnyQ { si: v, unit: None })
+        } else {
+            Err(E::custom(format!("{v} is not a finite number")))
+        }
+    }
+    fn visit_str<E: de::Error>(self, v: &str) -> Result<AnyQ, E> {
+        let (si, dim) = units::parse_any(v).map_err(E::custom)?;
+        Ok(AnyQ {
+            si,
+            unit: Some((dim, v.trim().to_string())),
+        })
+    }
+}
+
+impl<'de> Deserialize<'de> for AnyQ {
+    fn deserialize<De: Deserializer<'de>>(de: De) -> Result<Self, De::Error> {
+        de.deserialize_any(AnyVisitor)
     }
 }

@@ -1,7 +1,7 @@
 //! The TOML scenario schema (version 1). Every table rejects unknown keys.
 //! docs/scenario.md is the user reference; keep the two in step.
 
-use super::quantity::{Density, Force, Frequency, Inertia, Length, Pressure, Q, Time, Velocity};
+use super::quantity::{AnyQ, Density, Frequency, Length, Pressure, Q, Time, Velocity};
 use serde::Deserialize;
 
 pub const SCENARIO_VERSION: u32 = 1;
@@ -29,6 +29,16 @@ pub struct ScenarioFile {
 pub enum PackingName {
     Cubic,
     Fcc,
+    Square,
+    Hexagonal,
+}
+
+/// Out-of-plane model of the 2D packings.
+#[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PlaneName {
+    Strain,
+    Stress,
 }
 
 #[derive(Debug, Deserialize)]
@@ -37,15 +47,19 @@ pub struct Specimen {
     pub packing: PackingName,
     /// Automaton size d (nearest-neighbour distance).
     pub size: Q<Length>,
-    /// Minimum corner of the specimen box (default: the origin).
+    /// Minimum corner of the specimen box (default: the origin). 3 values, or [x, y] in 2D.
     #[serde(default)]
-    pub origin: Option<[Q<Length>; 3]>,
-    /// Box lengths; the layer counts are rounded from extent / layer spacing.
+    pub origin: Option<Vec<Q<Length>>>,
+    /// Box lengths; the layer counts are rounded from extent / layer spacing. 3 values, or
+    /// [x, y] in 2D.
     #[serde(default)]
-    pub extent: Option<[Q<Length>; 3]>,
-    /// Layer counts along x, y, z (instead of `extent`).
+    pub extent: Option<Vec<Q<Length>>>,
+    /// Layer counts along x, y, z (instead of `extent`); [x, y] in 2D.
     #[serde(default)]
-    pub layers: Option<[usize; 3]>,
+    pub layers: Option<Vec<usize>>,
+    /// 2D packings: "strain" (plane strain, default) or "stress" (plane stress).
+    #[serde(default)]
+    pub plane: Option<PlaneName>,
 }
 
 #[derive(Debug, Deserialize, Default)]
@@ -80,10 +94,11 @@ pub struct RotationSpec {
     pub c_t: Option<Q<Pressure>>,
     /// Bending modulus of the relative-rotation moment (default G).
     pub c_b: Option<Q<Pressure>>,
-    /// "cube", "sphere" (default: cube for cubic, sphere for FCC).
+    /// "cube", "sphere", "disc" (default: cube for cubic, sphere for FCC, disc in 2D).
     pub inertia: Option<InertiaName>,
-    /// An explicit moment of inertia per automaton (instead of `inertia`).
-    pub inertia_value: Option<Q<Inertia>>,
+    /// An explicit moment of inertia per automaton (instead of `inertia`): kg m², or
+    /// kg m per unit thickness in 2D.
+    pub inertia_value: Option<AnyQ>,
 }
 
 #[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
@@ -91,6 +106,7 @@ pub struct RotationSpec {
 pub enum InertiaName {
     Cube,
     Sphere,
+    Disc,
 }
 
 #[derive(Debug, Deserialize, Default)]
@@ -203,7 +219,8 @@ pub enum LoadSpec {
         at: Option<[Q<Length>; 3]>,
         face: Option<FaceId>,
         automaton: Option<u32>,
-        amplitude: Q<Force>,
+        /// N, or N/m (per unit thickness) in 2D.
+        amplitude: AnyQ,
         direction: [f64; 3],
         function: FunctionSpec,
         start: Option<Q<Time>>,

@@ -21,11 +21,7 @@ pub fn rotation(mode: RotationMode, packing: Packing) -> Rotation {
         mode,
         c_t: g,
         c_b: g,
-        inertia: if packing == Packing::Cubic {
-            Inertia::Cube
-        } else {
-            Inertia::Sphere
-        },
+        inertia: Inertia::default_for(packing),
     }
 }
 
