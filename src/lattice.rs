@@ -783,7 +783,10 @@ mod tests {
             .map(|(i, _)| *i)
             .collect();
         assert_eq!(on_x.len(), 3);
-        assert!(on_x.iter().all(|&i| l.grid[i as usize][1].is_multiple_of(2)));
+        assert!(
+            on_x.iter()
+                .all(|&i| l.grid[i as usize][1].is_multiple_of(2))
+        );
         for b in &l.bonds {
             assert!((l.bond_vector(b).length() - 1.0).abs() < 1e-12);
         }
