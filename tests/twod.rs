@@ -656,3 +656,82 @@ fn stability_estimate_counts_2d_neighbours() {
         );
     }
 }
+
+#[test]
+fn fast_kernels_match_the_reference_in_2d() {
+    // The fast kernels against the plain reference of physics.md (src/interaction/reference.rs)
+    // on 2D blocks with symmetry ghosts at x_min and y_min, in plane strain and plane stress.
+    use mdca::interaction::reference;
+    let max_len = |v: &[DVec3]| v.iter().map(|x| x.length()).fold(0.0, f64::max);
+    let max_diff = |a: &[DVec3], b: &[DVec3]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (*x - *y).length())
+            .fold(0.0, f64::max)
+    };
+    for p in PACKINGS {
+        for mode in MODES {
+            for plane in [Plane::Strain, Plane::Stress] {
+                let lat = Lattice::build(&LatticeSpec {
+                    packing: p,
+                    size: D,
+                    origin: DVec3::ZERO,
+                    layers: layers(p, 6),
+                    faces: [
+                        [FaceTopology::Symmetry, FaceTopology::Open],
+                        [FaceTopology::Symmetry, FaceTopology::Open],
+                        [FaceTopology::Open; 2],
+                    ],
+                })
+                .unwrap();
+                assert!(!lat.ghosts.is_empty());
+                let mut sys = System::from_lattice(&lat, steel(), rotation(mode));
+                sys.plane = Some(plane);
+                for i in 0..sys.n_real {
+                    sys.vel[i] = DVec3::new(noise(i, 1), noise(i, 2), 0.0) * 5.0;
+                    if mode.has_own_dof() {
+                        sys.omega[i] = DVec3::new(0.0, 0.0, noise(i, 3) * 5.0 / D);
+                    }
+                }
+                let cons = Constraints {
+                    on_plane: lat.on_plane.clone(),
+                    ..Default::default()
+                };
+                let mut sim = Simulation::new(sys, cons, Vec::new(), dt());
+                for _ in 0..30 {
+                    sim.step().unwrap();
+                }
+                let dt = sim.dt;
+                let mut fast = sim.sys.clone();
+                for i in 0..fast.n_real {
+                    let v = fast.vel[i];
+                    fast.pos[i] += v * dt;
+                }
+                mdca::boundary::refresh_ghost_kinematics(&mut fast);
+                StepKernels::strain_and_average(&mut fast);
+                mdca::boundary::refresh_ghost_strain(&mut fast);
+                let mut slow = fast.clone();
+                StepKernels::update_bonds(&mut fast, dt);
+                reference::update_bonds(&mut slow, dt);
+                let scale = max_len(&slow.tau);
+                let d_tau = max_diff(&fast.tau, &slow.tau);
+                assert!(
+                    scale > 0.0 && d_tau < 1e-10 * scale,
+                    "{p:?} {mode:?}: τ differs by {d_tau:e} of {scale:e}"
+                );
+                StepKernels::gather_forces(&mut fast);
+                let (f_ref, m_ref) = reference::forces(&fast);
+                let n = fast.n_real;
+                let df = max_diff(&fast.force[..n], &f_ref);
+                assert!(
+                    df < 1e-10 * max_len(&f_ref),
+                    "{p:?} {mode:?} {plane:?}: forces"
+                );
+                if mode.has_own_dof() {
+                    let dm = max_diff(&fast.moment[..n], &m_ref);
+                    assert!(dm < 1e-10 * max_len(&m_ref), "{p:?} {plane:?}: moments");
+                }
+            }
+        }
+    }
+}
