@@ -735,3 +735,98 @@ fn fast_kernels_match_the_reference_in_2d() {
         }
     }
 }
+
+#[test]
+fn square_packing_equals_a_z_invariant_cubic_slab() {
+    // A 3D simple-cubic slab, periodic in z, moving identically in every z layer is a plane-
+    // strain square packing: the z bonds are unstrained and unsheared, εv = εxx + εyy, and per
+    // unit thickness S = d²/d, V = d³/d, m = ρd³/d. So the 2D model (its own lattice, cell
+    // data, free faces, symmetry ghosts, point load, modes) must reproduce the validated 3D
+    // engine to round-off. Lamb-like set-up: mirror at x_min, a sine-dome line load at the
+    // corner, 300 steps.
+    use mdca::loading::{ForceLoad, TimeFunction};
+    use std::collections::HashMap;
+    let m = steel();
+    let (nx, ny) = (14, 10);
+    for mode in MODES {
+        let build = |p: Packing, l: [usize; 3], z: FaceTopology| {
+            Lattice::build(&LatticeSpec {
+                packing: p,
+                size: D,
+                origin: DVec3::ZERO,
+                layers: l,
+                faces: [
+                    [FaceTopology::Symmetry, FaceTopology::Open],
+                    [FaceTopology::Open; 2],
+                    [z; 2],
+                ],
+            })
+            .unwrap()
+        };
+        let lat2 = build(Packing::Square, [nx, ny, 1], FaceTopology::Open);
+        let lat3 = build(Packing::Cubic, [nx, ny, 3], FaceTopology::Periodic);
+        let mut rot3 = rotation(mode);
+        rot3.inertia = Inertia::Value(m.density * D * D * D * D * D / 8.0);
+        let sys2 = System::from_lattice(&lat2, m, rotation(mode));
+        let sys3 = System::from_lattice(&lat3, m, rot3);
+        let f2 = 4e6; // N/m
+        let pulse = TimeFunction::SineDome { duration: 5e-6 };
+        let load2 = ForceLoad {
+            automata: vec![0],
+            force: DVec3::Y * f2,
+            function: pulse,
+            start: 0.0,
+        };
+        let column: Vec<u32> = (0..lat3.n_real as u32)
+            .filter(|&i| lat3.grid[i as usize][0] == 0 && lat3.grid[i as usize][1] == 0)
+            .collect();
+        assert_eq!(column.len(), 3);
+        let load3 = ForceLoad {
+            automata: column,
+            force: DVec3::Y * (f2 * D),
+            function: pulse,
+            start: 0.0,
+        };
+        let mut a = Simulation::new(sys2, Constraints::default(), vec![load2], dt());
+        let mut b = Simulation::new(sys3, Constraints::default(), vec![load3], dt());
+        for _ in 0..300 {
+            a.step().unwrap();
+            b.step().unwrap();
+        }
+        let index2: HashMap<[u32; 2], usize> = lat2
+            .grid
+            .iter()
+            .enumerate()
+            .map(|(i, g)| ([g[0], g[1]], i))
+            .collect();
+        let vmax = a.sys.vel.iter().map(|v| v.length()).fold(0.0, f64::max);
+        let wmax = a.sys.omega.iter().map(|v| v.length()).fold(0.0, f64::max);
+        let (mut dv, mut dw): (f64, f64) = (0.0, 0.0);
+        for (i3, g) in lat3.grid.iter().enumerate() {
+            let i2 = index2[&[g[0], g[1]]];
+            dv = dv.max((a.sys.vel[i2] - b.sys.vel[i3]).length());
+            dw = dw.max((a.sys.omega[i2] - b.sys.omega[i3]).length());
+            let dx = a.sys.pos[i2] - b.sys.pos[i3];
+            assert!(dx.x.abs() + dx.y.abs() < 1e-12 * D, "{mode:?}: positions");
+        }
+        let (e2, e3) = (
+            energies(&a.sys).total(),
+            energies(&b.sys).total() / (3.0 * D),
+        );
+        println!(
+            "{mode:?}: max |v| = {vmax:.3e} m/s, max |Δv| = {dv:.1e}, max |ω| = {wmax:.3e}, max |Δω| = {dw:.1e}, energy per unit thickness 2D {e2:.6e} / 3D {e3:.6e} J/m"
+        );
+        assert!(vmax > 0.1, "the load moved nothing");
+        assert!(dv < 1e-9 * vmax, "{mode:?}: velocities differ by {dv:e}");
+        if mode != RotationMode::None {
+            assert!(
+                wmax > 0.0 && dw < 1e-9 * wmax,
+                "{mode:?}: ω differ by {dw:e}"
+            );
+        }
+        assert!(
+            (e2 / e3 - 1.0).abs() < 1e-9,
+            "{mode:?}: energies {e2} vs {e3}"
+        );
+    }
+}
