@@ -163,6 +163,10 @@ def validate(c, f, path, scenario_path, scenario_text):
     g = f["particles/automata"]
     box = g["box"]
     c.check(int(box.attrs.get("dimension", -1)) == 3, "box@dimension is not 3")
+    # Dimension of the model (2 for the planar packings, values per unit thickness).
+    dim_model = int(g.attrs.get("dimension_of_model", -1))
+    c.check(dim_model in (2, 3), f"automata@dimension_of_model is {dim_model}, expected 2 or 3")
+    two_d = dim_model == 2
     boundary = box.attrs.get("boundary")
     c.check(
         boundary is not None
@@ -179,10 +183,13 @@ def validate(c, f, path, scenario_path, scenario_text):
     c.check(n == n_expected, f"N = {n} but /parameters/derived/automata = {n_expected}")
     mass = g["mass"]
     c.check(mass.shape == (n,), f"mass has shape {mass.shape}, expected ({n},)")
-    c.check(as_str(mass.attrs.get("unit", "")) == "kg", "mass@unit is not 'kg'")
+    mass_unit = "kg m-1" if two_d else "kg"
+    c.check(as_str(mass.attrs.get("unit", "")) == mass_unit, f"mass@unit is not '{mass_unit}'")
     c.check(np.all(mass[:] > 0), "some masses are not positive")
     if not mdanalysis:
         c.check(as_str(x0.attrs.get("unit", "")) == "m", "initial_position@unit is not 'm'")
+    if two_d:
+        c.check(np.all(x0[:, 2] == 0.0), "a 2D model has automata off the plane z = 0")
 
     t_frames = None
     first = fields[0]
@@ -267,6 +274,8 @@ def validate(c, f, path, scenario_path, scenario_text):
             np.all(g["velocity/value"][0] == 0),
             "frame 0 velocities are not zero (the specimen starts at rest)",
         )
+    if two_d and "velocity" in fields:
+        c.check(np.all(g["velocity/value"][:, :, 2] == 0), "a 2D model moves out of its plane")
 
     # /connectivity
     bonds = f["connectivity/bonds"]
@@ -292,7 +301,8 @@ def validate(c, f, path, scenario_path, scenario_text):
         c.check(v.shape == (tf,), f"{key}/value has shape {v.shape}, expected ({tf},)")
         c.check(o["step"] == g[f"{first}/step"], f"{key}/step is not a hard link of {first}/step")
         c.check(o["time"] == g[f"{first}/time"], f"{key}/time is not a hard link of {first}/time")
-        c.check(as_str(v.attrs.get("unit", "")) == "J", f"{key}/value@unit is not 'J'")
+        e_unit = "J m-1" if two_d else "J"
+        c.check(as_str(v.attrs.get("unit", "")) == e_unit, f"{key}/value@unit is not '{e_unit}'")
         obs[name] = v[:]
     if len(obs) == len(OBSERVABLES):
         total, work = obs["total_energy"], obs["external_work"]

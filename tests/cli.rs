@@ -533,3 +533,79 @@ fn unstable_run_exits_1_and_keeps_frames() {
         .arg("--quiet"));
     assert_unstable(&o, &out, 1);
 }
+
+#[test]
+fn check_prints_the_2d_model() {
+    let o = run(mdca()
+        .arg("check")
+        .arg(scenario("lamb_2d_hex_norotation.toml")));
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let out = text(&o.stdout);
+    for want in [
+        "hexagonal packing (2D, plane z = 0)",
+        "200 x 115 layers",
+        "automata: 11500 ",
+        "model: 2D plane strain",
+        "lambda = 117.3923 GPa (exact)",
+        "forces per unit thickness (N/m)",
+        "each (0e0, 4e6, 0e0) N/m",
+        "ok: the scenario is valid",
+    ] {
+        assert!(out.contains(want), "`{want}` missing from:\n{out}");
+    }
+    // Plane stress: λ* = 2Gλ/(λ + 2G) and the in-plane P speed √((λ* + 2G)/ρ).
+    let o = run(mdca()
+        .arg("check")
+        .arg(scenario("lamb_2d_square.toml"))
+        .arg("--set")
+        .arg("specimen.plane=\"stress\""));
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let out = text(&o.stdout);
+    for want in [
+        "model: 2D plane stress",
+        "lambda* = 2G lambda/(lambda + 2G) = 67.4865 GPa",
+        "E/(1 - nu^2) = 226.2337 GPa",
+        "in-plane P speed = 5385.57 m/s",
+        "c_b = 79.3736 GPa (rotations about z: no torsion), inertia disc (m d^2/8)",
+        "symmetry share 0.5",
+    ] {
+        assert!(out.contains(want), "`{want}` missing from:\n{out}");
+    }
+    for s in ["lamb_2d_hex.toml", "lamb_2d_square.toml", "quick_2d.toml"] {
+        let o = run(mdca().arg("check").arg(scenario(s)));
+        assert_eq!(o.status.code(), Some(0), "{s}: {}", describe(&o));
+    }
+}
+
+#[test]
+fn h5md_end_to_end_2d() {
+    require_h5py();
+    let tmp = tempdir();
+    let out = tmp.path().join("q2.h5");
+    let quick = scenario("quick_2d.toml");
+    let o = run(mdca()
+        .arg("run")
+        .arg(&quick)
+        .arg("-o")
+        .arg(&out)
+        .arg("--quiet"));
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let v = Command::new("python3")
+        .arg(root().join("tests").join("check_h5md.py"))
+        .arg(&out)
+        .arg(&quick)
+        .output()
+        .expect("cannot start python3");
+    assert!(
+        v.status.success(),
+        "tests/check_h5md.py failed: {}",
+        describe(&v)
+    );
+    let attrs = python(
+        "import h5py, sys; g = h5py.File(sys.argv[1])['particles/automata']; \
+         print(int(g.attrs['dimension_of_model']), int(g['box'].attrs['dimension']), \
+         g['position/value'].shape[2], g['mass'].attrs['unit'])",
+        &[out.to_str().unwrap()],
+    );
+    assert_eq!(attrs.trim(), "2 3 3 kg m-1", "{attrs}");
+}
