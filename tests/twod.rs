@@ -290,7 +290,11 @@ fn areal_strain_gives_the_2d_bulk_modulus() {
     for p in PACKINGS {
         for plane in [Plane::Strain, Plane::Stress] {
             let mut blk = block(p, RotationMode::Averaged, plane);
-            let l = m.normal_law_lambda(Some(plane));
+            let (g, lam) = (m.shear_modulus, m.lambda());
+            let l = match plane {
+                Plane::Strain => lam,
+                Plane::Stress => 2.0 * g * lam / (lam + 2.0 * g),
+            };
             drive_affine(
                 &mut blk.sys,
                 gradient(&[(0, 0, rate(eps)), (1, 1, rate(eps))]),
