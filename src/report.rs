@@ -192,7 +192,8 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
         sys.n_bonds() as f64 / sys.n_real as f64
     );
     let mut faces = String::new();
-    for a in 0..3 {
+    // 2D packings have no z faces.
+    for a in 0..setup.lattice.packing.dimension() {
         for s in 0..2 {
             let _ = write!(faces, "{}={} ", FACE_KEYS[a][s], setup.faces[a][s].name());
         }
