@@ -1,0 +1,127 @@
+//! Bit-exact regression of the undamped dynamics. The hashes were recorded with the code
+//! before damping, probes and loading diagrams existed (commit d5c113c): with `[damping]`
+//! absent the step must produce the same bits. If a deliberate change of the undamped
+//! physics changes them, rerun with `cargo test --release --test golden_undamped -- --nocapture`
+//! and replace the constants (say why in the commit).
+
+mod common;
+
+use common::*;
+use glam::DVec3;
+use mdca::boundary::{Constraints, PrescribedMotion};
+use mdca::integrator::Simulation;
+use mdca::lattice::{FaceTopology, Packing};
+use mdca::loading::{ForceLoad, TimeFunction};
+use mdca::rotation::RotationMode;
+
+/// FNV-1a over the bits of the state.
+fn hash(sim: &Simulation) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |x: f64| {
+        for b in x.to_bits().to_le_bytes() {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    };
+    let s = &sim.sys;
+    for v in [
+        &s.pos, &s.vel, &s.omega, &s.tau, &s.phi, &s.force, &s.moment,
+    ] {
+        for x in v.iter() {
+            x.to_array().into_iter().for_each(&mut eat);
+        }
+    }
+    s.eps_v.iter().for_each(|&x| eat(x));
+    eat(sim.external_work);
+    h
+}
+
+/// An agitated block with a fixed bottom layer, a driven top layer and a point force.
+fn constrained(packing: Packing, mode: RotationMode, faces: FaceTopology) -> Simulation {
+    let lat = lattice(
+        packing,
+        [6, 6, 6],
+        [[faces; 2], [faces; 2], [FaceTopology::Open; 2]],
+    );
+    let mut sys = mdca::system::System::from_lattice(&lat, steel(), rotation(mode, packing));
+    for i in 0..sys.n_real {
+        sys.vel[i] = random_vec(i, 1) * 0.5;
+        if mode.has_own_dof() {
+            sys.omega[i] = random_vec(i, 2) * (0.5 / D);
+        }
+    }
+    let constraints = Constraints {
+        fixed: lat.face_layer(2, 0),
+        prescribed: vec![PrescribedMotion {
+            automata: lat.face_layer(2, 1),
+            value: DVec3::new(0.1, 0.0, 0.3),
+            function: TimeFunction::SmoothRamp { rise: 2e-6 },
+            start: 0.0,
+            angular: false,
+        }],
+        on_plane: lat.on_plane.clone(),
+    };
+    let loads = vec![ForceLoad {
+        automata: vec![lat.nearest(DVec3::splat(3.0 * D))],
+        force: DVec3::new(0.0, 50.0, -100.0),
+        function: TimeFunction::SineDome { duration: 1e-6 },
+        start: 0.0,
+    }];
+    Simulation::new(sys, constraints, loads, dt_default())
+}
+
+fn cases() -> Vec<(String, Simulation)> {
+    let mut v = Vec::new();
+    for p in [Packing::Cubic, Packing::Fcc] {
+        for m in [
+            RotationMode::None,
+            RotationMode::Independent,
+            RotationMode::Averaged,
+        ] {
+            v.push((
+                format!("{p:?} {m:?} free agitated"),
+                agitated(p, m, 5, FaceTopology::Open, 2.0),
+            ));
+            v.push((
+                format!("{p:?} {m:?} constrained, symmetry x/y"),
+                constrained(p, m, FaceTopology::Symmetry),
+            ));
+        }
+    }
+    v
+}
+
+/// Recorded at commit d5c113c (before damping/probes), 150 steps each.
+const GOLDEN: [u64; 12] = [
+    0x85e17f131caddda7,
+    0x9eb98175c887acd3,
+    0x3fa7ad96f6402d78,
+    0x9d6fcff9a446320a,
+    0xad2b9cf765148511,
+    0xea9b5e43d8557010,
+    0x13e34039b042d3c5,
+    0xf0c3b8aecb5fc5be,
+    0x6f891ca2d8309861,
+    0x557efda63752065d,
+    0xfa891df30e7cd1e4,
+    0xc15614bb975b593a,
+];
+
+#[test]
+fn undamped_steps_are_bit_identical_to_the_recorded_ones() {
+    let mut got = Vec::new();
+    for (name, mut sim) in cases() {
+        for _ in 0..150 {
+            sim.step().unwrap();
+        }
+        let h = hash(&sim);
+        println!("{name}: {h:#018x}");
+        got.push(h);
+    }
+    println!("const GOLDEN: [u64; 12] = {got:#018x?};");
+    let bad: Vec<usize> = (0..got.len()).filter(|&k| got[k] != GOLDEN[k]).collect();
+    assert!(
+        bad.is_empty(),
+        "cases {bad:?} differ from the recorded bits: {got:#018x?}"
+    );
+}
