@@ -199,6 +199,10 @@ impl Simulation {
     }
 
     fn kick(sys: &mut System, h: f64) {
+        // Local and global damping act in the kicks (physics.md §7.3); off by default.
+        if crate::damping::kick(sys, h) {
+            return;
+        }
         let n = sys.n_real;
         let (f, im) = (&sys.force, &sys.inv_mass);
         sys.vel[..n]

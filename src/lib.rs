@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod boundary;
 pub mod counters;
+pub mod damping;
 pub mod integrator;
 pub mod interaction;
 pub mod lattice;

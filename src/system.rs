@@ -5,6 +5,7 @@
 //! halo step in `boundary`). Only real automata are integrated; ghosts carry the state
 //! that bonds across symmetry planes read.
 
+use crate::damping::Damping;
 use crate::lattice::{Ghost, Lattice};
 use crate::material::Material;
 use crate::rotation::{Rotation, RotationMode};
@@ -63,6 +64,9 @@ pub struct System {
     /// energies of the modelled part of a symmetric body.
     pub automaton_weights: Vec<(u32, f64)>,
     pub bond_weights: Vec<(u32, f64)>,
+
+    /// Damping for quasi-static runs (`Damping::None` unless a scenario asks for it).
+    pub damping: Damping,
 }
 
 impl System {
@@ -142,6 +146,7 @@ impl System {
             adj,
             automaton_weights: Vec::new(),
             bond_weights: Vec::new(),
+            damping: Damping::None,
         };
         if rotation.mode.uses_average() {
             sys.a_inv = sys.averaging_inverses();

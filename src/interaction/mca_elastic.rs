@@ -206,20 +206,27 @@ impl StepKernels {
     }
 
     /// Pass C (per real automaton): gather forces and moments from every incident bond.
+    /// With pair viscosity (`damping`), its force is part of each bond force.
     pub fn gather_forces(sys: &mut System) {
-        match mode_code(sys.rotation.mode) {
-            MODE_INDEPENDENT => Self::gather_forces_mode::<true>(sys),
-            _ => Self::gather_forces_mode::<false>(sys),
+        use crate::damping::{VISC_NO_SPIN, VISC_OFF, VISC_SPIN};
+        let visc = sys.damping.visc_code(sys.rotation.mode);
+        match (mode_code(sys.rotation.mode), visc) {
+            (MODE_INDEPENDENT, VISC_OFF) => Self::gather_forces_mode::<true, VISC_OFF>(sys),
+            (MODE_INDEPENDENT, _) => Self::gather_forces_mode::<true, VISC_SPIN>(sys),
+            (_, VISC_OFF) => Self::gather_forces_mode::<false, VISC_OFF>(sys),
+            (_, VISC_NO_SPIN) => Self::gather_forces_mode::<false, VISC_NO_SPIN>(sys),
+            _ => Self::gather_forces_mode::<false, VISC_SPIN>(sys),
         }
     }
 
-    fn gather_forces_mode<const OWN: bool>(sys: &mut System) {
+    fn gather_forces_mode<const OWN: bool, const VISC: u8>(sys: &mut System) {
         let p = ElasticParams::of(sys);
         let n = sys.n_real;
         let (pos, eps_v, tau, phi) = (&sys.pos, &sys.eps_v, &sys.tau, &sys.phi);
         let (ends, image, shifts, r0, area) =
             (&sys.ends, &sys.image, &sys.image_shifts, &sys.r0, &sys.area);
         let (adj, start) = (&sys.adj, &sys.adj_start);
+        let (vel, omega, visc) = (&sys.vel, &sys.omega, sys.damping.pair_coefficients());
         sys.force[..n]
             .par_iter_mut()
             .zip(sys.moment[..n].par_iter_mut())
@@ -230,15 +237,31 @@ impl StepKernels {
                 let mut m = DVec3::ZERO;
                 for &e in &adj[start[i] as usize..start[i + 1] as usize] {
                     let b = (e & !SECOND_END) as usize;
-                    let (force, arm_moment, k) = bond_force::<OWN>(
+                    let r = pair_vector(pos, shifts, ends[b], image[b]);
+                    let (mut force, mut arm_moment, mut k) = bond_force::<OWN>(
                         &p,
-                        pair_vector(pos, shifts, ends[b], image[b]),
+                        r,
                         r0[b],
                         area[b],
                         eps_v[ends[b][0] as usize] + eps_v[ends[b][1] as usize],
                         tau[b],
                         if OWN { phi[b] } else { DVec3::ZERO },
                     );
+                    if VISC != crate::damping::VISC_OFF {
+                        let [bi, bj] = ends[b].map(|x| x as usize);
+                        let (fv, av, kv) = crate::damping::pair_viscous(
+                            &visc[b],
+                            r,
+                            vel[bj] - vel[bi],
+                            omega[bi],
+                            omega[bj],
+                            VISC == crate::damping::VISC_SPIN,
+                            OWN,
+                        );
+                        force += fv;
+                        arm_moment += av;
+                        k += kv;
+                    }
                     // Newton's third law exactly: the second end takes the negated force.
                     if e & SECOND_END == 0 {
                         f += force;
