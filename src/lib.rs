@@ -15,6 +15,7 @@ pub mod loading;
 pub mod material;
 pub mod observables;
 pub mod output;
+pub mod probes;
 pub mod report;
 pub mod rotation;
 pub mod run;

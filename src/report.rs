@@ -53,6 +53,8 @@ pub fn derived_constants(setup: &Setup, built: &Built) -> Vec<(String, f64, Stri
         ("c_b", setup.rotation.c_b, "Pa"),
         ("dt", setup.dt, "s"),
         ("dt_stability_limit", built.stability.dt_limit(), "s"),
+        ("dt_stability_limit_damped", built.dt_limit_damped, "s"),
+        ("observables_every", setup.observables_every as f64, ""),
         ("end_time", setup.end_time(), "s"),
         ("steps", setup.steps as f64, ""),
         ("output_every", setup.output.every as f64, ""),
@@ -71,7 +73,7 @@ pub fn derived_constants(setup: &Setup, built: &Built) -> Vec<(String, f64, Stri
         .collect()
 }
 
-pub fn settings(setup: &Setup) -> Vec<(String, String)> {
+pub fn settings(setup: &Setup, built: &Built) -> Vec<(String, String)> {
     let mut s = vec![
         (
             "packing".to_string(),
@@ -82,6 +84,7 @@ pub fn settings(setup: &Setup) -> Vec<(String, String)> {
             setup.rotation.mode.name().to_string(),
         ),
         ("inertia".to_string(), setup.rotation.inertia.describe()),
+        ("damping".to_string(), built.sim.sys.damping.describe()),
         (
             "layers".to_string(),
             format!(
@@ -193,6 +196,16 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
         limit * m.vp() / d,
         limit / setup.dt
     );
+    if !matches!(sys.damping, crate::damping::Damping::None) {
+        let _ = writeln!(
+            r,
+            "damping: {}; damped stability limit {} = {:.4} d/vp, margin {:.2}x",
+            sys.damping.describe(),
+            si(built.dt_limit_damped, "s"),
+            built.dt_limit_damped * m.vp() / d,
+            built.dt_limit_damped / setup.dt
+        );
+    }
     let _ = writeln!(
         r,
         "run: {} steps to {}, output every {} steps ({} frames incl. t = 0)",
@@ -203,6 +216,34 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
     );
     for note in &built.load_notes {
         let _ = writeln!(r, "load: {note}");
+    }
+    let mut series_bytes = 0.0;
+    for s in &built.samplers {
+        let samples = crate::probes::sample_count(setup.steps, s.every);
+        let bytes = samples as f64 * s.layout.sample_bytes() as f64;
+        series_bytes += bytes;
+        let kind = match &s.what {
+            crate::probes::What::Probe(_) => "probe",
+            crate::probes::What::Layer(_) => "diagram",
+        };
+        let what: Vec<&str> = s.layout.elements.iter().map(|e| e.name).collect();
+        let _ = writeln!(
+            r,
+            "{kind} {}: {}; {} every {} steps ({}), {} samples, {}",
+            s.name,
+            s.description,
+            what.join(", "),
+            s.every,
+            si(s.every as f64 * setup.dt, "s"),
+            samples,
+            human_bytes(bytes)
+        );
+    }
+    if setup.output.mdanalysis_compat {
+        let _ = writeln!(
+            r,
+            "diagrams: none (mdanalysis_compat: MDAnalysis cannot read grouped /observables)"
+        );
     }
     let bpa = sys.bytes_per_automaton();
     let _ = writeln!(
@@ -217,7 +258,7 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
         "output: {} ({} MB per frame, about {:.1} MB in total{})",
         setup.output.file.display(),
         frame as f64 / 1e6,
-        (frame as f64 * frame_count(setup) as f64) / 1e6,
+        (frame as f64 * frame_count(setup) as f64 + series_bytes) / 1e6,
         if setup.output.compression {
             " before compression"
         } else {
@@ -225,6 +266,18 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
         }
     );
     r
+}
+
+fn human_bytes(b: f64) -> String {
+    if b >= 1e9 {
+        format!("{:.2} GB", b / 1e9)
+    } else if b >= 1e6 {
+        format!("{:.2} MB", b / 1e6)
+    } else if b >= 1e3 {
+        format!("{:.1} kB", b / 1e3)
+    } else {
+        format!("{b:.0} B")
+    }
 }
 
 pub fn frame_count(setup: &Setup) -> u64 {
@@ -258,6 +311,7 @@ pub fn run_metadata(text: &ScenarioText, setup: &Setup, built: &Built) -> RunMet
         scenario_effective: text.effective.clone(),
         overrides: text.overrides.clone(),
         constants: derived_constants(setup, built),
-        settings: settings(setup),
+        settings: settings(setup, built),
+        series: built.samplers.iter().map(|s| s.layout.clone()).collect(),
     }
 }

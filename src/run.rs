@@ -4,6 +4,7 @@ use crate::counters::{Counters, Stage};
 use crate::integrator::Instability;
 use crate::output::h5md::{H5mdWriter, OutputError};
 use crate::output::{self};
+use crate::probes::Sampling;
 use crate::report;
 use crate::scenario::{Built, ScenarioText, Setup};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -72,8 +73,19 @@ pub fn execute(
 ) -> Result<RunReport, OutputError> {
     let meta = report::run_metadata(text, setup, &built);
     let mut writer = H5mdWriter::create(&setup.output, meta)?;
-    let sim = &mut built.sim;
     let every = setup.output.every;
+    // Probes and loading diagrams: preallocated buffers, sent before every frame and at the end.
+    let mut sampling = Sampling::new(std::mem::take(&mut built.samplers), setup.steps, every);
+    let sim = &mut built.sim;
+    let flush_samples = |sampling: &mut Sampling,
+                         writer: &mut H5mdWriter,
+                         only_full: bool|
+     -> Result<(), OutputError> {
+        while let Some(b) = writer.recycled() {
+            sampling.recycle(b);
+        }
+        sampling.drain(only_full, |b| writer.write_block(b))
+    };
     let mut frames = 0u64;
     let mut output_time = Duration::ZERO;
     let mut write_frame = |sim: &crate::integrator::Simulation,
@@ -93,6 +105,8 @@ pub fn execute(
         frames += 1;
         Ok(())
     };
+    sampling.sample(sim);
+    flush_samples(&mut sampling, &mut writer, false)?;
     write_frame(sim, &mut writer, &mut output_time)?;
     progress.start(setup.steps, setup.end_time());
     let wall0 = Instant::now();
@@ -107,7 +121,16 @@ pub fn execute(
             outcome = Outcome::Unstable(e);
             break;
         }
-        if sim.step.is_multiple_of(every) || sim.step == setup.steps {
+        let frame = sim.step.is_multiple_of(every) || sim.step == setup.steps;
+        if !sampling.is_empty() {
+            let t0 = Instant::now();
+            let full = sampling.sample(sim);
+            if full || frame {
+                flush_samples(&mut sampling, &mut writer, !frame)?;
+            }
+            output_time += t0.elapsed();
+        }
+        if frame {
             write_frame(sim, &mut writer, &mut output_time)?;
         }
         if last_update.elapsed() > Duration::from_millis(100) || sim.step == setup.steps {
@@ -131,6 +154,8 @@ pub fn execute(
         ),
     };
     let t0 = Instant::now();
+    // Whatever was sampled after the last frame (an interrupted or unstable run).
+    flush_samples(&mut sampling, &mut writer, false)?;
     writer.finish(status, &message)?;
     output_time += t0.elapsed();
     let wall = wall0.elapsed();

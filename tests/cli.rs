@@ -376,7 +376,8 @@ every = int(f["parameters/derived/output_every"][()])
 lens = {k: g[k].shape[0] for k in ("position/step", "position/time", "position/value",
                                      "velocity/value", "angular_velocity/value")}
 for o in f["observables"]:
-    lens["observables/" + o] = f["observables"][o]["value"].shape[0]
+    if "value" in f["observables"][o]:  # the energies; probes and diagrams have their own steps
+        lens["observables/" + o] = f["observables"][o]["value"].shape[0]
 n = min(lens.values())
 if len(set(lens.values())) > 1:
     print(f"note: time series of unequal length {lens}")
@@ -394,7 +395,8 @@ for k in range(n):
     assert np.isfinite(p).all() and np.isfinite(v).all() and np.isfinite(w).all(), f"frame {k} not finite"
     assert np.abs(p - x0).max() < d, f"frame {k}: positions far from the lattice"
 for o in f["observables"]:
-    assert np.isfinite(f["observables"][o]["value"][:n]).all(), f"{o} not finite"
+    if "value" in f["observables"][o]:
+        assert np.isfinite(f["observables"][o]["value"][:n]).all(), f"{o} not finite"
 print(f"{path}: status {status}, {n} complete frames, last step {int(step[-1])}")
 "#;
 
@@ -456,7 +458,8 @@ for k in ("position/value", "velocity/value", "angular_velocity/value"):
     assert g[k].shape[0] == frames, f"{k} has {g[k].shape[0]} frames"
     assert np.isfinite(g[k][:]).all(), f"{k} not finite"
 for o in f["observables"]:
-    assert f["observables"][o]["value"].shape == (frames,), o
+    if "value" in f["observables"][o]:
+        assert f["observables"][o]["value"].shape == (frames,), o
 assert step[0] == 0 and np.all(step < bad_step), f"steps {step.tolist()}"
 assert np.array_equal(g["position/value"][0], g["initial_position"][:])
 print(f"{path}: unstable at step {bad_step}, {frames} frames kept, last step {int(step[-1])}")

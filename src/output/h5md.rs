@@ -4,6 +4,7 @@
 //! frame written so far. `/parameters@status` says whether the run completed.
 
 use super::{Field, FieldData, Frame, OBSERVABLES, OutputSettings};
+use crate::probes::{AttrValue, Block, FixedData, SeriesLayout};
 use glam::DVec3;
 use hdf5::types::VarLenUnicode;
 use hdf5::{Dataset, File, Group};
@@ -35,6 +36,8 @@ pub struct RunMetadata {
     pub constants: Vec<(String, f64, String)>,
     /// Derived settings as text: (name, value).
     pub settings: Vec<(String, String)>,
+    /// Probes and loading diagrams, each written to /observables/<name>.
+    pub series: Vec<SeriesLayout>,
 }
 
 #[derive(Debug)]
@@ -53,6 +56,7 @@ fn err(path: &Path, e: impl std::fmt::Display) -> OutputError {
 
 enum Msg {
     Frame(Frame),
+    Block(Block),
     Finish { status: String, message: String },
 }
 
@@ -61,6 +65,8 @@ pub struct H5mdWriter {
     tx: Option<SyncSender<Msg>>,
     handle: Option<JoinHandle<Result<(), OutputError>>>,
     path: PathBuf,
+    /// Written blocks come back empty for reuse.
+    returned: Receiver<Block>,
 }
 
 fn vlu(s: &str) -> VarLenUnicode {
@@ -97,6 +103,15 @@ struct Series {
     value: Dataset,
 }
 
+/// A probe or loading diagram: its own step/time, one value dataset per element.
+struct SampledSeries {
+    samples: usize,
+    rows: Option<usize>,
+    step: Dataset,
+    time: Dataset,
+    values: Vec<(Dataset, usize, bool)>,
+}
+
 struct State {
     file: File,
     settings: OutputSettings,
@@ -107,6 +122,8 @@ struct State {
     fields: Vec<Series>,
     observables: Vec<Dataset>,
     parameters: Group,
+    series: Vec<SampledSeries>,
+    scratch: Vec<f32>,
 }
 
 impl State {
@@ -283,6 +300,11 @@ impl State {
             observables.push(v);
         }
 
+        let mut series = Vec::new();
+        for l in &meta.series {
+            series.push(create_series(&obs, l, settings)?);
+        }
+
         let parameters = file.create_group("parameters")?;
         str_attr(&parameters, "status", "running")?;
         str_attr(&parameters, "status_message", "the run has not finished")?;
@@ -322,7 +344,53 @@ impl State {
             fields,
             observables,
             parameters,
+            series,
+            scratch: Vec::new(),
         })
+    }
+
+    /// Append the samples of a block to its series and flush.
+    fn append_block(&mut self, b: &Block) -> hdf5::Result<()> {
+        let s = &mut self.series[b.series];
+        let k = b.steps.len();
+        let t = s.samples;
+        s.step.resize(t + k)?;
+        s.step.write_slice(&b.steps, t..t + k)?;
+        s.time.resize(t + k)?;
+        s.time.write_slice(&b.times, t..t + k)?;
+        for ((ds, comps, narrow), v) in s.values.iter().zip(&b.values) {
+            let (c, narrow) = (*comps, *narrow);
+            if narrow {
+                self.scratch.clear();
+                self.scratch.extend(v.iter().map(|&x| x as f32));
+            }
+            match s.rows {
+                Some(n) => {
+                    ds.resize((t + k, n, c))?;
+                    if narrow {
+                        let a = ndarray::ArrayView3::from_shape((k, n, c), &self.scratch)
+                            .expect("shape");
+                        ds.write_slice(a, (t..t + k, .., ..))?;
+                    } else {
+                        let a = ndarray::ArrayView3::from_shape((k, n, c), v).expect("shape");
+                        ds.write_slice(a, (t..t + k, .., ..))?;
+                    }
+                }
+                None => {
+                    ds.resize((t + k, c))?;
+                    if narrow {
+                        let a =
+                            ndarray::ArrayView2::from_shape((k, c), &self.scratch).expect("shape");
+                        ds.write_slice(a, (t..t + k, ..))?;
+                    } else {
+                        let a = ndarray::ArrayView2::from_shape((k, c), v).expect("shape");
+                        ds.write_slice(a, (t..t + k, ..))?;
+                    }
+                }
+            }
+        }
+        s.samples += k;
+        self.file.flush()
     }
 
     fn append(&mut self, f: &Frame) -> hdf5::Result<()> {
@@ -375,10 +443,131 @@ fn length_unit(ds: &Dataset, settings: &OutputSettings) -> hdf5::Result<()> {
     }
 }
 
-fn run(rx: Receiver<Msg>, mut state: State, path: PathBuf) -> Result<(), OutputError> {
+/// Create /observables/<name>: attributes, fixed datasets and one time-dependent element per
+/// value, the first owning step/time and the others hard-linking them.
+fn create_series(
+    obs: &Group,
+    l: &SeriesLayout,
+    settings: &OutputSettings,
+) -> hdf5::Result<SampledSeries> {
+    let g = obs.create_group(&l.name)?;
+    for (name, v) in &l.attrs {
+        match v {
+            AttrValue::Text(t) => str_attr(&g, name, t)?,
+            AttrValue::Float(x) => f64_attr(&g, name, *x)?,
+            AttrValue::Int(i) => g
+                .new_attr::<i64>()
+                .shape(())
+                .create(name.as_str())?
+                .write_scalar(i)?,
+        }
+    }
+    for (name, data) in &l.fixed {
+        match data {
+            FixedData::Int(v) => {
+                g.new_dataset_builder()
+                    .with_data(v.as_slice())
+                    .create(name.as_str())?;
+            }
+            FixedData::Float { data, shape, unit } => {
+                let ds = g
+                    .new_dataset::<f64>()
+                    .shape(shape.as_slice())
+                    .create(name.as_str())?;
+                if shape.is_empty() {
+                    ds.write_scalar(&data[0])?;
+                } else {
+                    ds.write_raw(data)?;
+                }
+                if *unit == "m" {
+                    length_unit(&ds, settings)?;
+                } else if !unit.is_empty() {
+                    str_attr(&ds, "unit", unit)?;
+                }
+            }
+        }
+    }
+    let first = l.elements.first().map_or("value", |e| e.name);
+    let master = g.create_group(first)?;
+    let step = master
+        .new_dataset::<i64>()
+        .shape((0..,))
+        .chunk(1024)
+        .create("step")?;
+    let time = master
+        .new_dataset::<f64>()
+        .shape((0..,))
+        .chunk(1024)
+        .create("time")?;
+    str_attr(&time, "unit", "s")?;
+    let mut values = Vec::new();
+    for (k, e) in l.elements.iter().enumerate() {
+        let eg = if k == 0 {
+            master.clone()
+        } else {
+            let eg = g.create_group(e.name)?;
+            g.link_hard(&format!("{first}/step"), &format!("{}/step", e.name))?;
+            g.link_hard(&format!("{first}/time"), &format!("{}/time", e.name))?;
+            eg
+        };
+        let bytes = if e.f32 { 4 } else { 8 };
+        let builder = if e.f32 {
+            eg.new_dataset::<f32>()
+        } else {
+            eg.new_dataset::<f64>()
+        };
+        let value = match l.rows {
+            Some(n) => {
+                let per = n * e.comps * bytes;
+                let chunk = if per >= 1 << 18 {
+                    (1, chunk_rows(n, e.comps, bytes), e.comps)
+                } else {
+                    (((1 << 18) / per.max(1)).clamp(1, 1024), n.max(1), e.comps)
+                };
+                let mut b = builder.shape((0.., n, e.comps)).chunk(chunk);
+                if settings.compression {
+                    b = b.shuffle().deflate(1);
+                }
+                b.create("value")?
+            }
+            None => builder
+                .shape((0.., e.comps))
+                .chunk((1024, e.comps))
+                .create("value")?,
+        };
+        if e.unit == "m" {
+            length_unit(&value, settings)?;
+        } else {
+            str_attr(&value, "unit", e.unit)?;
+        }
+        if let Some(c) = e.components {
+            str_attr(&value, "components", c)?;
+        }
+        values.push((value, e.comps, e.f32));
+    }
+    Ok(SampledSeries {
+        samples: 0,
+        rows: l.rows,
+        step,
+        time,
+        values,
+    })
+}
+
+fn run(
+    rx: Receiver<Msg>,
+    mut state: State,
+    path: PathBuf,
+    returned: SyncSender<Block>,
+) -> Result<(), OutputError> {
     for msg in rx {
         match msg {
             Msg::Frame(f) => state.append(&f).map_err(|e| err(&path, e))?,
+            Msg::Block(b) => {
+                state.append_block(&b).map_err(|e| err(&path, e))?;
+                // Back to the solver for reuse; dropped if it has enough.
+                let _ = returned.try_send(b);
+            }
             Msg::Finish { status, message } => {
                 state.finish(&status, &message).map_err(|e| err(&path, e))?;
                 return Ok(());
@@ -397,16 +586,32 @@ impl H5mdWriter {
         let state = State::create(&path, settings, &meta).map_err(|e| err(&path, e))?;
         drop(meta);
         let (tx, rx) = sync_channel::<Msg>(2);
+        let (ret_tx, ret_rx) = sync_channel::<Block>(64);
         let p = path.clone();
         let handle = std::thread::Builder::new()
             .name("h5md-writer".into())
-            .spawn(move || run(rx, state, p))
+            .spawn(move || run(rx, state, p, ret_tx))
             .map_err(|e| err(&path, e))?;
         Ok(H5mdWriter {
             tx: Some(tx),
             handle: Some(handle),
             path,
+            returned: ret_rx,
         })
+    }
+
+    /// Queue a block of probe or diagram samples.
+    pub fn write_block(&mut self, block: Block) -> Result<(), OutputError> {
+        let tx = self.tx.as_ref().expect("writer open");
+        if tx.send(Msg::Block(block)).is_err() {
+            return Err(self.join_error());
+        }
+        Ok(())
+    }
+
+    /// A written block returned for reuse, if any.
+    pub fn recycled(&self) -> Option<Block> {
+        self.returned.try_recv().ok()
     }
 
     pub fn path(&self) -> &Path {

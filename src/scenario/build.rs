@@ -2,6 +2,7 @@
 //! Every check names the key it is about.
 
 use super::error::ScenarioError;
+use super::extensions::{self, DampingRequest};
 use super::quantity::Q;
 use super::schema::*;
 use crate::boundary::{Constraints, PrescribedMotion};
@@ -10,6 +11,7 @@ use crate::lattice::{FaceTopology, Lattice, LatticeSpec, Packing};
 use crate::loading::{ForceLoad, TimeFunction};
 use crate::material::{self, Material};
 use crate::output::{Field, OutputSettings};
+use crate::probes::{self, LayerRequest, ProbeRequest, Reaction, Sampler};
 use crate::rotation::{Inertia, Rotation, RotationMode};
 use crate::system::System;
 use glam::DVec3;
@@ -89,6 +91,11 @@ pub struct Setup {
     pub courant: f64,
     pub steps: u64,
     pub output: OutputSettings,
+    /// `[[probe]]` tables, resolved on the lattice in `build`.
+    pub probes: Vec<ProbeRequest>,
+    /// Steps between samples of the loading diagrams (`output.observables_interval`).
+    pub observables_every: u64,
+    pub damping: DampingRequest,
 }
 
 /// A built run: the simulation plus what output needs to describe it.
@@ -100,6 +107,10 @@ pub struct Built {
     pub mirror_planes: [[Option<f64>; 2]; 3],
     /// For each load and prescribed face: a description and the automata it acts on.
     pub load_notes: Vec<String>,
+    /// Probes and loading diagrams (written to /observables).
+    pub samplers: Vec<Sampler>,
+    /// Stability limit of the time step with damping (the undamped one without).
+    pub dt_limit_damped: f64,
 }
 
 pub const FACE_KEYS: [[&str; 2]; 3] = [["x_min", "x_max"], ["y_min", "y_max"], ["z_min", "z_max"]];
@@ -547,6 +558,14 @@ impl Setup {
             compression: o.compression.unwrap_or(false),
             mdanalysis_compat: o.mdanalysis_compat.unwrap_or(false),
         };
+        let observables_every = extensions::interval_steps(
+            "output.observables_interval",
+            o.observables_interval,
+            dt,
+            every,
+        )?;
+        let probes = extensions::probes(&f.probes, dt, mode, output.mdanalysis_compat)?;
+        let damping = extensions::damping(&f.damping, mode, dt)?;
 
         Ok(Setup {
             title: f.title.clone().unwrap_or_default(),
@@ -560,6 +579,9 @@ impl Setup {
             courant,
             steps,
             output,
+            probes,
+            observables_every,
+            damping,
         })
     }
 
@@ -574,7 +596,19 @@ impl Setup {
     /// Build the lattice, the system, the constraints and the loads; check the time step.
     pub fn build(&self) -> Result<Built, ScenarioError> {
         let lat = Lattice::build(&self.lattice).map_err(|e| ScenarioError::at("specimen", e.0))?;
-        let sys = System::from_lattice(&lat, self.material, self.rotation);
+        let mut sys = System::from_lattice(&lat, self.material, self.rotation);
+        sys.damping = match self.damping {
+            DampingRequest::None => crate::damping::Damping::None,
+            DampingRequest::Pair {
+                normal,
+                tangential,
+                rotational,
+            } => crate::damping::Damping::Pair(crate::damping::PairViscosity::new(
+                &sys, normal, tangential, rotational,
+            )),
+            DampingRequest::Local { alpha } => crate::damping::Damping::Local { alpha },
+            DampingRequest::Global { c } => crate::damping::Damping::Global { c },
+        };
         let stability = stability_estimate(&sys);
         let limit = stability.dt_limit();
         if self.dt > limit {
@@ -589,17 +623,45 @@ impl Setup {
             );
             return Err(ScenarioError::at(self.dt_key, msg));
         }
+        let omega_max = stability.omega_translation.max(stability.omega_rotation);
+        let dt_limit_damped = crate::damping::dt_limit(&sys, omega_max).min(limit);
+        if self.dt > dt_limit_damped {
+            let msg = format!(
+                "with this damping ({}) the time step {:.4e} s is above the damped stability limit {:.4e} s \
+                 (damping rates up to {:.4e} 1/s on ω_max ≤ {:.4e} rad/s); use dt ≤ {:.4e} s, courant ≤ {:.3} or less damping",
+                sys.damping.describe(),
+                self.dt,
+                dt_limit_damped,
+                crate::damping::damping_rate_bound(&sys),
+                omega_max,
+                dt_limit_damped,
+                dt_limit_damped * self.material.vp() / self.lattice.size
+            );
+            return Err(ScenarioError::at("damping", msg));
+        }
 
         let mut constraints = Constraints {
             on_plane: lat.on_plane.clone(),
             ..Default::default()
         };
         let mut notes = Vec::new();
+        let mut layers = Vec::new();
         for a in 0..3 {
             for s in 0..2 {
+                let diagram = |condition, automata, reaction| LayerRequest {
+                    name: format!("boundary_{}", FACE_KEYS[a][s]),
+                    condition,
+                    automata,
+                    reaction,
+                    face: Some((a, s)),
+                };
                 match &self.faces[a][s] {
+                    FaceCondition::Free => {
+                        layers.push(diagram("free", lat.face_layer(a, s), Reaction::None));
+                    }
                     FaceCondition::Fixed => {
                         let l = lat.face_layer(a, s);
+                        layers.push(diagram("fixed", l.clone(), Reaction::Fixed));
                         notes.push(format!(
                             "boundary.{}: fixed layer of {} automata",
                             FACE_KEYS[a][s],
@@ -613,6 +675,11 @@ impl Setup {
                         start,
                     } => {
                         let l = lat.face_layer(a, s);
+                        layers.push(diagram(
+                            "velocity",
+                            l.clone(),
+                            Reaction::Prescribed(constraints.prescribed.len()),
+                        ));
                         notes.push(format!(
                             "boundary.{}: {} automata move at ({:e}, {:e}, {:e}) m/s × {}",
                             FACE_KEYS[a][s],
@@ -675,16 +742,44 @@ impl Setup {
                     function: l.function,
                     start: l.start,
                 }),
-                _ => constraints.prescribed.push(PrescribedMotion {
-                    automata,
-                    value,
-                    function: l.function,
-                    start: l.start,
-                    angular: l.kind == LoadKind::AngularVelocity,
-                }),
+                _ => {
+                    if l.kind == LoadKind::Velocity {
+                        layers.push(LayerRequest {
+                            name: l.key.replace('[', "_").replace(']', ""),
+                            condition: "velocity",
+                            automata: automata.clone(),
+                            reaction: Reaction::Prescribed(constraints.prescribed.len()),
+                            face: match l.target {
+                                Target::Face(a, s) => Some((a, s)),
+                                _ => None,
+                            },
+                        });
+                    }
+                    constraints.prescribed.push(PrescribedMotion {
+                        automata,
+                        value,
+                        function: l.function,
+                        start: l.start,
+                        angular: l.kind == LoadKind::AngularVelocity,
+                    })
+                }
             }
         }
+        let mut samplers = Vec::new();
+        for p in &self.probes {
+            samplers.push(probes::resolve_probe(p, &lat, self.dt)?);
+        }
         let sim = Simulation::new(sys, constraints, loads, self.dt);
+        // MDAnalysis reads /observables/<name>/value at every frame: no diagrams in compat mode.
+        if !self.output.mdanalysis_compat {
+            samplers.extend(probes::resolve_layers(
+                &layers,
+                &lat,
+                &sim.sys,
+                self.observables_every,
+                self.dt,
+            ));
+        }
         Ok(Built {
             sim,
             stability,
@@ -692,6 +787,8 @@ impl Setup {
             box_hi: lat.box_hi,
             mirror_planes: lat.mirror_planes,
             load_notes: notes,
+            samplers,
+            dt_limit_damped,
         })
     }
 

@@ -4,6 +4,7 @@
 
 pub mod build;
 pub mod error;
+pub mod extensions;
 pub mod quantity;
 pub mod schema;
 

@@ -22,6 +22,12 @@ pub struct ScenarioFile {
     pub loads: Vec<LoadSpec>,
     pub time: TimeSpec,
     pub output: OutputSpec,
+    /// Time series at chosen places (`[[probe]]`, scenario::extensions).
+    #[serde(default, rename = "probe")]
+    pub probes: Vec<super::extensions::ProbeSpec>,
+    /// Damping for quasi-static tests (`[damping]`, scenario::extensions).
+    #[serde(default)]
+    pub damping: Option<super::extensions::DampingSpec>,
 }
 
 #[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
@@ -277,6 +283,8 @@ pub struct OutputSpec {
     pub compression: Option<bool>,
     /// Leave out the length unit attribute, which MDAnalysis cannot parse.
     pub mdanalysis_compat: Option<bool>,
+    /// Time between samples of the loading diagrams (default: with the frames).
+    pub observables_interval: Option<Q<Time>>,
 }
 
 impl From<FieldName> for crate::output::Field {
