@@ -4,7 +4,8 @@
 Usage: python3 tests/check_h5md.py OUT.h5 SCENARIO.toml
 
 Checks the H5MD structure (/h5md, /particles/automata, /connectivity, /observables,
-/parameters), the hard links of step/time, dtypes, chunking and units, that the stored
+/parameters), the probes (`[[probe]]`) and loading diagrams (`boundary_<face>`, `load_<k>`)
+under /observables with their own step/time, the hard links of step/time, dtypes, chunking and units, that the stored
 scenario equals the scenario file, that time = step * dt, and the energy balance of an
 undamped elastic run. Prints a short summary and exits 0 when everything holds; prints every
 failed check and exits 1 otherwise (2 when the arguments or imports are wrong).
@@ -115,6 +116,8 @@ def validate(c, f, path, scenario_path, scenario_text):
     if "parameters/scenario_effective" in f:
         effective = as_str(f["parameters/scenario_effective"][()])
     fields, precision, position_precision, mdanalysis = expectations(effective)
+    doc = tomllib.loads(effective) if tomllib is not None else None
+    damped = doc is not None and doc.get("damping", {}).get("type", "none") != "none"
 
     # /h5md
     h5md = f.get("h5md")
@@ -305,13 +308,16 @@ def validate(c, f, path, scenario_path, scenario_text):
         )
         scale = float(np.max(np.abs(work)))
         if c.check(scale > 0, "external_work is zero at every frame: nothing loaded the body"):
-            gap = np.abs(total - work)
+            # With damping energy is dissipated: it may fall below the work, never rise above.
+            gap = total - work if damped else np.abs(total - work)
             k = int(np.argmax(gap))
             c.check(
                 gap[k] <= 1e-2 * scale,
                 f"energy balance broken at frame {k} (step {step[k]}): total {total[k]:.6e} J, "
                 f"external work {work[k]:.6e} J, gap {gap[k] / scale:.3e} of max work",
             )
+
+    series = check_series(c, f, doc, n, x0[:], g["box"], dt, steps, mdanalysis)
 
     if c.failures:
         print(f"check_h5md: {path}: {len(c.failures)} check(s) failed:", file=sys.stderr)
@@ -324,9 +330,164 @@ def validate(c, f, path, scenario_path, scenario_text):
         gap = f", energy gap <= {np.max(np.abs(obs['total_energy'] - obs['external_work'])) / s:.2e} of max work"
     print(
         f"check_h5md: {path}: ok: H5MD 1.1, {n} automata, {len(b)} bonds, {tf} frames of "
-        f"{', '.join(fields)}, dt = {dt:.6e} s, status {status}{gap}"
+        f"{', '.join(fields)}, dt = {dt:.6e} s, status {status}{gap}; {series}"
     )
     return 0
+
+
+def sample_count(steps, every):
+    """Samples of a series: step 0, every `every` steps and the last step."""
+    return steps // every + 1 + (1 if steps % every else 0)
+
+
+def check_steps(c, key, step, time, every, steps, dt, count):
+    c.check(step.shape == (count,), f"{key}/step has shape {step.shape}, expected ({count},)")
+    c.check(time.shape == step.shape, f"{key}/time has shape {time.shape}")
+    if step.shape != (count,) or count == 0:
+        return
+    want = np.arange(0, steps + 1, every)
+    if want[-1] != steps:
+        want = np.append(want, steps)
+    c.check(np.array_equal(step, want), f"{key}/step is not 0, {every}, 2*{every}, ... {steps}")
+    ref = step.astype(np.float64) * dt
+    c.check(
+        np.all(np.abs(time - ref) <= 1e-12 * np.maximum(ref, dt)),
+        f"{key}/time != step * dt",
+    )
+
+
+FACES = ["x_min", "x_max", "y_min", "y_max", "z_min", "z_max"]
+
+
+def expected_diagrams(doc):
+    """{name: condition} of the loading diagrams the scenario asks for (docs/output.md)."""
+    out = {}
+    boundary = doc.get("boundary", {})
+    for face in FACES:
+        spec = boundary.get(face, "free")
+        cond = spec.get("type", "free") if isinstance(spec, dict) else spec
+        if cond in ("free", "fixed", "velocity"):
+            out[f"boundary_{face}"] = cond
+    for k, load in enumerate(doc.get("load", [])):
+        if load.get("type") == "velocity":
+            out[f"load_{k}"] = "velocity"
+    return out
+
+
+def check_series(c, f, doc, n, x0, box, dt, steps, mdanalysis):
+    """Probes and loading diagrams under /observables; returns a summary."""
+    if doc is None:
+        return "series not checked (no tomllib)"
+    obs = f["observables"]
+    derived = f["parameters/derived"]
+    obs_every = int(derived["observables_every"][()])
+    probes = doc.get("probe", [])
+    names = [p["name"] for p in probes]
+    diagrams = {} if mdanalysis else expected_diagrams(doc)
+    known = set(OBSERVABLES) | set(names) | set(diagrams)
+    extra = [k for k in obs if k not in known]
+    c.check(not extra, f"unexpected groups in /observables: {extra}")
+    edges = box["edges"][:]
+    for p in probes:
+        key = f"observables/{p['name']}"
+        if not c.check(key in f, f"/{key} (probe) is missing"):
+            continue
+        o = f[key]
+        c.check(as_str(o.attrs.get("type", "")) == p["type"], f"{key}@type is {o.attrs.get('type')!r}")
+        every = int(o.attrs["every"])
+        c.check(every >= 1, f"{key}@every is {every}")
+        c.check(
+            abs(float(o.attrs["interval"]) - every * dt) <= 1e-12 * every * dt,
+            f"{key}@interval != every * dt",
+        )
+        if p["type"] == "points" and "interval" not in p:
+            c.check(every == 1, f"{key}: a points probe without interval samples every step, not every {every}")
+        auto = o["automaton"][:]
+        m = len(auto)
+        c.check(m > 0 and auto.min() >= 0 and auto.max() < n, f"{key}/automaton outside [0, {n})")
+        c.check(np.array_equal(o["initial_position"][:], x0[auto]), f"{key}/initial_position != initial_position[automaton]")
+        if p["type"] == "points" or (p["type"] == "line" and "n" in p):
+            want = len(p["points"]) if p["type"] == "points" else int(p["n"])
+            c.check(m == want, f"{key}: {m} receivers, expected {want}")
+            pt, dist = o["point"][:], o["distance"][:]
+            c.check(pt.shape == (m, 3) and dist.shape == (m,), f"{key}/point or distance has the wrong shape")
+            c.check(
+                np.allclose(np.linalg.norm(x0[auto] - pt, axis=1), dist, rtol=1e-12, atol=0),
+                f"{key}/distance != |initial_position - point|",
+            )
+        if p["type"] == "plane":
+            axis = "xyz".index(p["axis"])
+            coord = float(o.attrs["layer_coordinate"])
+            layer = np.flatnonzero(np.abs(x0[:, axis] - coord) <= 1e-9 * float(f["particles/automata"].attrs["size"]))
+            c.check(np.array_equal(np.sort(auto), layer), f"{key}: the automata are not those of the layer at {coord}")
+        fields = []
+        for fl in p["fields"]:
+            if fl not in fields:
+                fields.append(fl)
+        count = sample_count(steps, every)
+        first = fields[0]
+        dtype = np.float32 if p.get("precision") == "f32" else np.float64
+        for fl in fields:
+            ek = f"{key}/{fl}"
+            if not c.check(ek in f, f"/{ek} is missing"):
+                continue
+            e = f[ek]
+            comps = 6 if fl == "stress" else 3
+            v = e["value"]
+            c.check(v.shape == (count, m, comps), f"{ek}/value has shape {v.shape}, expected ({count}, {m}, {comps})")
+            c.check(v.dtype == dtype, f"{ek}/value dtype {v.dtype}, expected {np.dtype(dtype)}")
+            c.check(v.maxshape[0] is None and v.chunks is not None, f"{ek}/value is not chunked and extensible")
+            unit = UNITS[fl]
+            if not (unit == "m" and mdanalysis):
+                c.check(as_str(v.attrs.get("unit", "")) == unit, f"{ek}/value@unit is {v.attrs.get('unit')!r}")
+            c.check(as_str(e["time"].attrs.get("unit", "")) == "s", f"{ek}/time@unit is not 's'")
+            c.check(np.all(np.isfinite(v[:])), f"{ek}/value has non-finite entries")
+            if fl != first:
+                c.check(e["step"] == o[f"{first}/step"], f"{ek}/step is not a hard link of {first}/step")
+                c.check(e["time"] == o[f"{first}/time"], f"{ek}/time is not a hard link of {first}/time")
+        if first in o:
+            check_steps(c, key, o[f"{first}/step"][:], o[f"{first}/time"][:], every, steps, dt, count)
+    count = sample_count(steps, obs_every)
+    for name, cond in diagrams.items():
+        key = f"observables/{name}"
+        if not c.check(key in f, f"/{key} (loading diagram) is missing"):
+            continue
+        o = f[key]
+        c.check(as_str(o.attrs.get("condition", "")) == cond, f"{key}@condition is {o.attrs.get('condition')!r}, expected {cond!r}")
+        c.check(int(o.attrs["every"]) == obs_every, f"{key}@every != observables_every")
+        auto = o["automaton"][:]
+        c.check(len(auto) > 0 and auto.min() >= 0 and auto.max() < n, f"{key}/automaton outside [0, {n})")
+        elements = ["displacement"] if cond == "free" else ["force", "displacement"]
+        c.check(sorted(k for k in o if isinstance(o[k], h5py.Group)) == sorted(elements), f"{key} holds {list(o)}")
+        for el in elements:
+            if not c.check(el in o, f"/{key}/{el} is missing"):
+                continue
+            v = o[f"{el}/value"]
+            c.check(v.shape == (count, 3), f"{key}/{el}/value has shape {v.shape}, expected ({count}, 3)")
+            c.check(v.dtype == np.float64, f"{key}/{el}/value dtype {v.dtype}")
+            unit = "N" if el == "force" else "m"
+            if not (unit == "m" and mdanalysis):
+                c.check(as_str(v.attrs.get("unit", "")) == unit, f"{key}/{el}/value@unit is {v.attrs.get('unit')!r}")
+            c.check(np.all(np.isfinite(v[:])), f"{key}/{el}/value has non-finite entries")
+            if el != elements[0]:
+                c.check(o[f"{el}/step"] == o[f"{elements[0]}/step"], f"{key}/{el}/step is not a hard link")
+        if elements[0] in o:
+            check_steps(c, key, o[f"{elements[0]}/step"][:], o[f"{elements[0]}/time"][:], obs_every, steps, dt, count)
+        if name.startswith("boundary_"):
+            face = name[len("boundary_"):]
+            axis = "xyz".index(face[0])
+            others = [a for a in range(3) if a != axis]
+            area = o["area"]
+            c.check(area.shape == (), f"{key}/area is not a scalar")
+            c.check(as_str(area.attrs.get("unit", "")) == "m+2", f"{key}/area@unit is not 'm+2'")
+            c.check(
+                abs(float(area[()]) - edges[others[0]] * edges[others[1]]) <= 1e-12 * float(area[()]),
+                f"{key}/area != product of the box edges",
+            )
+            normal = np.zeros(3)
+            normal[axis] = -1.0 if face.endswith("min") else 1.0
+            c.check(np.array_equal(o["outward_normal"][:], normal), f"{key}/outward_normal is {o['outward_normal'][:]}")
+    return f"{len(probes)} probes, {len(diagrams)} loading diagrams"
 
 
 if __name__ == "__main__":
