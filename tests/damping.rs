@@ -266,3 +266,33 @@ fn local_and_global_damping_leave_the_force_array_alone() {
         );
     }
 }
+
+#[test]
+fn damped_runs_do_not_depend_on_the_thread_count() {
+    let run = |threads: usize, m: RotationMode, kind: &str| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut sim = damped(Packing::Cubic, m, 18, 2.0, kind);
+            for _ in 0..60 {
+                sim.step().unwrap();
+            }
+            let bits = |v: &[DVec3]| {
+                v.iter()
+                    .flat_map(|x| x.to_array().map(f64::to_bits))
+                    .collect::<Vec<_>>()
+            };
+            (bits(&sim.sys.pos), bits(&sim.sys.vel), bits(&sim.sys.omega))
+        })
+    };
+    for m in MODES {
+        for kind in ["pair", "local", "global"] {
+            assert!(
+                run(1, m, kind) == run(2, m, kind),
+                "{m:?} {kind}: 1 and 2 threads differ"
+            );
+        }
+    }
+}

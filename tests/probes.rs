@@ -456,3 +456,135 @@ fn capture_does_not_allocate_in_the_step_loop() {
     assert!(samples > 300, "only {samples} samples");
     assert_eq!(counted, 0, "{counted} allocations while sampling");
 }
+
+#[test]
+fn a_large_plane_is_captured_in_parallel_with_the_same_values() {
+    // 70 x 70 automata in the layer: above the threshold of the parallel fill.
+    let lat = lattice(Packing::Cubic, [70, 3, 70], [[FaceTopology::Open; 2]; 3]);
+    let mut sys = System::from_lattice(
+        &lat,
+        steel(),
+        rotation(RotationMode::Independent, Packing::Cubic),
+    );
+    for i in 0..sys.n_real {
+        sys.vel[i] = random_vec(i, 1);
+        sys.omega[i] = random_vec(i, 2) / D;
+    }
+    let mut sim = Simulation::new(sys, Constraints::default(), Vec::new(), dt_default());
+    for _ in 0..3 {
+        sim.step().unwrap();
+    }
+    let fields = [Field::Stress, Field::Velocity, Field::Rotation];
+    let s = resolve_probe(
+        &request("plane", ProbeShape::Plane { axis: 1, at: 0.0 }, &fields, 1),
+        &lat,
+        sim.dt,
+    )
+    .unwrap();
+    let auto = probe_automata(&s).to_vec();
+    assert_eq!(auto.len(), 4900);
+    let mut values: Vec<Vec<f64>> = vec![Vec::new(); fields.len()];
+    s.capture(&sim, &mut values);
+    for (k, &i) in auto.iter().enumerate() {
+        let i = i as usize;
+        assert_eq!(
+            values[0][6 * k..6 * k + 6],
+            mdca::observables::symmetric_stress(&sim.sys, i)
+        );
+        assert_eq!(values[1][3 * k..3 * k + 3], sim.sys.vel[i].to_array());
+        assert_eq!(values[2][3 * k..3 * k + 3], sim.sys.theta[i].to_array());
+    }
+}
+
+/// The loading diagrams of a scenario after `steps` steps: (name, force, displacement, area).
+fn diagrams_of(toml: &str, steps: usize) -> Vec<(String, DVec3, DVec3, f64)> {
+    let text = mdca::scenario::ScenarioText::new(toml.to_string(), &[]).unwrap();
+    let setup = text.setup().unwrap();
+    let mut built = setup.build().unwrap();
+    for _ in 0..steps {
+        built.sim.step().unwrap();
+    }
+    built
+        .samplers
+        .iter()
+        .filter_map(|s| match &s.what {
+            What::Layer(l) => {
+                let (f, u) = layer_sample(&built.sim, l);
+                let area = s
+                    .layout
+                    .fixed
+                    .iter()
+                    .find_map(|(n, d)| match d {
+                        mdca::probes::FixedData::Float { data, .. } if n == "area" => Some(data[0]),
+                        _ => None,
+                    })
+                    .unwrap_or(0.0);
+                Some((s.name.clone(), f, u, area))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_half_model_reports_half_the_force_of_the_full_body() {
+    // FCC: the symmetry plane passes through a layer, whose automata count ½. The full body
+    // (9 layers in x) and its half (5 layers from the mid-plane, symmetry at x_min) must give
+    // the same stress: half the force on half the area.
+    let scenario = |layers_x: usize, x_min: &str| {
+        format!(
+            r#"version = 1
+[specimen]
+packing = "fcc"
+size = "2.5 mm"
+layers = [{layers_x}, 6, 6]
+[material]
+preset = "steel"
+[rotation]
+mode = "independent"
+[boundary]
+x_min = "{x_min}"
+z_min = "fixed"
+z_max = {{ type = "velocity", velocity = [0, 0, "0.1 m/s"], function = {{ type = "smooth_ramp", rise = "2 us" }} }}
+[time]
+end = "10 us"
+[output]
+file = "unused.h5"
+"#
+        )
+    };
+    let full = diagrams_of(&scenario(9, "free"), 100);
+    let half = diagrams_of(&scenario(5, "symmetry"), 100);
+    for name in ["boundary_z_min", "boundary_z_max"] {
+        let f = full.iter().find(|d| d.0 == name).unwrap();
+        let h = half.iter().find(|d| d.0 == name).unwrap();
+        assert!(
+            (h.3 / f.3 - 0.5).abs() < 1e-12,
+            "{name}: areas {} and {}",
+            f.3,
+            h.3
+        );
+        let (sf, sh) = (f.1.z / f.3, h.1.z / h.3);
+        assert!(sf.abs() > 1e3, "{name}: no stress ({sf} Pa)");
+        assert!(
+            (sh / sf - 1.0).abs() < 1e-9,
+            "{name}: stress {sh:e} Pa in the half model, {sf:e} Pa in the full body"
+        );
+        assert!((h.2.z - f.2.z).abs() <= 1e-9 * f.2.z.abs().max(1e-300));
+    }
+    // The free y faces: the same mean displacement (x components cancel in the full body only).
+    let f = full.iter().find(|d| d.0 == "boundary_y_max").unwrap();
+    let h = half.iter().find(|d| d.0 == "boundary_y_max").unwrap();
+    assert!(
+        (h.2.y - f.2.y).abs() < 1e-9 * f.2.y.abs(),
+        "{} vs {}",
+        h.2,
+        f.2
+    );
+    assert!(
+        (h.2.z - f.2.z).abs() < 1e-9 * f.2.z.abs(),
+        "{} vs {}",
+        h.2,
+        f.2
+    );
+}
