@@ -260,7 +260,8 @@ impl System {
         let per_bond = nb * (8 + 1 + 8 + 8 + v3)
             + self.phi.len() * v3
             + self.adj.len() * 4
-            + self.adj_start.len() * 4;
+            + self.adj_start.len() * 4
+            + std::mem::size_of_val(self.damping.pair_coefficients());
         (per_all + per_real + per_bond) as f64 / self.n_real as f64
     }
 
