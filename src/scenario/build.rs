@@ -596,7 +596,7 @@ impl Setup {
     /// Build the lattice, the system, the constraints and the loads; check the time step.
     pub fn build(&self) -> Result<Built, ScenarioError> {
         let lat = Lattice::build(&self.lattice).map_err(|e| ScenarioError::at("specimen", e.0))?;
-        let mut sys = System::from_lattice(&lat, self.material, self.rotation);
+        let sys = System::from_lattice(&lat, self.material, self.rotation);
         let stability = stability_estimate(&sys);
         let limit = stability.dt_limit();
         if self.dt > limit {
@@ -612,18 +612,7 @@ impl Setup {
             return Err(ScenarioError::at(self.dt_key, msg));
         }
         // Damping (scenario::extensions) and its stability limit.
-        sys.damping = match self.damping {
-            DampingRequest::None => crate::damping::Damping::None,
-            DampingRequest::Pair {
-                normal,
-                tangential,
-                rotational,
-            } => crate::damping::Damping::Pair(crate::damping::PairViscosity::new(
-                &sys, normal, tangential, rotational,
-            )),
-            DampingRequest::Local { alpha } => crate::damping::Damping::Local { alpha },
-            DampingRequest::Global { c } => crate::damping::Damping::Global { c },
-        };
+        let sys = self.damping.apply(sys);
         let omega_max = stability.omega_translation.max(stability.omega_rotation);
         let dt_limit_damped = crate::damping::dt_limit(&sys, omega_max).min(limit);
         if self.dt > dt_limit_damped {

@@ -4,9 +4,11 @@
 use super::error::ScenarioError;
 use super::quantity::{Frequency, Length, Q, Time};
 use super::schema::Precision;
+use crate::damping::{Damping, PairViscosity};
 use crate::output::{Field, OBSERVABLES};
 use crate::probes::{ProbeRequest, ProbeShape};
 use crate::rotation::RotationMode;
+use crate::system::System;
 use glam::DVec3;
 use serde::Deserialize;
 
@@ -115,6 +117,23 @@ pub enum DampingRequest {
     Global {
         c: f64,
     },
+}
+
+impl DampingRequest {
+    /// Give the system its damping (the pair coefficients need its bonds and masses).
+    pub fn apply(&self, mut sys: System) -> System {
+        sys.damping = match *self {
+            DampingRequest::None => Damping::None,
+            DampingRequest::Pair {
+                normal,
+                tangential,
+                rotational,
+            } => Damping::Pair(PairViscosity::new(&sys, normal, tangential, rotational)),
+            DampingRequest::Local { alpha } => Damping::Local { alpha },
+            DampingRequest::Global { c } => Damping::Global { c },
+        };
+        sys
+    }
 }
 
 fn vec3(q: &[Q<Length>; 3]) -> DVec3 {
