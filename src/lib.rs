@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod boundary;
 pub mod counters;
+pub mod damping;
 pub mod integrator;
 pub mod interaction;
 pub mod lattice;
@@ -14,6 +15,7 @@ pub mod loading;
 pub mod material;
 pub mod observables;
 pub mod output;
+pub mod probes;
 pub mod report;
 pub mod rotation;
 pub mod run;

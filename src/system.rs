@@ -5,6 +5,7 @@
 //! halo step in `boundary`). Only real automata are integrated; ghosts carry the state
 //! that bonds across symmetry planes read.
 
+use crate::damping::Damping;
 use crate::lattice::{Ghost, Lattice};
 use crate::material::{Material, Plane};
 use crate::rotation::{Rotation, RotationMode};
@@ -66,6 +67,9 @@ pub struct System {
     /// energies of the modelled part of a symmetric body.
     pub automaton_weights: Vec<(u32, f64)>,
     pub bond_weights: Vec<(u32, f64)>,
+
+    /// Damping for quasi-static runs (`Damping::None` unless a scenario asks for it).
+    pub damping: Damping,
 }
 
 impl System {
@@ -146,6 +150,7 @@ impl System {
             adj,
             automaton_weights: Vec::new(),
             bond_weights: Vec::new(),
+            damping: Damping::None,
         };
         if rotation.mode.uses_average() {
             sys.a_inv = sys.averaging_inverses();
@@ -269,7 +274,8 @@ impl System {
         let per_bond = nb * (8 + 1 + 8 + 8 + v3)
             + self.phi.len() * v3
             + self.adj.len() * 4
-            + self.adj_start.len() * 4;
+            + self.adj_start.len() * 4
+            + std::mem::size_of_val(self.damping.pair_coefficients());
         (per_all + per_real + per_bond) as f64 / self.n_real as f64
     }
 
