@@ -553,8 +553,13 @@ pub fn resolve_layers(
         ];
         let mut area_note = String::new();
         if let Some((a, s)) = r.face {
-            let (b, c) = ((a + 1) % 3, (a + 2) % 3);
-            let area = extent[b] * extent[c];
+            // 2D models are per unit thickness: the face "area" is its length times 1 m.
+            let area = if lat.packing.is_2d() {
+                extent[1 - a]
+            } else {
+                let (b, c) = ((a + 1) % 3, (a + 2) % 3);
+                extent[b] * extent[c]
+            };
             let mut normal = [0.0; 3];
             normal[a] = if s == 0 { -1.0 } else { 1.0 };
             fixed.push((
@@ -583,7 +588,8 @@ pub fn resolve_layers(
         if r.reaction != Reaction::None {
             elements.push(ElementLayout {
                 name: "force",
-                unit: "N",
+                // 2D forces are per unit thickness.
+                unit: if lat.packing.is_2d() { "N m-1" } else { "N" },
                 comps: 3,
                 f32: false,
                 components: Some("force of the boundary on the body (x y z)"),

@@ -751,7 +751,8 @@ impl Setup {
         };
         let mut notes = Vec::new();
         let mut layers = Vec::new();
-        for a in 0..3 {
+        // 2D models have no z faces.
+        for a in 0..lat.packing.dimension() {
             for s in 0..2 {
                 let diagram = |condition, automata, reaction| LayerRequest {
                     name: format!("boundary_{}", FACE_KEYS[a][s]),
