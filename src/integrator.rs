@@ -116,14 +116,7 @@ pub struct Simulation {
 impl Simulation {
     pub fn new(sys: System, constraints: Constraints, loads: Vec<ForceLoad>, dt: f64) -> Self {
         let weight_of = |sys: &System, list: &[u32]| -> Vec<f64> {
-            list.iter()
-                .map(|&i| {
-                    sys.automaton_weights
-                        .iter()
-                        .find(|w| w.0 == i)
-                        .map_or(1.0, |w| w.1)
-                })
-                .collect()
+            list.iter().map(|&i| sys.automaton_weight(i)).collect()
         };
         let load_weights = loads.iter().map(|l| weight_of(&sys, &l.automata)).collect();
         let prescribed_weights = constraints

@@ -513,12 +513,7 @@ pub fn resolve_layers(
             }
         }
     }
-    let weight = |i: u32| {
-        sys.automaton_weights
-            .iter()
-            .find(|w| w.0 == i)
-            .map_or(1.0, |w| w.1)
-    };
+    let weight = |i: u32| sys.automaton_weight(i);
     let extent = lat.box_hi - lat.box_lo;
     let mut out = Vec::new();
     for (k, r) in requests.iter().enumerate() {

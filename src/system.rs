@@ -169,6 +169,14 @@ impl System {
         if self.plane.is_some() { 2 } else { 3 }
     }
 
+    /// Symmetry weight of a real automaton (1 unless it lies on a symmetry plane).
+    pub fn automaton_weight(&self, i: u32) -> f64 {
+        // Built in index order, so sorted.
+        self.automaton_weights
+            .binary_search_by_key(&i, |w| w.0)
+            .map_or(1.0, |k| self.automaton_weights[k].1)
+    }
+
     pub fn n_bonds(&self) -> usize {
         self.ends.len()
     }
