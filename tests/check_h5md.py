@@ -369,11 +369,13 @@ def check_steps(c, key, step, time, every, steps, dt, count):
 FACES = ["x_min", "x_max", "y_min", "y_max", "z_min", "z_max"]
 
 
-def expected_diagrams(doc):
+def expected_diagrams(doc, two_d=False):
     """{name: condition} of the loading diagrams the scenario asks for (docs/output.md)."""
     out = {}
     boundary = doc.get("boundary", {})
     for face in FACES:
+        if two_d and face.startswith("z"):
+            continue  # 2D models have no z faces
         spec = boundary.get(face, "free")
         cond = spec.get("type", "free") if isinstance(spec, dict) else spec
         if cond in ("free", "fixed", "velocity"):
@@ -393,7 +395,8 @@ def check_series(c, f, doc, n, x0, box, dt, steps, mdanalysis):
     obs_every = int(derived["observables_every"][()])
     probes = doc.get("probe", [])
     names = [p["name"] for p in probes]
-    diagrams = {} if mdanalysis else expected_diagrams(doc)
+    two_d = int(f["particles/automata"].attrs.get("dimension_of_model", 3)) == 2
+    diagrams = {} if mdanalysis else expected_diagrams(doc, two_d)
     known = set(OBSERVABLES) | set(names) | set(diagrams)
     extra = [k for k in obs if k not in known]
     c.check(not extra, f"unexpected groups in /observables: {extra}")
@@ -475,7 +478,7 @@ def check_series(c, f, doc, n, x0, box, dt, steps, mdanalysis):
             v = o[f"{el}/value"]
             c.check(v.shape == (count, 3), f"{key}/{el}/value has shape {v.shape}, expected ({count}, 3)")
             c.check(v.dtype == np.float64, f"{key}/{el}/value dtype {v.dtype}")
-            unit = "N" if el == "force" else "m"
+            unit = ("N m-1" if two_d else "N") if el == "force" else "m"
             if not (unit == "m" and mdanalysis):
                 c.check(as_str(v.attrs.get("unit", "")) == unit, f"{key}/{el}/value@unit is {v.attrs.get('unit')!r}")
             c.check(np.all(np.isfinite(v[:])), f"{key}/{el}/value has non-finite entries")
@@ -486,12 +489,14 @@ def check_series(c, f, doc, n, x0, box, dt, steps, mdanalysis):
         if name.startswith("boundary_"):
             face = name[len("boundary_"):]
             axis = "xyz".index(face[0])
-            others = [a for a in range(3) if a != axis]
+            # 2D: the face is a line per unit thickness, its "area" the in-plane edge × 1 m.
+            others = [1 - axis] if two_d else [a for a in range(3) if a != axis]
+            expected_area = float(np.prod([edges[a] for a in others]))
             area = o["area"]
             c.check(area.shape == (), f"{key}/area is not a scalar")
             c.check(as_str(area.attrs.get("unit", "")) == "m+2", f"{key}/area@unit is not 'm+2'")
             c.check(
-                abs(float(area[()]) - edges[others[0]] * edges[others[1]]) <= 1e-12 * float(area[()]),
+                abs(float(area[()]) - expected_area) <= 1e-12 * float(area[()]),
                 f"{key}/area != product of the box edges",
             )
             normal = np.zeros(3)

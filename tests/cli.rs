@@ -4,47 +4,13 @@
 //! The h5py checks need `python3` with `h5py` and `numpy` (`pip install h5py numpy`); without
 //! them those tests fail with a message saying so (CI installs them).
 
+mod cli_common;
+
+use cli_common::*;
+use std::process::{Command, Output};
+
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
-use std::thread::sleep;
-use std::time::{Duration, Instant};
-
-fn mdca() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_mdca"));
-    // A panic would print a backtrace, which bad_inputs_fail_cleanly looks for.
-    c.env("RUST_BACKTRACE", "1");
-    c
-}
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn scenario(name: &str) -> PathBuf {
-    root().join("scenarios").join(name)
-}
-
-fn run(cmd: &mut Command) -> Output {
-    cmd.output().expect("cannot start mdca")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-fn describe(o: &Output) -> String {
-    format!(
-        "exit {:?}\n--- stdout ---\n{}\n--- stderr ---\n{}",
-        o.status.code(),
-        text(&o.stdout),
-        text(&o.stderr)
-    )
-}
-
-fn tempdir() -> tempfile::TempDir {
-    tempfile::tempdir().expect("cannot create a temporary directory")
-}
 
 fn entries(dir: &Path) -> Vec<String> {
     fs::read_dir(dir)
@@ -56,38 +22,6 @@ fn entries(dir: &Path) -> Vec<String> {
                 .into_owned()
         })
         .collect()
-}
-
-/// Fail unless python3 can import h5py and numpy.
-fn require_h5py() {
-    let o = Command::new("python3")
-        .args(["-c", "import h5py, numpy"])
-        .output();
-    match o {
-        Err(e) => panic!(
-            "python3 is needed for the H5MD checks but cannot be started ({e}); \
-             install Python 3 and run `pip install h5py numpy`"
-        ),
-        Ok(o) if !o.status.success() => panic!(
-            "python3 cannot import h5py/numpy, needed for the H5MD checks; \
-             run `pip install h5py numpy`\n{}",
-            text(&o.stderr)
-        ),
-        Ok(_) => {}
-    }
-}
-
-/// Run an inline h5py script with arguments; panic with its output unless it exits 0.
-fn python(script: &str, args: &[&str]) -> String {
-    require_h5py();
-    let o = Command::new("python3")
-        .arg("-c")
-        .arg(script)
-        .args(args)
-        .output()
-        .expect("cannot start python3");
-    assert!(o.status.success(), "h5py check failed: {}", describe(&o));
-    text(&o.stdout)
 }
 
 /// The `# expect: ...` fragments at the top of a bad scenario.
@@ -293,73 +227,6 @@ fn h5md_end_to_end() {
     eprintln!("{}", text(&v.stdout));
 }
 
-/// Kills the child on drop so a failed assertion leaves no run behind.
-struct Running(Option<Child>);
-
-impl Running {
-    fn pid(&self) -> u32 {
-        self.0.as_ref().unwrap().id()
-    }
-    fn wait(mut self) -> Output {
-        self.0
-            .take()
-            .unwrap()
-            .wait_with_output()
-            .expect("wait mdca")
-    }
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        if let Some(c) = &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-/// A run of ~110k automata for 60 us: tens of seconds, longer than any test waits.
-fn start_long_run(out: &Path) -> Running {
-    let child = mdca()
-        .arg("run")
-        .arg(scenario("quick.toml"))
-        .arg("-o")
-        .arg(out)
-        .arg("--quiet")
-        .args(["--set", "specimen.layers=[48,48,48]"])
-        .args(["--set", "time.end=\"60 us\""])
-        .args(["--set", "output.interval=\"1 us\""])
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("cannot start mdca");
-    let mut r = Running(Some(child));
-    // The file appears once the run is set up (after the signal handler is installed).
-    let t0 = Instant::now();
-    while !out.exists() {
-        if let Ok(Some(s)) = r.0.as_mut().unwrap().try_wait() {
-            panic!("mdca ended before writing: {s}: {}", describe(&r.wait()));
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "no output file after 60 s"
-        );
-        sleep(Duration::from_millis(20));
-    }
-    sleep(Duration::from_millis(2000));
-    r
-}
-
-fn kill(signal: &str, pid: u32) {
-    let s = Command::new("kill")
-        .arg(signal)
-        .arg(pid.to_string())
-        .status()
-        .expect("cannot run `kill`");
-    assert!(s.success(), "kill {signal} {pid} failed");
-}
-
 /// Checks a file left by a stopped run: argv = file, expected status.
 /// Frames count as complete up to the shortest time series; each must be finite, at the
 /// right step and time, and (position) within one automaton size of the initial position.
@@ -407,7 +274,7 @@ fn interrupted_run_keeps_frames() {
 
     // SIGINT: the run stops at the next step, records "interrupted" and exits 130.
     let out = tmp.path().join("int.h5");
-    let r = start_long_run(&out);
+    let r = start_long_run_of("quick.toml", &out, &[]);
     kill("-INT", r.pid());
     let o = r.wait();
     assert_eq!(o.status.code(), Some(130), "{}", describe(&o));
@@ -420,7 +287,7 @@ fn interrupted_run_keeps_frames() {
 
     // SIGKILL: no chance to clean up; the frames flushed so far must still be readable.
     let out = tmp.path().join("kill.h5");
-    let r = start_long_run(&out);
+    let r = start_long_run_of("quick.toml", &out, &[]);
     kill("-KILL", r.pid());
     let o = r.wait();
     assert_eq!(
