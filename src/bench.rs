@@ -56,6 +56,7 @@ pub fn block(packing: Packing, mode: RotationMode, layers: usize) -> Simulation 
         } else {
             Inertia::Sphere
         },
+        alpha_c: steel.shear_modulus,
     };
     let mut sys = System::from_lattice(&lat, steel, rotation);
     for (i, v) in sys.vel.iter_mut().enumerate().take(sys.n_real) {

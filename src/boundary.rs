@@ -3,6 +3,7 @@
 //! Free faces need nothing; periodic faces live in the bond images.
 
 use crate::loading::TimeFunction;
+use crate::rotation::RotationMode;
 use crate::system::System;
 use glam::DVec3;
 
@@ -92,12 +93,14 @@ pub fn refresh_ghost_kinematics(sys: &mut System) {
 /// Halo step, derived fields: ghosts take the εv (and the averaged Ω) of their source.
 pub fn refresh_ghost_strain(sys: &mut System) {
     let n = sys.n_real;
-    let averaged = sys.rotation.mode.uses_average();
+    let mode = sys.rotation.mode;
     for (k, g) in sys.ghosts.iter().enumerate() {
         let s = g.source as usize;
         sys.eps_v[n + k] = sys.eps_v[s];
-        if averaged {
-            sys.omega[n + k] = g.axial(sys.omega[s]);
+        match mode {
+            RotationMode::Averaged => sys.omega[n + k] = g.axial(sys.omega[s]),
+            RotationMode::Cosserat => sys.omega_macro[n + k] = g.axial(sys.omega_macro[s]),
+            _ => {}
         }
     }
 }

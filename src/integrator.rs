@@ -45,16 +45,23 @@ pub fn stability_estimate(sys: &System) -> StabilityEstimate {
         sys.rotation.c_t.max(sys.rotation.c_b)
     };
     let own = sys.rotation.mode.has_own_dof();
+    // The own rotation couples to the tangential springs through G (mode b) or α_c (cosserat).
+    let couple = if sys.rotation.mode == crate::rotation::RotationMode::Cosserat {
+        sys.rotation.alpha_c
+    } else {
+        m.shear_modulus
+    };
     let mut wt: f64 = 0.0;
     let mut wr: f64 = 0.0;
     for i in 0..sys.n_real {
         let (mut st, mut sr) = (0.0, 0.0);
         for (b, _) in sys.bonds_of(i) {
             let (r, s) = (sys.r0[b], sys.area[b]);
+            let kt_rotation = 2.0 * couple * s / r;
             let kn = s * p_modulus / r;
             let kt = 2.0 * m.shear_modulus * s / r;
             st += kn.max(kt);
-            sr += 0.25 * r * r * kt + s * r * c;
+            sr += 0.25 * r * r * kt_rotation + s * r * c;
         }
         wt = wt.max(2.0 * st * sys.inv_mass[i]);
         if own {

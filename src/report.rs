@@ -85,10 +85,29 @@ pub fn derived_constants(setup: &Setup, built: &Built) -> Vec<(String, f64, Stri
             "m s-1",
         ));
     }
-    if !matches!(
-        setup.rotation.mode,
-        crate::rotation::RotationMode::Independent
-    ) {
+    if setup.rotation.mode == crate::rotation::RotationMode::Cosserat {
+        let (alpha, v_cell, j) = (
+            setup.rotation.alpha_c,
+            1.0 / sys.inv_volume[0],
+            1.0 / sys.inv_inertia[0],
+        );
+        // physics.md §4.3–4.4: ω0² = 4α/J with J = J_i/V_i (any isotropic second-order fabric).
+        v.push(("alpha_c", alpha, "Pa"));
+        v.push((
+            "cosserat_cutoff_omega0",
+            (4.0 * alpha * v_cell / j).sqrt(),
+            "s-1",
+        ));
+        if setup.lattice.packing == crate::lattice::Packing::Cubic {
+            // Simple cubic along an axis: β + 2γ = c_t d² exactly.
+            v.push((
+                "cosserat_c4_axis",
+                (setup.rotation.c_t * d * d * v_cell / j).sqrt(),
+                "m s-1",
+            ));
+        }
+    }
+    if !setup.rotation.mode.has_relative_rotation_moment() {
         v.retain(|c| c.0 != "c_t" && c.0 != "c_b");
     } else if two_d {
         // Rotations are about z, ⊥ every pair axis: the torsion modulus does not act.
@@ -265,6 +284,16 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
                 si(rot.c_t, "Pa"),
                 si(rot.c_b, "Pa"),
                 rot.inertia.describe()
+            );
+        }
+        if rot.mode == crate::rotation::RotationMode::Cosserat {
+            let w0 = (4.0 * rot.alpha_c / (sys.inv_volume[0] / sys.inv_inertia[0])).sqrt();
+            let _ = write!(
+                r,
+                ", alpha_c = {} (cutoff of the micro-rotation waves omega0 = {} rad/s, f0 = {})",
+                si(rot.alpha_c, "Pa"),
+                si(w0, ""),
+                si(w0 / std::f64::consts::TAU, "Hz")
             );
         }
     }

@@ -11,6 +11,9 @@ pub enum RotationMode {
     Independent,
     /// (c) Rotation taken from the best-fit rigid motion of the linked neighbours (ω̃ = Ω).
     Averaged,
+    /// (d) Cosserat: the macro-rotation Ω of (c) drives the symmetric shear (modulus G) and an
+    /// independent micro-rotation φ (Euler's equation, as in (b)) the couple part (α_c).
+    Cosserat,
 }
 
 impl RotationMode {
@@ -19,15 +22,20 @@ impl RotationMode {
             RotationMode::None => "none",
             RotationMode::Independent => "independent",
             RotationMode::Averaged => "averaged",
+            RotationMode::Cosserat => "cosserat",
         }
     }
     /// Whether the automaton carries an angular velocity integrated by Euler's equation.
     pub fn has_own_dof(self) -> bool {
-        matches!(self, RotationMode::Independent)
+        matches!(self, RotationMode::Independent | RotationMode::Cosserat)
     }
     /// Whether the macro-rotation of the surroundings Ω is computed.
     pub fn uses_average(self) -> bool {
-        matches!(self, RotationMode::Averaged)
+        matches!(self, RotationMode::Averaged | RotationMode::Cosserat)
+    }
+    /// Whether pairs carry the relative-rotation moment K (moduli c_t, c_b).
+    pub fn has_relative_rotation_moment(self) -> bool {
+        self.has_own_dof()
     }
 }
 
@@ -81,4 +89,7 @@ pub struct Rotation {
     /// Bending modulus of the relative-rotation moment (Pa).
     pub c_b: f64,
     pub inertia: Inertia,
+    /// Cosserat couple modulus α_c (Pa): the stiffness of micro- against macro-rotation.
+    /// Only `cosserat` reads it; mode (b) is the case α_c = G.
+    pub alpha_c: f64,
 }

@@ -27,8 +27,11 @@ pub struct System {
     // Per automaton, real and ghost.
     pub pos: Vec<DVec3>,
     pub vel: Vec<DVec3>,
-    /// Angular velocity: the own DOF (independent) or the averaged rate Ω (averaged).
+    /// Angular velocity: the own DOF (independent; the micro-rotation rate φ̇ in cosserat)
+    /// or the averaged rate Ω (averaged).
     pub omega: Vec<DVec3>,
+    /// Macro-rotation rate Ω of the surroundings (cosserat only; empty otherwise).
+    pub omega_macro: Vec<DVec3>,
     /// Volumetric strain εv (physics.md §2.4).
     pub eps_v: Vec<f64>,
 
@@ -125,6 +128,11 @@ impl System {
             pos: lat.positions.clone(),
             vel: vec![DVec3::ZERO; n_all],
             omega: vec![DVec3::ZERO; n_all],
+            omega_macro: if rotation.mode == RotationMode::Cosserat {
+                vec![DVec3::ZERO; n_all]
+            } else {
+                Vec::new()
+            },
             eps_v: vec![0.0; n_all],
             theta: vec![DVec3::ZERO; n_real],
             force: vec![DVec3::ZERO; n_real],

@@ -13,10 +13,11 @@ use mdca::lattice::{FaceTopology, Packing};
 use mdca::observables::{angular_momentum, energies, linear_momentum};
 use mdca::rotation::RotationMode;
 
-const MODES: [RotationMode; 3] = [
+const MODES: [RotationMode; 4] = [
     RotationMode::None,
     RotationMode::Independent,
     RotationMode::Averaged,
+    RotationMode::Cosserat,
 ];
 const PACKINGS: [Packing; 2] = [Packing::Cubic, Packing::Fcc];
 
@@ -52,7 +53,7 @@ fn newtons_third_law_total_force_and_torque_vanish() {
                 f_sum.length() < 1e-13 * f_abs,
                 "{p:?} {m:?}: ΣF = {f_sum} vs Σ|F| = {f_abs}"
             );
-            if m == RotationMode::Independent {
+            if m.has_own_dof() {
                 // Σ R×F + M vanishes because q_ij + q_ji = r_ij and K_ji = −K_ij.
                 assert!(
                     torque.length() < 1e-12 * torque_abs,
@@ -84,7 +85,7 @@ fn momentum_and_angular_momentum_are_conserved() {
                 dp < 1e-12 * scale_p,
                 "{p:?} {m:?}: Δp = {dp:e} (scale {scale_p:e})"
             );
-            if m == RotationMode::Independent {
+            if m.has_own_dof() {
                 // Exact for velocity Verlet: kicks add Σ(R×F + M)Δt = 0, drifts add Σ v×mv Δt = 0.
                 let dl = (angular_momentum(&sim.sys) - l0).length();
                 assert!(
@@ -126,7 +127,7 @@ fn energy_drift_of_an_undamped_free_block() {
     // instability, e-folding ~10^3 steps, is documented in docs/physics-notes.md).
     for p in PACKINGS {
         for m in MODES {
-            let faces = if m == RotationMode::Averaged {
+            let faces = if m.uses_average() {
                 FaceTopology::Periodic
             } else {
                 FaceTopology::Open

@@ -26,6 +26,7 @@ fn fast_kernels_match_the_reference() {
             RotationMode::None,
             RotationMode::Independent,
             RotationMode::Averaged,
+            RotationMode::Cosserat,
         ] {
             for faces in [FaceTopology::Periodic, FaceTopology::Symmetry] {
                 let mut sim = agitated(p, m, 6, faces, 5.0);

@@ -48,6 +48,7 @@ fn rotation(mode: RotationMode) -> Rotation {
         c_t: g,
         c_b: g,
         inertia: Inertia::Disc,
+        alpha_c: g,
     }
 }
 

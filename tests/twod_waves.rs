@@ -75,6 +75,7 @@ fn rotation(mode: RotationMode) -> Rotation {
         c_t: g,
         c_b: g,
         inertia: Inertia::Disc,
+        alpha_c: g,
     }
 }
 
@@ -231,6 +232,7 @@ impl Bloch2 {
                 RotationMode::None => C::default(),
                 RotationMode::Independent => th + th * p,
                 RotationMode::Averaged => omega_avg + omega_avg * p,
+                RotationMode::Cosserat => unreachable!("cosserat waves: tests/cosserat.rs"),
             };
             // l = Δu⊥ − q (θ_i + θ_j) ẑ × n, with ẑ × n = (−n_y, n_x).
             let l = [
@@ -422,6 +424,7 @@ fn closed_forms_along_y() {
                     let sw = model.omega2(k, 1, 0) * rho * h * h;
                     match mode {
                         RotationMode::None => close(sw, 4.0 * g * (1.0 - cs), "S none"),
+                        RotationMode::Cosserat => unreachable!(),
                         RotationMode::Averaged => {
                             close(sw, g * (4.0 * (1.0 - cs) - sn * sn), "S averaged")
                         }

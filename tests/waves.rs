@@ -363,6 +363,7 @@ impl BlochModel {
                 RotationMode::None => CV::ZERO,
                 RotationMode::Independent => th + th.scale(p),
                 RotationMode::Averaged => omega_avg + omega_avg.scale(p),
+                RotationMode::Cosserat => unreachable!("cosserat waves: tests/cosserat.rs"),
             };
             let du_perp = du - CV::real(n).scale(du.dot(n));
             // Tangential displacement at the contact (§1.4): l = (Δu)⊥ − q(θ_i + θ_j) × n.
@@ -564,6 +565,7 @@ fn rotation(packing: Packing, mode: RotationMode) -> Rotation {
         c_t: g,
         c_b: g,
         inertia: Inertia::default_for(packing),
+        alpha_c: g,
     }
 }
 
@@ -867,6 +869,7 @@ fn bloch_analysis_reproduces_physics_md_4_5() {
                     let det = a * c - b * b;
                     (tr - (tr * tr - 4.0 * mass * j * det).sqrt()) / (2.0 * mass * j) * rho * d * d
                 }
+                RotationMode::Cosserat => unreachable!(),
             };
             assert!(
                 (sw / s_exact - 1.0).abs() < 1e-10,
@@ -889,6 +892,7 @@ fn bloch_analysis_reproduces_physics_md_4_5() {
                 RotationMode::None => sa,
                 RotationMode::Averaged => sc_,
                 RotationMode::Independent => sb,
+                RotationMode::Cosserat => unreachable!(),
             };
             assert!(
                 (cs - want).abs() < 6e-5,

@@ -9,6 +9,9 @@
 //!   τ rotated with the pair axis and by the mean spin before the increment is added.
 //! * Relative-rotation moment (independent mode): `K_ij = −S r [c_t P_n + c_b (𝟙 − P_n)] Δφ`,
 //!   `Δφ = ∫ (ω_i − ω_j) dt`, rotated like τ.
+//! * Cosserat (physics.md §3d): ω̃ = Ω (the averaged macro-rotation) in Δl, plus the couple
+//!   increment `(2α_c/r) Δl_c`, `Δl_c = −(r/2)[(φ̇_i − Ω_i) + (φ̇_j − Ω_j)] Δt × n`; φ̇ (the own
+//!   DOF in `omega`) drives Δφ and the Euler equation as in mode (b). α_c = G is mode (b).
 //! * Force on i `F_ij = S (σ n + τ)`; moments `M_i = q_ij n × F + K`, `M_j = q_ji n × F − K`.
 //!
 //! Kernels follow the compute-per-bond, gather-per-automaton pattern: each pass writes only
@@ -50,12 +53,14 @@ const MIN_LEN: usize = 512;
 const MODE_NONE: u8 = 0;
 const MODE_INDEPENDENT: u8 = 1;
 const MODE_AVERAGED: u8 = 2;
+const MODE_COSSERAT: u8 = 3;
 
 fn mode_code(m: RotationMode) -> u8 {
     match m {
         RotationMode::None => MODE_NONE,
         RotationMode::Independent => MODE_INDEPENDENT,
         RotationMode::Averaged => MODE_AVERAGED,
+        RotationMode::Cosserat => MODE_COSSERAT,
     }
 }
 
@@ -83,8 +88,9 @@ pub fn rotate_about(x: DVec3, n: DVec3, angle: f64) -> DVec3 {
 }
 
 impl StepKernels {
-    /// Pass A (per real automaton): εv_i, and in averaged mode Ω_i = A⁻¹ Σ r × (v_j − v_i)
-    /// written into `omega`. Ghost values are filled by the halo step afterwards.
+    /// Pass A (per real automaton): εv_i, and in averaged and cosserat modes
+    /// Ω_i = A⁻¹ Σ r × (v_j − v_i), written into `omega` (averaged) or `omega_macro`
+    /// (cosserat). Ghost values are filled by the halo step afterwards.
     pub fn strain_and_average(sys: &mut System) {
         let n = sys.n_real;
         let (pos, vel, ends, image, shifts) =
@@ -113,7 +119,12 @@ impl StepKernels {
             .for_each(|(i, out)| *out = volumetric(i));
         if sys.rotation.mode.uses_average() {
             let a_inv = &sys.a_inv;
-            sys.omega[..n]
+            let target = if sys.rotation.mode == RotationMode::Cosserat {
+                &mut sys.omega_macro
+            } else {
+                &mut sys.omega
+            };
+            target[..n]
                 .par_iter_mut()
                 .enumerate()
                 .with_min_len(MIN_LEN)
@@ -142,13 +153,22 @@ impl StepKernels {
         match mode_code(sys.rotation.mode) {
             MODE_NONE => Self::update_bonds_mode::<MODE_NONE>(sys, dt),
             MODE_INDEPENDENT => Self::update_bonds_mode::<MODE_INDEPENDENT>(sys, dt),
+            MODE_COSSERAT => Self::update_bonds_mode::<MODE_COSSERAT>(sys, dt),
             _ => Self::update_bonds_mode::<MODE_AVERAGED>(sys, dt),
         }
     }
 
     fn update_bonds_mode<const MODE: u8>(sys: &mut System, dt: f64) {
-        let g2 = 2.0 * sys.material.shear_modulus;
+        let g = sys.material.shear_modulus;
+        let g2 = 2.0 * g;
         let (pos, vel, omega) = (&sys.pos, &sys.vel, &sys.omega);
+        // Cosserat: the symmetric part follows Ω (modulus G), the couple part φ̇ − Ω (α_c).
+        let omega_macro = &sys.omega_macro;
+        let alpha2 = 2.0 * sys.rotation.alpha_c;
+        // The stored τ turns with the micro spin at α_c ≥ G, with the macro spin at α_c = 0,
+        // and in between with the blend: exact in both limits (modes b and c), and objective,
+        // because a superposed rigid rotation shifts φ̇ and Ω alike.
+        let micro_share = (sys.rotation.alpha_c / g).min(1.0);
         let (ends, image, shifts) = (&sys.ends, &sys.image, &sys.image_shifts);
         let bond = move |b: usize, tau: &mut DVec3, phi: Option<&mut DVec3>| {
             let e = ends[b];
@@ -164,14 +184,22 @@ impl StepKernels {
             let r_mid = r - du * 0.5;
             let (wi, wj) = match MODE {
                 MODE_NONE => (DVec3::ZERO, DVec3::ZERO),
+                MODE_COSSERAT => (omega_macro[i], omega_macro[j]),
                 _ => (omega[i], omega[j]),
             };
-            let w_sum = wi + wj;
+            let mut w_sum = wi + wj;
             // Δl = Δu⊥ − (r/2)(ω̃_i + ω̃_j)Δt × n at mid-step.
             let inv_len_mid = 1.0 / r_mid.length();
             let dl = du
                 - r_mid * (r_mid.dot(du) * inv_len_mid * inv_len_mid)
                 - (w_sum * (0.5 * dt)).cross(r_mid);
+            // Cosserat couple slip −(r/2)((φ̇_i − Ω_i) + (φ̇_j − Ω_j))Δt × n.
+            let mut dl_couple = DVec3::ZERO;
+            if MODE == MODE_COSSERAT {
+                let micro_sum = omega[i] + omega[j];
+                dl_couple = -((micro_sum - w_sum) * (0.5 * dt)).cross(r_mid);
+                w_sum += (micro_sum - w_sum) * micro_share;
+            }
             // τ ⊥ n_old, so the rotation n_old → n reduces to τ − (τ·n)(n_old + n)/(1 + n_old·n).
             let inv_c1 = 1.0 / (1.0 + n_old.dot(n));
             let mut t = *tau - (n_old + n) * (tau.dot(n) * inv_c1);
@@ -181,6 +209,9 @@ impl StepKernels {
             }
             // Compliance q_ij/(2G) + q_ji/(2G) = r/(2G) at mid-step.
             t += dl * (g2 * inv_len_mid);
+            if MODE == MODE_COSSERAT {
+                t += dl_couple * (alpha2 * inv_len_mid);
+            }
             *tau = t - n * t.dot(n);
             if let Some(p) = phi {
                 // Δφ has a twist part along n_old, so it takes the full Rodrigues rotation.
@@ -190,7 +221,7 @@ impl StepKernels {
                 *p = q + (omega[i] - omega[j]) * dt;
             }
         };
-        if MODE == MODE_INDEPENDENT {
+        if MODE == MODE_INDEPENDENT || MODE == MODE_COSSERAT {
             sys.tau
                 .par_iter_mut()
                 .zip(sys.phi.par_iter_mut())
@@ -211,9 +242,9 @@ impl StepKernels {
     pub fn gather_forces(sys: &mut System) {
         use crate::damping::{VISC_NO_SPIN, VISC_OFF, VISC_SPIN};
         let visc = sys.damping.visc_code(sys.rotation.mode);
-        match (mode_code(sys.rotation.mode), visc) {
-            (MODE_INDEPENDENT, VISC_OFF) => Self::gather_forces_mode::<true, VISC_OFF>(sys),
-            (MODE_INDEPENDENT, _) => Self::gather_forces_mode::<true, VISC_SPIN>(sys),
+        match (sys.rotation.mode.has_own_dof(), visc) {
+            (true, VISC_OFF) => Self::gather_forces_mode::<true, VISC_OFF>(sys),
+            (true, _) => Self::gather_forces_mode::<true, VISC_SPIN>(sys),
             (_, VISC_OFF) => Self::gather_forces_mode::<false, VISC_OFF>(sys),
             (_, VISC_NO_SPIN) => Self::gather_forces_mode::<false, VISC_NO_SPIN>(sys),
             _ => Self::gather_forces_mode::<false, VISC_SPIN>(sys),

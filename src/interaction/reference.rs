@@ -3,6 +3,7 @@
 //! of the stored vectors, explicit normals, per-bond forces scattered to both ends. The
 //! fast kernels are tested against it (tests/reference.rs).
 
+use crate::rotation::RotationMode;
 use crate::system::System;
 use glam::DVec3;
 
@@ -38,17 +39,31 @@ pub fn update_bonds(sys: &mut System, dt: f64) {
         let r_mid = 0.5 * (r + r_old);
         let n_mid = r_mid.normalize();
         let (q_i, q_j) = (0.5 * r_mid.length(), 0.5 * r_mid.length());
-        let (wi, wj) = if mode == crate::rotation::RotationMode::None {
-            (DVec3::ZERO, DVec3::ZERO)
-        } else {
-            (sys.omega[i], sys.omega[j])
+        let cosserat = mode == RotationMode::Cosserat;
+        let (wi, wj) = match mode {
+            RotationMode::None => (DVec3::ZERO, DVec3::ZERO),
+            RotationMode::Cosserat => (sys.omega_macro[i], sys.omega_macro[j]),
+            _ => (sys.omega[i], sys.omega[j]),
         };
         // Pair-axis rate ω_ij = n × (v_j − v_i)/r and the contact-point slip (physics.md §1.4).
         let w_pair = n_mid.cross(dv) / r_mid.length();
         let dl = ((w_pair - wi) * q_i + (w_pair - wj) * q_j).cross(n_mid) * dt;
-        let spin = 0.5 * (wi + wj).dot(n_mid) * dt;
+        let mut spin = 0.5 * (wi + wj).dot(n_mid) * dt;
+        if cosserat {
+            // The spin blends macro and micro rates by min(α_c/G, 1) (mca_elastic).
+            let share = (sys.rotation.alpha_c / g).min(1.0);
+            let micro = 0.5 * (sys.omega[i] + sys.omega[j]).dot(n_mid) * dt;
+            spin += (micro - spin) * share;
+        }
         let mut t = rodrigues(rotate_between(sys.tau[b], n_old, n), n, spin);
         t += dl / (q_i / (2.0 * g) + q_j / (2.0 * g));
+        let alpha = sys.rotation.alpha_c;
+        if cosserat && alpha > 0.0 {
+            // Couple part, physics.md §3d: [q_ij(Ω_i − φ̇_i) + q_ji(Ω_j − φ̇_j)] × n Δt over the
+            // series compliance q_ij/(2α) + q_ji/(2α).
+            let dl_c = ((wi - sys.omega[i]) * q_i + (wj - sys.omega[j]) * q_j).cross(n_mid) * dt;
+            t += dl_c / (q_i / (2.0 * alpha) + q_j / (2.0 * alpha));
+        }
         t -= n * t.dot(n);
         sys.tau[b] = t;
         if mode.has_own_dof() {

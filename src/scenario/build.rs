@@ -402,6 +402,7 @@ impl Setup {
             RotationModeName::None => RotationMode::None,
             RotationModeName::Independent => RotationMode::Independent,
             RotationModeName::Averaged => RotationMode::Averaged,
+            RotationModeName::Cosserat => RotationMode::Cosserat,
         };
         let g = material.shear_modulus;
         let c_t = match r.c_t {
@@ -462,7 +463,7 @@ impl Setup {
                 "the torsion modulus is 3D-only: in a 2D packing every rotation is about z, perpendicular to every pair axis, so only the bending modulus `c_b` acts",
             ));
         }
-        if mode != RotationMode::Independent && (r.c_t.is_some() || r.c_b.is_some()) {
+        if !mode.has_relative_rotation_moment() && (r.c_t.is_some() || r.c_b.is_some()) {
             return Err(ScenarioError::at(
                 if r.c_t.is_some() {
                     "rotation.c_t"
@@ -470,16 +471,48 @@ impl Setup {
                     "rotation.c_b"
                 },
                 format!(
-                    "the relative-rotation moduli act only in mode \"independent\", not \"{}\"",
+                    "the relative-rotation moduli act only in modes \"independent\" and \"cosserat\", not \"{}\"",
                     mode.name()
                 ),
             ));
         }
+        let alpha_c = match (mode, r.alpha_c) {
+            (RotationMode::Cosserat, Some(q)) => {
+                let a = q.si;
+                if !a.is_finite() || a < 0.0 {
+                    return Err(ScenarioError::at(
+                        "rotation.alpha_c",
+                        format!("the couple modulus must be zero or positive, got {a:e} Pa"),
+                    ));
+                }
+                a
+            }
+            (RotationMode::Cosserat, None) => {
+                return Err(ScenarioError::at(
+                    "rotation",
+                    format!(
+                        "mode \"cosserat\" needs the couple modulus `alpha_c` (α_c = G = {:.4} GPa is mode \"independent\", α_c = 0 decouples the micro-rotation)",
+                        g * 1e-9
+                    ),
+                ));
+            }
+            (_, Some(_)) => {
+                return Err(ScenarioError::at(
+                    "rotation.alpha_c",
+                    format!(
+                        "the couple modulus acts only in mode \"cosserat\", not \"{}\"",
+                        mode.name()
+                    ),
+                ));
+            }
+            (_, None) => g,
+        };
         let rotation = Rotation {
             mode,
             c_t,
             c_b,
             inertia,
+            alpha_c,
         };
 
         // Boundaries.

@@ -90,6 +90,7 @@ pub enum RotationModeName {
     None,
     Independent,
     Averaged,
+    Cosserat,
 }
 
 #[derive(Debug, Deserialize)]
@@ -100,6 +101,8 @@ pub struct RotationSpec {
     pub c_t: Option<Q<Pressure>>,
     /// Bending modulus of the relative-rotation moment (default G).
     pub c_b: Option<Q<Pressure>>,
+    /// Cosserat couple modulus α_c (`cosserat` only, required there).
+    pub alpha_c: Option<Q<Pressure>>,
     /// "cube", "sphere", "disc" (default: cube for cubic, sphere for FCC, disc in 2D).
     pub inertia: Option<InertiaName>,
     /// An explicit moment of inertia per automaton (instead of `inertia`): kg m², or

@@ -22,6 +22,12 @@ pub fn rotation(mode: RotationMode, packing: Packing) -> Rotation {
         c_t: g,
         c_b: g,
         inertia: Inertia::default_for(packing),
+        // Cosserat tests run with α_c ≠ G (α_c = G is mode b).
+        alpha_c: if mode == RotationMode::Cosserat {
+            0.25 * g
+        } else {
+            g
+        },
     }
 }
 
