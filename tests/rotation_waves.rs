@@ -1,0 +1,169 @@
+//! The paper's rotation waves (Fig. 2; physics.md §3d, §4.3) through the `mdca` binary:
+//! scenarios/rotation_wave_plane.toml against the exact lattice chain and the micropolar
+//! speed c4, and the sign behaviour of the plane and the spherical (point-source) waves.
+//! Needs python3 with h5py and numpy, like tests/cli.rs.
+
+mod cli_common;
+
+use cli_common::*;
+
+/// The plane wave against the exact semi-discrete chain of the sc lattice along [100]
+/// (every layer rotates as one, and the longitudinal micro-rotation does not couple to the
+/// displacement): J φ̈_n = −4 α_c d³ φ_n + c_t d³ (φ_{n+1} − 2φ_n + φ_{n−1}), the face
+/// layer n = 0 driven, the last layer free. Integrated here with RK4 at Δt/8, independently
+/// of mdca's kernels. argv = file.
+const PLANE: &str = r#"
+import sys, h5py, numpy as np
+f = h5py.File(sys.argv[1], "r")
+o, der = f["observables/axis"], f["parameters/derived"]
+w = o["angular_velocity/value"][:, :, 0]
+t = o["angular_velocity/time"][:]
+x = o["initial_position"][:, 0]
+d = float(der["automaton_size"][()]); rho = float(der["density"][()]) if "density" in der else 7800.0
+J = float(der["moment_of_inertia"][()]); G = float(der["shear_modulus"][()])
+alpha = float(der["alpha_c"][()]); ct = float(der["c_t"][()]); dt = float(der["dt"][()])
+c4 = float(der["cosserat_c4_axis"][()])
+n = len(x); amp = 100.0; T = 4e-6
+def drive(s):   # prescribed ω on the face and its angle
+    s = np.clip(s, 0.0, T)
+    return amp * np.sin(np.pi * s / T) ** 2, amp * (s / 2 - T * np.sin(2 * np.pi * s / T) / (4 * np.pi))
+kt, ka = ct * d**3 / J, 4 * alpha * d**3 / J
+def rhs(s, y):
+    th, om = y[:n].copy(), y[n:].copy()
+    th[0] = drive(s)[1]
+    lap = np.zeros(n)
+    lap[1:-1] = th[2:] - 2 * th[1:-1] + th[:-2]
+    lap[-1] = th[-2] - th[-1]
+    acc = kt * lap - ka * th
+    acc[0] = 0.0
+    om[0] = drive(s)[0]
+    return np.concatenate([om, acc])
+y = np.zeros(2 * n); s = 0.0; h = dt / 8
+chain = [np.zeros(n)]
+for target in t[1:]:
+    while s < target - 1e-3 * h:
+        k1 = rhs(s, y); k2 = rhs(s + h/2, y + h/2*k1); k3 = rhs(s + h/2, y + h/2*k2); k4 = rhs(s + h, y + h*k3)
+        y = y + h / 6 * (k1 + 2*k2 + 2*k3 + k4); s += h
+    om = y[n:].copy(); om[0] = drive(s)[0]
+    chain.append(om)
+chain = np.array(chain)
+err = np.abs(w - chain).max() / amp
+# Peak position by a parabola through the three largest samples, at the last 3/4 of the run.
+def peak(v):
+    i = int(np.argmax(v)); i = min(max(i, 1), len(v) - 2)
+    a, b, c = v[i-1], v[i], v[i+1]
+    return x[i] + 0.5 * d * (a - c) / (a - 2*b + c)
+k0, k1 = len(t) // 4, len(t) - 1
+speed = (peak(w[k1]) - peak(w[k0])) / (t[k1] - t[k0])
+ratio = -w[k1].min() / w[k1].max()
+ratio_chain = -chain[k1].min() / chain[k1].max()
+print(f"max |mdca - chain| / amplitude {err:.3e}")
+print(f"peak speed {speed:.1f} m/s, micropolar c4 {c4:.1f} m/s, ratio {speed / c4:.4f}")
+print(f"opposite-sign lobe at t = {t[k1]*1e6:.1f} us: {ratio:.4f} of the peak (chain {ratio_chain:.4f}); peak {w[k1].max():.2f} of {amp}")
+print("RESULT", err, speed / c4, ratio, ratio_chain, w[k1].max() / amp)
+"#;
+
+fn numbers(out: &str) -> Vec<f64> {
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("RESULT"))
+        .unwrap_or_else(|| panic!("no RESULT line in:\n{out}"));
+    line.split_whitespace()
+        .skip(1)
+        .map(|v| v.parse().unwrap())
+        .collect()
+}
+
+fn plane_run(courant: f64) -> Vec<f64> {
+    let tmp = tempdir();
+    let out = tmp.path().join("plane.h5");
+    let o = run(mdca()
+        .arg("run")
+        .arg(scenario("rotation_wave_plane.toml"))
+        .arg("-o")
+        .arg(&out)
+        .arg("--quiet")
+        .args(["--set", &format!("time.courant={courant}")]));
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let text = python(PLANE, &[out.to_str().unwrap()]);
+    eprintln!("courant {courant}:\n{text}");
+    numbers(&text)
+}
+
+#[test]
+fn plane_rotation_wave_matches_the_lattice_chain_and_keeps_its_sign() {
+    require_h5py();
+    let r = plane_run(0.2);
+    let fine = plane_run(0.1);
+    // mdca is the chain up to velocity Verlet's phase error (ωΔt)²/24 per radian: with
+    // ωΔt ≤ 0.13 over the pulse spectrum it accumulates over the 24 µs run to ~2 % of the
+    // amplitude, and it must fall as Δt²: a model error would not.
+    assert!(
+        r[0] < 0.03,
+        "mdca differs from the exact chain by {} of the amplitude",
+        r[0]
+    );
+    let order = (r[0] / fine[0]).log2();
+    assert!(
+        (order - 2.0).abs() < 0.2,
+        "error falls as dt^{order}, not dt^2"
+    );
+    // The pulse (12.5 d long) moves at the lattice group velocity c4 cos(s/2) of its
+    // spectrum, s = kd ≲ 0.5: between 0.97 c4 and c4.
+    assert!(r[1] > 0.96 && r[1] < 1.005, "peak speed {} c4", r[1]);
+    // It keeps its sign (the paper's Fig. 2a): the only opposite-sign part is the lattice
+    // dispersion's trailing lobe, as in the exact chain; the cutoff (3 kHz) lies far below
+    // the spectrum, so the amplitude is kept.
+    assert!(
+        r[2] < 0.15 && (r[2] - r[3]).abs() < 0.02,
+        "opposite lobe {}",
+        r[2]
+    );
+    assert!(r[4] > 0.9, "peak amplitude {}", r[4]);
+}
+
+/// Largest opposite-sign value over the largest value of ω_x in the plane through the source
+/// at the last sample, and the same along the rotation axis. argv = file.
+const SPHERE: &str = r#"
+import sys, h5py, numpy as np
+f = h5py.File(sys.argv[1], "r")
+o = f["observables/plane_z0"]
+w = o["angular_velocity/value"][-1, :, 0]
+x = o["initial_position"][:]
+c = x[np.argmax(np.abs(o["angular_velocity/value"][2, :, 0]))]
+on_axis = np.abs(x[:, 1] - c[1]) < 1e-6
+ratio = -w.min() / w.max()
+v = w[on_axis][np.argsort(x[on_axis, 0])]
+big = v[np.abs(v) > 0.1 * np.abs(v).max()]
+changes = int(np.sum(np.sign(big[1:]) != np.sign(big[:-1])))
+print(f"opposite-sign zone {ratio:.3f} of the peak; sign changes along the axis (|v| > 10 %): {changes}")
+print("RESULT", ratio, changes)
+"#;
+
+#[test]
+fn point_rotation_source_gives_zones_of_alternating_sign() {
+    require_h5py();
+    let tmp = tempdir();
+    let out = tmp.path().join("sphere.h5");
+    // The scenario at 48³ instead of 72³ layers, to 5 µs (the front stays inside the box).
+    let c = "\"43.3109 mm\"";
+    let o = run(mdca()
+        .arg("run")
+        .arg(scenario("rotation_wave_spherical.toml"))
+        .arg("-o")
+        .arg(&out)
+        .arg("--quiet")
+        .args(["--set", "specimen.layers=[48,48,48]"])
+        .args(["--set", &format!("load[0].at=[{c},{c},{c}]")])
+        .args(["--set", &format!("probe[0].at={c}")])
+        .args(["--set", "time.end=\"5 us\""]));
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let text = python(SPHERE, &[out.to_str().unwrap()]);
+    eprintln!("{text}");
+    let r = numbers(&text);
+    // The paper's Fig. 2b: unlike the plane wave (opposite lobe < 0.15, test above), the
+    // point source leaves zones of both signs of comparable strength, alternating along
+    // the rotation axis.
+    assert!(r[0] > 0.2, "opposite-sign zone only {} of the peak", r[0]);
+    assert!(r[1] >= 2.0, "{} sign changes along the axis", r[1]);
+}
