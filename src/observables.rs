@@ -64,7 +64,14 @@ pub fn energies(sys: &System) -> Energies {
         let r = sys.pair_vector(b);
         let len = r.length();
         let phi = if own { Some(sys.phi[b]) } else { None };
-        bond_energy(&p, len, sys.r0[b], sys.area[b], sys.tau[b], phi, r / len)
+        let couple = match sys.tau_couple.get(b) {
+            // Cosserat couple part: its own compliance r/(2α_c) (none stored at α_c = 0).
+            Some(c) if sys.rotation.alpha_c > 0.0 => {
+                sys.area[b] * sys.r0[b] * c.length_squared() / (4.0 * sys.rotation.alpha_c)
+            }
+            _ => 0.0,
+        };
+        bond_energy(&p, len, sys.r0[b], sys.area[b], sys.tau[b], phi, r / len) + couple
     };
     let n = sys.n_real;
     let aw = &sys.automaton_weights;
@@ -105,8 +112,15 @@ pub fn automaton_stress(sys: &System, i: usize) -> DMat3 {
         let r = sys.pair_vector(b);
         let [bi, bj] = sys.ends[b];
         let ev = sys.eps_v[bi as usize] + sys.eps_v[bj as usize];
-        let (f, _, _) =
-            bond_force::<false>(&p, r, sys.r0[b], sys.area[b], ev, sys.tau[b], DVec3::ZERO);
+        let (f, _, _) = bond_force::<false>(
+            &p,
+            r,
+            sys.r0[b],
+            sys.area[b],
+            ev,
+            sys.shear_stress(b),
+            DVec3::ZERO,
+        );
         // Seen from i: n_i = ±n and F_i = ±F, so q n ⊗ F is the same for both ends.
         let _ = second;
         let qn = r * 0.5;

@@ -59,6 +59,9 @@ pub struct System {
     pub area: Vec<f64>,
     /// Tangential specific force τ on i (Pa), ⊥ n.
     pub tau: Vec<DVec3>,
+    /// Couple part of the tangential specific force (cosserat only; empty otherwise): the
+    /// force uses τ + τ_c, the energy τ²/(4G) + τ_c²/(4α_c).
+    pub tau_couple: Vec<DVec3>,
     /// Accumulated relative rotation ∫(ω_i − ω_j)dt (independent mode only).
     pub phi: Vec<DVec3>,
 
@@ -149,6 +152,11 @@ impl System {
             r0,
             area: vec![area; nb],
             tau: vec![DVec3::ZERO; nb],
+            tau_couple: if rotation.mode == RotationMode::Cosserat {
+                vec![DVec3::ZERO; nb]
+            } else {
+                Vec::new()
+            },
             phi: if rotation.mode.has_own_dof() {
                 vec![DVec3::ZERO; nb]
             } else {
@@ -194,6 +202,15 @@ impl System {
     pub fn pair_vector(&self, b: usize) -> DVec3 {
         let [i, j] = self.ends[b];
         self.pos[j as usize] + self.image_shifts[self.image[b] as usize] - self.pos[i as usize]
+    }
+
+    /// Total tangential specific force of bond b (τ, plus τ_c in cosserat mode).
+    #[inline]
+    pub fn shear_stress(&self, b: usize) -> DVec3 {
+        match self.tau_couple.get(b) {
+            Some(c) => self.tau[b] + *c,
+            None => self.tau[b],
+        }
     }
 
     /// Bonds of real automaton i, with a flag telling whether i is the second end.

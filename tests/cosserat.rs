@@ -68,7 +68,12 @@ fn alpha_c_equal_to_g_is_the_independent_mode() {
         let n = a.sys.n_real;
         let dv = max_rel_diff(&a.sys.vel[..n], &b.sys.vel[..n]);
         let dw = max_rel_diff(&a.sys.omega[..n], &b.sys.omega[..n]);
-        let dt = max_rel_diff(&a.sys.tau, &b.sys.tau);
+        let total = |s: &System| {
+            (0..s.n_bonds())
+                .map(|k| s.shear_stress(k))
+                .collect::<Vec<_>>()
+        };
+        let dt = max_rel_diff(&total(&a.sys), &total(&b.sys));
         println!("{packing:?}: velocity {dv:e}, omega {dw:e}, tau {dt:e}");
         assert!(dv < 1e-8 && dw < 1e-8 && dt < 1e-8, "{packing:?} differs");
         // And the modes do differ when α_c ≠ G: the comparison can fail.

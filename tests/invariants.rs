@@ -200,6 +200,7 @@ fn reversed(sim: &Simulation) -> Simulation {
     sys.area.reverse();
     sys.tau.reverse();
     sys.phi.reverse();
+    sys.tau_couple.reverse();
     let mut count = vec![0u32; n + 1];
     for e in &sys.ends {
         count[e[0] as usize + 1] += 1;

@@ -170,7 +170,10 @@ impl StepKernels {
         // because a superposed rigid rotation shifts φ̇ and Ω alike.
         let micro_share = (sys.rotation.alpha_c / g).min(1.0);
         let (ends, image, shifts) = (&sys.ends, &sys.image, &sys.image_shifts);
-        let bond = move |b: usize, tau: &mut DVec3, phi: Option<&mut DVec3>| {
+        let bond = move |b: usize,
+                         tau: &mut DVec3,
+                         phi: Option<&mut DVec3>,
+                         couple: Option<&mut DVec3>| {
             let e = ends[b];
             let (i, j) = (e[0] as usize, e[1] as usize);
             let r = pair_vector(pos, shifts, e, image[b]);
@@ -209,10 +212,13 @@ impl StepKernels {
             }
             // Compliance q_ij/(2G) + q_ji/(2G) = r/(2G) at mid-step.
             t += dl * (g2 * inv_len_mid);
-            if MODE == MODE_COSSERAT {
-                t += dl_couple * (alpha2 * inv_len_mid);
-            }
             *tau = t - n * t.dot(n);
+            if let Some(c) = couple {
+                let mut tc = *c - (n_old + n) * (c.dot(n) * inv_c1);
+                tc = rotate_about(tc, n, spin);
+                tc += dl_couple * (alpha2 * inv_len_mid);
+                *c = tc - n * tc.dot(n);
+            }
             if let Some(p) = phi {
                 // Δφ has a twist part along n_old, so it takes the full Rodrigues rotation.
                 let k = n_old.cross(n);
@@ -221,19 +227,27 @@ impl StepKernels {
                 *p = q + (omega[i] - omega[j]) * dt;
             }
         };
-        if MODE == MODE_INDEPENDENT || MODE == MODE_COSSERAT {
+        if MODE == MODE_COSSERAT {
+            sys.tau
+                .par_iter_mut()
+                .zip(sys.phi.par_iter_mut())
+                .zip(sys.tau_couple.par_iter_mut())
+                .enumerate()
+                .with_min_len(MIN_LEN)
+                .for_each(|(b, ((t, p), c))| bond(b, t, Some(p), Some(c)));
+        } else if MODE == MODE_INDEPENDENT {
             sys.tau
                 .par_iter_mut()
                 .zip(sys.phi.par_iter_mut())
                 .enumerate()
                 .with_min_len(MIN_LEN)
-                .for_each(|(b, (t, p))| bond(b, t, Some(p)));
+                .for_each(|(b, (t, p))| bond(b, t, Some(p), None));
         } else {
             sys.tau
                 .par_iter_mut()
                 .enumerate()
                 .with_min_len(MIN_LEN)
-                .for_each(|(b, t)| bond(b, t, None));
+                .for_each(|(b, t)| bond(b, t, None, None));
         }
     }
 
@@ -242,19 +256,23 @@ impl StepKernels {
     pub fn gather_forces(sys: &mut System) {
         use crate::damping::{VISC_NO_SPIN, VISC_OFF, VISC_SPIN};
         let visc = sys.damping.visc_code(sys.rotation.mode);
-        match (sys.rotation.mode.has_own_dof(), visc) {
-            (true, VISC_OFF) => Self::gather_forces_mode::<true, VISC_OFF>(sys),
-            (true, _) => Self::gather_forces_mode::<true, VISC_SPIN>(sys),
-            (_, VISC_OFF) => Self::gather_forces_mode::<false, VISC_OFF>(sys),
-            (_, VISC_NO_SPIN) => Self::gather_forces_mode::<false, VISC_NO_SPIN>(sys),
-            _ => Self::gather_forces_mode::<false, VISC_SPIN>(sys),
+        let couple = !sys.tau_couple.is_empty();
+        match (sys.rotation.mode.has_own_dof(), couple, visc) {
+            (true, false, VISC_OFF) => Self::gather_forces_mode::<true, false, VISC_OFF>(sys),
+            (true, false, _) => Self::gather_forces_mode::<true, false, VISC_SPIN>(sys),
+            (true, true, VISC_OFF) => Self::gather_forces_mode::<true, true, VISC_OFF>(sys),
+            (true, true, _) => Self::gather_forces_mode::<true, true, VISC_SPIN>(sys),
+            (_, _, VISC_OFF) => Self::gather_forces_mode::<false, false, VISC_OFF>(sys),
+            (_, _, VISC_NO_SPIN) => Self::gather_forces_mode::<false, false, VISC_NO_SPIN>(sys),
+            _ => Self::gather_forces_mode::<false, false, VISC_SPIN>(sys),
         }
     }
 
-    fn gather_forces_mode<const OWN: bool, const VISC: u8>(sys: &mut System) {
+    fn gather_forces_mode<const OWN: bool, const COUPLE: bool, const VISC: u8>(sys: &mut System) {
         let p = ElasticParams::of(sys);
         let n = sys.n_real;
         let (pos, eps_v, tau, phi) = (&sys.pos, &sys.eps_v, &sys.tau, &sys.phi);
+        let tau_couple = &sys.tau_couple;
         let (ends, image, shifts, r0, area) =
             (&sys.ends, &sys.image, &sys.image_shifts, &sys.r0, &sys.area);
         let (adj, start) = (&sys.adj, &sys.adj_start);
@@ -276,7 +294,11 @@ impl StepKernels {
                         r0[b],
                         area[b],
                         eps_v[ends[b][0] as usize] + eps_v[ends[b][1] as usize],
-                        tau[b],
+                        if COUPLE {
+                            tau[b] + tau_couple[b]
+                        } else {
+                            tau[b]
+                        },
                         if OWN { phi[b] } else { DVec3::ZERO },
                     );
                     if VISC != crate::damping::VISC_OFF {

@@ -60,9 +60,11 @@ pub fn update_bonds(sys: &mut System, dt: f64) {
         let alpha = sys.rotation.alpha_c;
         if cosserat && alpha > 0.0 {
             // Couple part, physics.md §3d: [q_ij(Ω_i − φ̇_i) + q_ji(Ω_j − φ̇_j)] × n Δt over the
-            // series compliance q_ij/(2α) + q_ji/(2α).
+            // series compliance q_ij/(2α) + q_ji/(2α), stored apart (its own energy).
             let dl_c = ((wi - sys.omega[i]) * q_i + (wj - sys.omega[j]) * q_j).cross(n_mid) * dt;
-            t += dl_c / (q_i / (2.0 * alpha) + q_j / (2.0 * alpha));
+            let mut c = rodrigues(rotate_between(sys.tau_couple[b], n_old, n), n, spin);
+            c += dl_c / (q_i / (2.0 * alpha) + q_j / (2.0 * alpha));
+            sys.tau_couple[b] = c - n * c.dot(n);
         }
         t -= n * t.dot(n);
         sys.tau[b] = t;
@@ -89,7 +91,7 @@ pub fn forces(sys: &System) -> (Vec<DVec3>, Vec<DVec3>) {
         let n = r / len;
         let strain = (len - sys.r0[b]) / sys.r0[b];
         let sigma = 2.0 * m.shear_modulus * strain + lambda * 0.5 * (sys.eps_v[i] + sys.eps_v[j]);
-        let force = (n * sigma + sys.tau[b]) * sys.area[b];
+        let force = (n * sigma + sys.shear_stress(b)) * sys.area[b];
         let (q_i, q_j) = (0.5 * len, 0.5 * len);
         let k = if own {
             let phi = sys.phi[b];
