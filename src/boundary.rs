@@ -15,7 +15,13 @@ pub struct PrescribedMotion {
     pub start: f64,
     /// Prescribe the angular velocity instead of the translational one.
     pub angular: bool,
+    /// The prescribed components (x, y, z); the others stay free (a roller grip). All three
+    /// by default ([`ALL_COMPONENTS`]).
+    pub components: [bool; 3],
 }
+
+/// Every component prescribed.
+pub const ALL_COMPONENTS: [bool; 3] = [true; 3];
 
 impl PrescribedMotion {
     pub fn value_at(&self, t: f64) -> DVec3 {
@@ -65,8 +71,18 @@ impl Constraints {
             } else {
                 &mut sys.vel
             };
-            for &i in &p.automata {
-                target[i as usize] = v;
+            if p.components == ALL_COMPONENTS {
+                for &i in &p.automata {
+                    target[i as usize] = v;
+                }
+            } else {
+                for &i in &p.automata {
+                    for c in 0..3 {
+                        if p.components[c] {
+                            target[i as usize][c] = v[c];
+                        }
+                    }
+                }
             }
         }
     }

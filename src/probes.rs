@@ -693,17 +693,21 @@ impl Sampler {
 /// Reaction force (module docs) and weighted mean displacement of a layer at the current step.
 pub fn layer_sample(sim: &Simulation, l: &Layer) -> (DVec3, DVec3) {
     let sys = &sim.sys;
-    let acc = match l.reaction {
+    // `mask`: the components the constraint prescribes; a roller grip exerts no force along
+    // its free components.
+    let (acc, mask) = match l.reaction {
         Reaction::Prescribed(k) => {
             let p = &sim.constraints.prescribed[k];
             let (t, dt) = (sim.time, sim.dt);
-            if sim.step == 0 {
+            let acc = if sim.step == 0 {
                 (p.value_at(t + 0.5 * dt) - p.value_at(t)) / (0.5 * dt)
             } else {
                 (p.value_at(t + 0.5 * dt) - p.value_at(t - 0.5 * dt)) / dt
-            }
+            };
+            let [x, y, z] = p.components.map(|c| if c { 1.0 } else { 0.0 });
+            (acc, DVec3::new(x, y, z))
         }
-        _ => DVec3::ZERO,
+        _ => (DVec3::ZERO, DVec3::ONE),
     };
     let mut force = DVec3::ZERO;
     let mut disp = DVec3::ZERO;
@@ -716,7 +720,7 @@ pub fn layer_sample(sim: &Simulation, l: &Layer) -> (DVec3, DVec3) {
             force += (acc / sys.inv_mass[i] - sys.force[i]) * w;
         }
     }
-    (force, disp / wsum)
+    (force * mask, disp / wsum)
 }
 
 /// Bytes of sample buffers per series at most (a block is sent when full).

@@ -58,6 +58,7 @@ fn constrained(packing: Packing, mode: RotationMode, faces: FaceTopology) -> Sim
             function: TimeFunction::SmoothRamp { rise: 2e-6 },
             start: 0.0,
             angular: false,
+            components: [true; 3],
         }],
         on_plane: lat.on_plane.clone(),
     };

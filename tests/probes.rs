@@ -231,6 +231,7 @@ fn driven(packing: Packing, mode: RotationMode) -> (Simulation, Lattice) {
             function: TimeFunction::SmoothRamp { rise: 3e-6 },
             start: 0.0,
             angular: false,
+            components: [true; 3],
         }],
         on_plane: Vec::new(),
     };
@@ -345,6 +346,7 @@ fn reaction_signs_in_tension() {
             function: TimeFunction::SmoothRamp { rise: 10e-6 },
             start: 0.0,
             angular: false,
+            components: [true; 3],
         }],
         on_plane: Vec::new(),
     };

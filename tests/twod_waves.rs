@@ -748,6 +748,7 @@ fn check(case: &Case) -> Outcome {
             function: pulse,
             start: 0.0,
             angular: false,
+            components: [true; 3],
         }],
         ..Constraints::default()
     };

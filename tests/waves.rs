@@ -609,6 +609,7 @@ fn run(case: &Case) -> Outcome {
             function: pulse,
             start: 0.0,
             angular: false,
+            components: [true; 3],
         }],
         ..Constraints::default()
     };

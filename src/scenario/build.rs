@@ -30,6 +30,8 @@ pub enum FaceCondition {
         velocity: DVec3,
         function: TimeFunction,
         start: f64,
+        /// The prescribed components (x, y, z); the others are free.
+        components: [bool; 3],
     },
 }
 
@@ -249,6 +251,41 @@ fn material(m: &MaterialSpec) -> Result<Material, ScenarioError> {
     }
 }
 
+/// The `components` of a velocity face: distinct names among "x", "y", "z", at least one.
+fn face_components(key: &str, c: &Option<Vec<String>>) -> Result<[bool; 3], ScenarioError> {
+    let Some(names) = c else {
+        return Ok(crate::boundary::ALL_COMPONENTS);
+    };
+    if names.is_empty() {
+        return Err(ScenarioError::at(
+            key,
+            "the list is empty: give at least one of \"x\", \"y\", \"z\" (leave the key out to prescribe all three)",
+        ));
+    }
+    let mut out = [false; 3];
+    for n in names {
+        let a = match n.as_str() {
+            "x" => 0,
+            "y" => 1,
+            "z" => 2,
+            _ => {
+                return Err(ScenarioError::at(
+                    key,
+                    format!("unknown component `{n}`; expected \"x\", \"y\" or \"z\""),
+                ));
+            }
+        };
+        if out[a] {
+            return Err(ScenarioError::at(
+                key,
+                format!("component `{n}` is listed twice"),
+            ));
+        }
+        out[a] = true;
+    }
+    Ok(out)
+}
+
 fn face(key: &str, f: &Option<FaceSpec>) -> Result<FaceCondition, ScenarioError> {
     Ok(match f {
         None => FaceCondition::Free,
@@ -267,7 +304,9 @@ fn face(key: &str, f: &Option<FaceSpec>) -> Result<FaceCondition, ScenarioError>
                 velocity,
                 function: fun,
                 start,
+                components,
             } => FaceCondition::Velocity {
+                components: face_components(&format!("{key}.components"), components)?,
                 velocity: vec3(velocity),
                 function: match fun {
                     Some(f) => function(&format!("{key}.function"), f)?,
@@ -502,6 +541,28 @@ impl Setup {
                             packing.name(),
                             FACE_KEYS[a][s]
                         ),
+                    ));
+                }
+                if let (
+                    true,
+                    FaceCondition::Velocity {
+                        components: [_, _, true],
+                        ..
+                    },
+                ) = (two_d, &faces[a][s])
+                    && specs[a][s].as_ref().is_some_and(|f| {
+                        matches!(
+                            f,
+                            FaceSpec::Table(FaceTable::Velocity {
+                                components: Some(_),
+                                ..
+                            })
+                        )
+                    })
+                {
+                    return Err(ScenarioError::at(
+                        format!("{key}.components"),
+                        "a 2D packing has no z component: list only \"x\" and \"y\"",
                     ));
                 }
                 if let (true, FaceCondition::Velocity { velocity, .. }) = (two_d, &faces[a][s])
@@ -779,6 +840,7 @@ impl Setup {
                         velocity,
                         function,
                         start,
+                        components,
                     } => {
                         let l = lat.face_layer(a, s);
                         layers.push(diagram(
@@ -786,14 +848,25 @@ impl Setup {
                             l.clone(),
                             Reaction::Prescribed(constraints.prescribed.len()),
                         ));
+                        let free: Vec<&str> = ["x", "y", "z"]
+                            .into_iter()
+                            .zip(components)
+                            .filter(|(_, c)| !**c)
+                            .map(|(n, _)| n)
+                            .collect();
                         notes.push(format!(
-                            "boundary.{}: {} automata move at ({:e}, {:e}, {:e}) m/s × {}",
+                            "boundary.{}: {} automata move at ({:e}, {:e}, {:e}) m/s × {}{}",
                             FACE_KEYS[a][s],
                             l.len(),
                             velocity.x,
                             velocity.y,
                             velocity.z,
-                            function.describe()
+                            function.describe(),
+                            if free.is_empty() || lat.packing.is_2d() {
+                                String::new()
+                            } else {
+                                format!(" (roller grip: {} free)", free.join(", "))
+                            }
                         ));
                         constraints.prescribed.push(PrescribedMotion {
                             automata: l,
@@ -801,6 +874,7 @@ impl Setup {
                             function: *function,
                             start: *start,
                             angular: false,
+                            components: *components,
                         });
                     }
                     _ => {}
@@ -868,6 +942,7 @@ impl Setup {
                         function: l.function,
                         start: l.start,
                         angular: l.kind == LoadKind::AngularVelocity,
+                        components: crate::boundary::ALL_COMPONENTS,
                     })
                 }
             }

@@ -179,6 +179,9 @@ pub enum FaceTable {
         function: Option<FunctionSpec>,
         #[serde(default)]
         start: Option<Q<Time>>,
+        /// The prescribed components, any of "x", "y", "z" (default all): a roller grip.
+        #[serde(default)]
+        components: Option<Vec<String>>,
     },
 }
 
