@@ -233,14 +233,19 @@ fn check_shear_with_rotation(name: &str, base: usize) {
         s2.rotation_nominal,
         s1.off_axis,
     );
-    // Boundary layer. The grips hold the rotation of their layer (the fixed layer ω = 0, the
-    // moved one at the rotation its bonds give it), while the interior rotates by γ/2: over
-    // the first few bonds the relative rotation is not compensated and the tangential force
-    // there approaches the 2G of mode "none". The column is stiffer by a fixed number of
-    // layers' worth, G_n = G (1 + c/(n − 1)); measured c = 0.61–0.63 (cubic) and 0.78–0.80
-    // (FCC, per layer of spacing d/√2). Assert that the excess is positive, is a boundary
-    // effect (c the same for both heights within 10 %, the residual being the dynamic error
-    // below) and below one layer's worth.
+    // Boundary layer. The fixed grip holds ω = 0 and the moved layer, bonded on one side only,
+    // lags too (θ_y/(γ/2) by layer from the bottom of the 12-layer column: 0, 0.77, 0.98,
+    // 1.04, ... and 0.67 in the top layer), while the interior rotates by γ/2: over the first
+    // bonds the relative rotation is not compensated and their tangential stiffness tends to
+    // the 2G of mode "none". The column is stiffer by a fixed number of layers' worth,
+    // G_n = G (1 + c/h + b/h²), h = n − 1 bond layers; measured (excess × h) = 0.627 (h = 11),
+    // 0.610 (23), 0.60 (47) cubic; 0.661 (15), 0.647 (31) FCC. Assert that the excess is
+    // positive, below one layer's worth, and a boundary effect: (excess × h) the same for
+    // both heights within 10 %.
+    //
+    // Quasi-static error of the nominal slope, measured on the 12-layer column: half the
+    // loading rate with twice the ramp changes it by 1e-4, ξ = 0.3 instead of 0.1 by 1.5e-4.
+    // It is negligible against the boundary effect.
     for (c, n) in [(c1, n1), (c2, n2)] {
         assert!(
             c > 0.2 && c < 1.0,
@@ -251,18 +256,21 @@ fn check_shear_with_rotation(name: &str, base: usize) {
         (c1 - c2).abs() < 0.1 * c1,
         "{name}: the excess does not scale as 1/(n − 1): {c1:.3} vs {c2:.3}"
     );
-    // Quasi-static error: after the smooth ramp (≥ 7 shear transit times) the residual
-    // oscillation of the column, damped with ξ = 0.1, moves the fitted slope by ≤ 0.25 %
-    // (interior slopes measured 79.36–79.54 GPa over heights 12–48 cubic, 79.37–79.42 FCC);
-    // the extrapolation amplifies it by (h1 + h2)/(h2 − h1) = 3: 0.75 %, measured −0.14 %
-    // (cubic) and −0.07 % (FCC).
+    // Extrapolation: it removes the c/h term; what remains is −b/(h1 h2), and
+    // c1 − c2 = b (1/h1 − 1/h2). With the 10 % bound above, |b| < 0.1 c1/(1/h1 − 1/h2) = 1.3
+    // (cubic), 1.9 (FCC), so the remainder is below 0.5 % (cubic 1.3/253, FCC 1.9/465), plus
+    // 3 × 1e-4 dynamic error. Measured −0.13 % (79.263 GPa, cubic; b = 0.36 from c1 − c2
+    // predicts −0.14 %) and −0.09 % (79.300 GPa, FCC).
     assert!(
-        (extrapolated / G - 1.0).abs() < 0.0075,
+        (extrapolated / G - 1.0).abs() < 0.005,
         "{name}: extrapolated slope {:.3} GPa, G = 79.37 GPa",
         extrapolated / 1e9
     );
     // Interior: homogeneous simple shear in the middle half, τ = G γ_int (the stress is the
-    // same in every layer); only the dynamic error: 0.5 % (two frames instead of a fit).
+    // same in every layer), free of the boundary layers. Taken from two frames rather than a
+    // fit over the diagram, so the residual oscillation of the interior strain is not
+    // averaged out: measured 79.52, 79.36, 79.54 GPa (cubic, 12, 24, 48 layers), 79.37,
+    // 79.42 (FCC); 0.5 %, twice the largest deviation.
     for (s, n) in [(&s1, n1), (&s2, n2)] {
         assert!(
             (s.interior / G - 1.0).abs() < 0.005,
@@ -271,11 +279,12 @@ fn check_shear_with_rotation(name: &str, base: usize) {
         );
     }
     // Rotation: u_x = γ z has the spin θ_y = ½(∂u_x/∂z − ∂u_z/∂x) = +γ/2 (the mirror image of
-    // physics.md §3b, u_x = γ y → θ_z = −γ/2). In the interior of the taller column the
-    // automata rotate by exactly half the local shear (measured 1.0000); 0.5 % for the
-    // rotation lag behind the still slowly growing strain (rotational balance is reached with
-    // the same damped transients as the forces). The nominal γ over-estimates nothing: the
-    // interior strain exceeds it by the boundary-layer factor, θ_y/(γ/2) = 1 + O(1/n) > 1.
+    // physics.md §3b, u_x = γ y → θ_z = −γ/2). In the middle half of the taller column the
+    // automata rotate by half the local shear: measured 0.99992 (cubic, 24 layers), 0.99997
+    // (FCC, 32); in the 12-layer (16 FCC) column the middle half begins three layers from the
+    // grip and still sees the tail of the rotational boundary layer: 0.9936 (0.9968), hence
+    // 0.5 % and 2 %. Against the nominal γ the ratio is 1 + O(1/h) > 1 (the interior strains
+    // more than the stiff boundary layers): measured 1.026 (cubic, h = 23), 1.021 (FCC, 31).
     assert!(
         (s2.rotation_ratio - 1.0).abs() < 0.005,
         "{name}: θ_y/(γ_int/2) = {:.5} (expected +1: the sign of the spin)",
@@ -313,10 +322,11 @@ fn simple_shear_without_rotation_gives_2g() {
     );
     // Without an own rotation there is no rotational boundary layer: every bond has the
     // tangential stiffness of 2G from the first layer on, the column is uniform and the
-    // nominal slope is 2G up to the dynamic error (0.25 %, as with rotation; measured
-    // +0.006 %).
+    // nominal slope is 2G up to the dynamic error (≤ 1.5e-4 with rotation, see above;
+    // measured +6e-5); 5e-4. The interior value from two frames: 0.5 % as with rotation
+    // (measured −0.04 %).
     assert!(
-        (s.nominal / (2.0 * G) - 1.0).abs() < 0.0025,
+        (s.nominal / (2.0 * G) - 1.0).abs() < 5e-4,
         "nominal slope {:.3} GPa, 2G = 158.74 GPa",
         s.nominal / 1e9
     );
@@ -370,7 +380,7 @@ fn uniaxial_tension_and_compression_give_e_and_nu() {
     let tmp = tempdir();
     let t4 = bar(tmp.path(), "uniaxial_tension", 4);
     let t8 = bar(tmp.path(), "uniaxial_tension", 8);
-    let c4 = bar(tmp.path(), "uniaxial_compression", 4);
+    let p4 = bar(tmp.path(), "uniaxial_compression", 4);
     let e_extra = 2.0 * t8.modulus - t4.modulus;
     let nu_extra = 2.0 * t8.nu - t4.nu;
     eprintln!(
@@ -379,34 +389,40 @@ fn uniaxial_tension_and_compression_give_e_and_nu() {
          {:.4}; (ν_N − ν) N = {:.4}, {:.4}; extrapolated {:.4}",
         t4.modulus / 1e9,
         t8.modulus / 1e9,
-        c4.modulus / 1e9,
+        p4.modulus / 1e9,
         (t4.modulus / E - 1.0) * 4.0,
         (t8.modulus / E - 1.0) * 8.0,
         e_extra / 1e9,
         t4.nu,
         t8.nu,
-        c4.nu,
+        p4.nu,
         (t4.nu - NU) * 4.0,
         (t8.nu - NU) * 8.0,
         nu_extra
     );
     // Tension and compression: the model is linear up to geometric terms of the order of the
     // strain (|ε| ≤ 1.3e-4): the same modulus and ν to 2e-4 (measured 4e-7).
-    assert!((t4.modulus / c4.modulus - 1.0).abs() < 2e-4);
-    assert!((t4.nu - c4.nu).abs() < 2e-4);
+    assert!((t4.modulus / p4.modulus - 1.0).abs() < 2e-4);
+    assert!((t4.nu - p4.nu).abs() < 2e-4);
     // Surface layers. A finite bar with free lateral faces is stiffer than the continuum:
     // the automata of a free face miss their outer neighbours, so their many-body volumetric
     // strain and their axial stiffness differ from the bulk; they are a fraction ~2/N of the
     // cross-section of a quarter bar of N × N layers. Measured on geometrically similar bars
-    // (aspect 4): (E_N/E − 1) N = 0.0162 (N = 2), 0.0202·4 = 0.081 (4), 0.085 (8), 0.089 (16),
-    // i.e. E_N = E (1 + 0.08–0.09/N): +2.0 % at N = 4, +1.1 % at N = 8. Assert the sign and
-    // the 1/N bound, and that the 1/N extrapolation gives E within 0.5 % (the dynamic error
-    // of ≤ 0.25 % per slope, see simple shear, doubled by the extrapolation; measured
-    // 206.33 GPa from N = 4, 8 and 206.18 from N = 8, 16).
-    for (b, n) in [(&t4, 4.0), (&t8, 8.0)] {
-        let c = (b.modulus / E - 1.0) * n;
+    // (aspect 4, N layers in half the width): E_N = 214.21, 210.26, 208.27, 207.24 GPa for
+    // N = 2, 4, 8, 16, i.e. (E_N/E − 1) N = 0.079, 0.081, 0.084, 0.089: E_N = E (1 + c/N +
+    // b/N²) with c ≈ 0.087, b ≈ −0.026: +2.0 % at N = 4, +1.0 % at N = 8. (The end layer at
+    // the roller grip adds an O(1/length) term of the same kind: 4 × 4 × 32 gives 210.58 GPa
+    // against 210.26 for 4 × 4 × 16.) The quasi-static error is again small: half the loading
+    // rate changes E_4 by 8e-5, ξ = 0.3 by 4e-5. Assert the sign, the 1/N scaling (c from the
+    // two sizes within 15 %) and the extrapolation: its remainder is −b/(N1 N2) with
+    // |b| < 0.15 c/(1/4 − 1/8) = 0.1, i.e. < 0.3 %; 0.5 %. Measured 206.27 GPa (+0.08 %,
+    // as b = −0.026 predicts); from N = 8, 16: 206.21 GPa.
+    let c4 = (t4.modulus / E - 1.0) * 4.0;
+    let c8 = (t8.modulus / E - 1.0) * 8.0;
+    for (c, n) in [(c4, 4), (c8, 8)] {
         assert!(c > 0.04 && c < 0.12, "N = {n}: (E_N/E − 1) N = {c:.4}");
     }
+    assert!((c4 - c8).abs() < 0.15 * c4, "E_N − E does not scale as 1/N");
     assert!(
         (e_extra / E - 1.0).abs() < 0.005,
         "extrapolated E {:.3} GPa, E = 206.10 GPa",
@@ -414,10 +430,10 @@ fn uniaxial_tension_and_compression_give_e_and_nu() {
     );
     // Poisson's ratio from the free face: the same surface effect and the end of the bar at
     // the roller grip (whose layer has no outer neighbours either) enter the lateral strain:
-    // ν_N − ν = +0.0151 (N = 4), +0.0064 (N = 8), +0.0028 (N = 16), between 1/N and 1/N²;
-    // the linear 1/N extrapolation from 4 and 8 therefore overshoots slightly (0.2960).
-    // Assert ν_N > ν, the bound 0.08/N (measured 0.060 and 0.051) and the extrapolation
-    // within 0.004 (the 1/N² part, 0.0023 measured, plus the dynamic error).
+    // ν_N − ν = +0.0372 (N = 2), +0.0151 (4), +0.0064 (8), +0.0028 (16): c/N + b/N² with
+    // c ≈ 0.041, b ≈ 0.076 from N = 4, 8, so the 1/N extrapolation from 4 and 8 leaves
+    // −b/32 = −0.0024 (measured 0.2959). Assert ν_N > ν, the bound 0.08/N (measured
+    // (ν_N − ν) N = 0.060 and 0.051) and the extrapolation within 0.004 (b < 0.13).
     for (b, n) in [(&t4, 4.0), (&t8, 8.0)] {
         assert!(
             b.nu > NU && (b.nu - NU) * n < 0.08,
