@@ -338,6 +338,8 @@ fn simple_shear_without_rotation_gives_2g() {
 struct Bar {
     modulus: f64,
     nu: f64,
+    /// Lateral strain of the grip layer over the axial strain, −ū_x/(ε x̄), at the end.
+    grip_nu: f64,
 }
 
 fn bar(dir: &Path, name: &str, w: usize) -> Bar {
@@ -369,9 +371,19 @@ fn bar(dir: &Path, name: &str, w: usize) -> Bar {
         .collect();
     let eps: Vec<f64> = k.iter().map(|&k| top.disp[k][2] / length).collect();
     let lat: Vec<f64> = k.iter().map(|&k| side.disp[k][0] / width).collect();
+    // The roller grip layer contracts too: its mean x displacement over its mean distance
+    // from the plane x = 0.
+    let x0 = initial(&f);
+    let ids = f
+        .dataset("observables/boundary_z_max/automaton")
+        .and_then(|d| d.read_raw::<i64>())
+        .expect("grip automata");
+    let xbar = ids.iter().map(|&i| x0[i as usize][0]).sum::<f64>() / ids.len() as f64;
+    let last = top.disp.len() - 1;
     Bar {
         modulus,
         nu: -slope(&eps, &lat),
+        grip_nu: -top.disp[last][0] / xbar / (top.disp[last][2] / length),
     }
 }
 
@@ -386,7 +398,8 @@ fn uniaxial_tension_and_compression_give_e_and_nu() {
     eprintln!(
         "uniaxial: E {:.3} GPa (N = 4), {:.3} GPa (N = 8), compression {:.3} GPa (N = 4); \
          (E_N/E − 1) N = {:.4}, {:.4}; extrapolated {:.3} GPa; ν {:.4}, {:.4}, compression \
-         {:.4}; (ν_N − ν) N = {:.4}, {:.4}; extrapolated {:.4}",
+         {:.4}; (ν_N − ν) N = {:.4}, {:.4}; extrapolated {:.4}; grip layer −ū_x/(ε x̄) {:.4}, \
+         {:.4}",
         t4.modulus / 1e9,
         t8.modulus / 1e9,
         p4.modulus / 1e9,
@@ -398,7 +411,9 @@ fn uniaxial_tension_and_compression_give_e_and_nu() {
         p4.nu,
         (t4.nu - NU) * 4.0,
         (t8.nu - NU) * 8.0,
-        nu_extra
+        nu_extra,
+        t4.grip_nu,
+        t8.grip_nu
     );
     // Tension and compression: the model is linear up to geometric terms of the order of the
     // strain (|ε| ≤ 1.3e-4): the same modulus and ν to 2e-4 (measured 4e-7).
@@ -442,6 +457,16 @@ fn uniaxial_tension_and_compression_give_e_and_nu() {
         );
     }
     assert!(t8.nu < t4.nu);
+    // The roller grip lets its layer contract (a clamped grip would hold it at 0): bonded on
+    // one side only, the end layer contracts less than the bulk, measured −ū_x/(ε x̄) =
+    // 0.231 = 0.78 ν (N = 4), 0.255 (N = 8). Assert between ν/2 and ν.
+    for (b, n) in [(&t4, 4), (&t8, 8), (&p4, 4)] {
+        assert!(
+            b.grip_nu > 0.5 * NU && b.grip_nu < NU,
+            "N = {n}: grip layer lateral strain / axial strain = {:.4}",
+            -b.grip_nu
+        );
+    }
     assert!(
         (nu_extra - NU).abs() < 0.004,
         "extrapolated ν = {nu_extra:.4}, continuum 0.2983"
