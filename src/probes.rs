@@ -23,6 +23,8 @@
 //! part of F and does not act on constrained automata in effect (the constraint undoes it).
 //! `w_i` is the symmetry weight (½ per symmetry plane the automaton lies on), so R is the
 //! force on the modelled part of the body.
+//! A roller grip (`PrescribedMotion::components`) exerts no force along its free components:
+//! R is 0 there.
 
 use crate::integrator::Simulation;
 use crate::lattice::Lattice;
