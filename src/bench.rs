@@ -56,7 +56,12 @@ pub fn block(packing: Packing, mode: RotationMode, layers: usize) -> Simulation 
         } else {
             Inertia::Sphere
         },
-        alpha_c: steel.shear_modulus,
+        // α_c ≠ G so that the cosserat case runs its own code path, not mode (b).
+        alpha_c: if mode == RotationMode::Cosserat {
+            0.25 * steel.shear_modulus
+        } else {
+            steel.shear_modulus
+        },
     };
     let mut sys = System::from_lattice(&lat, steel, rotation);
     for (i, v) in sys.vel.iter_mut().enumerate().take(sys.n_real) {

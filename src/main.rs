@@ -269,6 +269,8 @@ fn cmd_bench(quick: bool, threads: &[usize]) -> Result<ExitCode, Failure> {
             (Packing::Cubic, RotationMode::Independent, 47, 60),
             (Packing::Cubic, RotationMode::Independent, 100, 12),
             (Packing::Cubic, RotationMode::None, 100, 12),
+            (Packing::Cubic, RotationMode::Averaged, 100, 12),
+            (Packing::Cubic, RotationMode::Cosserat, 100, 12),
             (Packing::Fcc, RotationMode::Independent, 28, 200),
             (Packing::Fcc, RotationMode::Independent, 126, 8),
         ]
