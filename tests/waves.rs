@@ -271,6 +271,8 @@ struct BlochModel {
     lambda: f64,
     c_t: f64,
     c_b: f64,
+    /// Cosserat couple modulus α_c (physics.md §3d).
+    alpha: f64,
     mode: RotationMode,
     /// A⁻¹ with A = Σ (r²𝟙 − r⊗r) (physics.md §3c).
     a_inv: DMat3,
@@ -331,6 +333,7 @@ impl BlochModel {
             lambda: m.bulk_modulus - 2.0 / 3.0 * m.shear_modulus,
             c_t: rot.c_t,
             c_b: rot.c_b,
+            alpha: rot.alpha_c,
             mode: rot.mode,
             a_inv: a.inverse(),
         }
@@ -362,16 +365,20 @@ impl BlochModel {
             let rot = match self.mode {
                 RotationMode::None => CV::ZERO,
                 RotationMode::Independent => th + th.scale(p),
-                RotationMode::Averaged => omega_avg + omega_avg.scale(p),
-                RotationMode::Cosserat => unreachable!("cosserat waves: tests/cosserat.rs"),
+                RotationMode::Averaged | RotationMode::Cosserat => omega_avg + omega_avg.scale(p),
             };
             let du_perp = du - CV::real(n).scale(du.dot(n));
             // Tangential displacement at the contact (§1.4): l = (Δu)⊥ − q(θ_i + θ_j) × n.
             let l = du_perp - rot.cross(n) * q;
-            let tau = l * (2.0 * g / d);
+            let mut tau = l * (2.0 * g / d);
+            if self.mode == RotationMode::Cosserat {
+                // Couple part (§3d): −q[(θ_i − Ω_i) + (θ_j − Ω_j)] × n with modulus α_c.
+                let rel = (th - omega_avg) + (th - omega_avg).scale(p);
+                tau = tau - rel.cross(n) * (q * 2.0 * self.alpha / d);
+            }
             let force = (CV::real(n).scale(sigma) + tau) * s;
             f = f + force;
-            if self.mode == RotationMode::Independent {
+            if self.mode.has_own_dof() {
                 // q n × F + K, K = −S r [c_t P_n + c_b(𝟙 − P_n)](θ_i − θ_j) (§1.7, §3b).
                 let phi = th.scale(C::ONE - p);
                 let twist = CV::real(n).scale(phi.dot(n));
@@ -408,14 +415,14 @@ impl BlochModel {
     fn omega2(&self, k: f64, pol: usize) -> f64 {
         let km = self.matrix(DVec3::new(0.0, 0.0, k));
         let a = km[pol][pol].re;
-        if pol == 2 || self.mode != RotationMode::Independent {
+        if pol == 2 || !self.mode.has_own_dof() {
             return a / self.mass;
         }
-        // (u_x, θ_y): rows/cols 0 and 4.
-        let (b, c) = (km[0][4], km[4][4].re);
+        // (u_x, θ_y): rows/cols 0 and 4 (K_04 K_40 = |K_04|² where K is Hermitian).
+        let (b2, c) = ((km[0][4] * km[4][0]).re, km[4][4].re);
         let (m, j) = (self.mass, self.inertia);
         let tr = a * j + c * m;
-        let det = a * c - b.abs().powi(2);
+        let det = a * c - b2;
         (tr - (tr * tr - 4.0 * m * j * det).max(0.0).sqrt()) / (2.0 * m * j)
     }
 }
@@ -565,7 +572,12 @@ fn rotation(packing: Packing, mode: RotationMode) -> Rotation {
         c_t: g,
         c_b: g,
         inertia: Inertia::default_for(packing),
-        alpha_c: g,
+        // Cosserat: a couple modulus well away from both limits (0 and G).
+        alpha_c: if mode == RotationMode::Cosserat {
+            0.25 * g
+        } else {
+            g
+        },
     }
 }
 
@@ -1067,4 +1079,83 @@ fn s_wave_fcc_independent_rotation() {
         steel().vs(),
         28.0,
     ));
+}
+
+#[test]
+fn s_wave_cubic_cosserat() {
+    // α_c = G/4: the acoustic branch of the coupled (u_x, φ_y) problem, long-wave speed vs.
+    check(&sc(
+        "S, sc, cosserat (alpha_c = G/4)",
+        RotationMode::Cosserat,
+        Wave::S,
+        steel().vs(),
+        24.0,
+    ));
+}
+
+#[test]
+fn cosserat_bloch_branches_against_the_micropolar_theory() {
+    // physics.md §4.3–4.4 for the sc lattice along [100]: μ = G, α = α_c, J = ρd²/6,
+    // γ + ε = c_b d² − α_c d²/2 (lattice correction of the tangential coupling).
+    let m = steel();
+    let (g, rho, d) = (m.shear_modulus, m.density, D);
+    let j = rho * d * d / 6.0;
+    let transverse = |alpha: f64, k: f64| {
+        // Roots ω² of (ρω² − (μ+α)k²)(Jω² − (γ+ε)k² − 4α) − 4α²k² = 0.
+        let ge = g * d * d - 0.5 * alpha * d * d;
+        let (a1, b1) = (rho, (g + alpha) * k * k);
+        let (a2, b2) = (j, ge * k * k + 4.0 * alpha);
+        let (qa, qb, qc) = (
+            a1 * a2,
+            -(a1 * b2 + a2 * b1),
+            b1 * b2 - 4.0 * alpha * alpha * k * k,
+        );
+        let disc = (qb * qb - 4.0 * qa * qc).sqrt();
+        ((-qb - disc) / (2.0 * qa), (-qb + disc) / (2.0 * qa))
+    };
+    for alpha in [0.05 * g, 0.25 * g, g] {
+        let mut rot = rotation(Packing::Cubic, RotationMode::Cosserat);
+        rot.alpha_c = alpha;
+        let model = BlochModel::new(Packing::Cubic, d, m, rot);
+        let mut errs = Vec::new();
+        for s in [0.02, 0.04] {
+            let k = s / d;
+            let (acoustic, _) = transverse(alpha, k);
+            let lat = model.omega2(k, 0);
+            errs.push((lat / acoustic - 1.0).abs());
+            println!(
+                "alpha_c/G = {:.2}, s = {s}: lattice c = {:.3} m/s, micropolar {:.3} m/s",
+                alpha / g,
+                lat.sqrt() / k,
+                acoustic.sqrt() / k
+            );
+        }
+        // Long-wave agreement, with the O(s²) error of a lattice against its continuum
+        // limit: below 1e-3 at s = 0.04 and falling about fourfold at half the s.
+        assert!(errs[1] < 1e-3, "alpha_c/G = {}: {errs:?}", alpha / g);
+        assert!(errs[0] < 0.35 * errs[1] + 1e-9, "not O(s²): {errs:?}");
+        // The optical cutoff at k → 0: J ω0² = 4α_c.
+        let km = model.matrix(DVec3::new(0.0, 0.0, 1e-9 / d));
+        let w0 = km[4][4].re / model.inertia;
+        assert!(
+            (w0 / (4.0 * alpha / j) - 1.0).abs() < 1e-9,
+            "cutoff {w0:e} vs {:e}",
+            4.0 * alpha / j
+        );
+    }
+    // α_c = G is mode (b), branch for branch.
+    let ind = BlochModel::new(
+        Packing::Cubic,
+        d,
+        m,
+        rotation(Packing::Cubic, RotationMode::Independent),
+    );
+    let mut rot = rotation(Packing::Cubic, RotationMode::Cosserat);
+    rot.alpha_c = g;
+    let cos = BlochModel::new(Packing::Cubic, d, m, rot);
+    for s in [0.2, 0.98, 2.5] {
+        let k = s / d;
+        let (a, b) = (ind.omega2(k, 0), cos.omega2(k, 0));
+        assert!((a / b - 1.0).abs() < 1e-12, "s = {s}: {a} vs {b}");
+    }
 }
