@@ -1,0 +1,288 @@
+"""The paper's claims, measured from mdca output files and compared with theory.
+
+    python3 -m mdca_tools.validation RESULTS_DIR [--json out.json] [--md out.md] [--time 40e-6]
+
+One row per claim: claim, scenario, measured, theory, error. Rows whose output
+file is missing are kept as "pending" with the theory filled in, so the table
+always lists every claim. Lamb numbers come from mdca_tools.lamb_analysis;
+loading-diagram slopes from mdca_tools.loading.
+"""
+
+import argparse
+import json
+import math
+import os
+import sys
+import warnings
+
+import h5py
+import numpy as np
+from scipy.integrate import IntegrationWarning
+
+from . import loading
+from .lamb import lamb_sine_dome_surface_w
+from .lamb_analysis import LambRun, analyse, fit_peak
+from .rayleigh import rayleigh_speed
+
+# paper steel (physics.md 6)
+RHO, VP, VS = 7800.0, 5950.0, 3190.0
+G = RHO * VS**2
+M = RHO * VP**2
+LAM = M - 2 * G
+NU = LAM / (2 * (LAM + G))
+E = 2 * G * (1 + NU)
+T40, TDOME = 40e-6, 5e-6
+CR = rayleigh_speed(VP, VS)
+
+# Measured by the project's Rust tests (cited, not re-run here)
+RUST_TESTS = [
+    ("uniaxial strain slope = λ+2G", "Rust tests (statics)", 276.18e9, M, "Pa"),
+    ("simple shear (homogeneous), independent rotation: slope G", "Rust tests (statics), cubic and FCC", 79.3736e9, G, "Pa"),
+    ("simple shear (homogeneous), averaged rotation: slope G", "Rust tests (statics), cubic and FCC", 79.3736e9, G, "Pa"),
+    ("simple shear (homogeneous), no rotation: slope 2G", "Rust tests (statics), cubic and FCC", 158.747e9, 2 * G, "Pa"),
+    ("plane P wave centroid speed, cubic (lattice dispersion 5893.65)", "Rust tests (waves)", 5893.57, 5893.65, "m/s"),
+    ("plane P wave centroid speed, cubic, vs continuum vp", "Rust tests (waves)", 5893.57, VP, "m/s"),
+    ("plane S wave, no rotation: √2·vs", "Rust tests (waves)", 4482.43, math.sqrt(2) * VS, "m/s"),
+    ("plane S wave, independent rotation: vs", "Rust tests (waves)", 3215.07, VS, "m/s"),
+    ("plane S wave, averaged rotation: vs", "Rust tests (waves)", 3214.26, VS, "m/s"),
+    ("plane P wave, FCC: vp", "Rust tests (waves)", 5894.62, VP, "m/s"),
+    ("plane S wave, FCC, independent rotation: vs", "Rust tests (waves)", 3221.12, VS, "m/s"),
+]
+
+# Loading tests: (scenario, claim, theory name, theory value)
+LOADING = [
+    ("simple_shear", "simple shear with rotation: slope G (paper Fig. 4 curve 1)", "G", G),
+    ("simple_shear_norotation", "simple shear without rotation: slope 2G (paper Fig. 4 curve 2)", "2G", 2 * G),
+    ("simple_shear_fcc", "simple shear, FCC with rotation: slope G", "G", G),
+    ("uniaxial_tension", "uniaxial tension: slope E", "E", E),
+    ("uniaxial_compression", "uniaxial compression: slope E", "E", E),
+    ("uniaxial_strain", "uniaxial strain: slope λ+2G", "λ+2G", M),
+]
+
+# sc, cube inertia J = m d^2/6, c_t = G (physics.md 4.5): J w^2 = 4 G d^3 + 2 k_t (1 - cos s)
+C4_SC = math.sqrt(6.0) * VS
+
+PENDING_OTHER = [
+    ("plane longitudinal rotation wave: propagates at c4 = √(k_t d²/J) = √6·vs (sc, cube inertia), above the cutoff ω0 = √24·vs/d",
+     "rotation_wave_plane", C4_SC, "m/s"),
+    ("spherical rotation wave: zones of alternating sign of ω (paper Fig. 2b)", "rotation_wave_spherical", None, ""),
+    ("Cosserat mode, α_c = G: identical to own rotation (b)", "cosserat (scenarios pending)", 0.0, ""),
+    ("Cosserat mode, α_c = 0: translation identical to averaged rotation (c)", "cosserat (scenarios pending)", 0.0, ""),
+]
+
+
+def _row(claim, scenario, measured, theory, unit="", source="mdca run", note="", error=None):
+    if error is None and measured is not None and theory not in (None, 0) and np.isfinite(measured):
+        error = (measured - theory) / theory
+    return {"claim": claim, "scenario": scenario, "measured": measured, "theory": theory,
+            "error": error, "unit": unit, "source": source, "note": note}
+
+
+def _pending(claim, scenario, theory, unit="", note=""):
+    return _row(claim, scenario, None, theory, unit, "pending", note)
+
+
+def _frame_near(run, t):
+    return int(np.argmin(np.abs(run.times - t)))
+
+
+def probe_receivers(path, probe="surface_receivers"):
+    """u_z(t) of a points probe on the surface (sampled every step) against the
+    exact Lamb trace convolved with the sine dome at r = |(x, y)| of each automaton.
+    Returns {r: {peak, peak_exact, peak_time, peak_time_exact, rms_norm}} or None."""
+    with h5py.File(path, "r") as f:
+        o = f["observables"].get(probe)
+        if o is None or "displacement" not in o:
+            return None
+        x0 = o["initial_position"][:]
+        ts = o["displacement/time"][:]
+        uz = o["displacement/value"][:, :, 2]
+    with LambRun(path) as run:
+        vp, vs, rho, F0, T = run.vp, run.vs, run.rho, run.F0, run.T
+    cR = rayleigh_speed(vp, vs)
+    out = {}
+    dt = ts[1] - ts[0]
+    for j in range(len(x0)):
+        r = float(np.hypot(x0[j, 0], x0[j, 1]))
+        if r / cR + 2 * T > ts[-1]:
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", IntegrationWarning)
+            w = (ts >= r / vp) & (ts <= r / cR + 2 * T)
+            ex = lamb_sine_dome_surface_w(ts[w], r, vp, vs, rho, F0, T)
+        sign = 1.0 if ex.max() > -ex.min() else -1.0
+        te, ve = fit_peak(ts[w], ex, 2 * dt, sign)
+        tm, vm = fit_peak(ts[w], uz[w, j], 2 * dt, sign)
+        out[r] = {"peak": vm, "peak_exact": ve, "peak_time": tm, "peak_time_exact": te,
+                  "rms_norm": float(np.sqrt(np.mean((uz[w, j] - ex) ** 2)) / abs(ve)),
+                  "depth": float(x0[j, 2])}
+    return out
+
+
+def lamb_rows(results, t=T40):
+    rows = []
+    res = {}
+    for n in ("lamb", "lamb_fcc", "lamb_norotation", "lamb_fcc_norotation"):
+        fn = os.path.join(results, n + ".h5")
+        if os.path.exists(fn):
+            with LambRun(fn) as run:
+                res[n] = analyse(run, _frame_near(run, t), receivers=False)
+        else:
+            print(f"validation: {n}.h5 not in {results}: Lamb rows pending", file=sys.stderr)
+
+    tt = lambda n: res[n]["time"] if n in res else t
+    for n, lab in (("lamb", "cubic"), ("lamb_fcc", "FCC")):
+        r = res.get(n)
+        tn = tt(n)
+        if r is None:
+            rows += [_pending(f"P front at 40 µs, {lab}, own rotation (leading edge 5 %)", n, VP * tn, "m"),
+                     _pending(f"S pulse at 45°, {lab}, own rotation: speed vs", n, VS, "m/s"),
+                     _pending(f"Rayleigh pulse peak on the surface, {lab}", n, None, "m")]
+            continue
+        p, s, su = r["p_axis"], r["s_ray"], r["surface"]
+        rows += [
+            _row(f"P front at {tn * 1e6:.0f} µs, {lab}, own rotation (leading edge 5 %, axis)", n,
+                 p["leading_edge"], p["leading_edge_theory"], "m",
+                 note=f"lattice prediction {p['leading_edge_predicted']:.4f} m (Airy precursor)"),
+            _row(f"P peak on the axis, {lab}: vp(t − T/2)", n, p["peak_radius"], p["peak_theory"], "m",
+                 note=f"exact half-space {p['peak_exact_continuum']:.4f}, with lattice dispersion {p['peak_predicted']:.4f}"),
+            _row(f"S peak at 45°, {lab}, own rotation: speed vs", n, s["speed_measured"], VS, "m/s",
+                 note=f"peak {s['peak_radius']:.4f} m vs vs(t − T/2) = {s['peak_theory']:.4f} m; "
+                      f"lattice prediction {s['peak_predicted']:.4f} m"),
+            _row(f"Rayleigh pulse: peak x on the surface, {lab}", n, su["peak_x"], su["peak_x_exact"], "m",
+                 note=f"c_R(t − T/2) = {su['peak_x_theory_cR']:.4f} m"),
+            _row(f"Rayleigh pulse: peak u_z on the surface, {lab}", n, su["peak_value"], su["peak_value_exact"], "m",
+                 note=f"ratio {su['amplitude_ratio']:.3f}; vs exact at depth d/2: {su['amplitude_ratio_depth']:.3f}"
+                      + (f"; vs lattice prediction {su['amplitude_ratio_predicted']:.3f}"
+                         if su.get("amplitude_ratio_predicted") else "")),
+        ]
+    # surface receivers (probe every step; exact solution convolved with the sine dome)
+    rec = probe_receivers(os.path.join(results, "lamb.h5")) if "lamb" in res else None
+    for r0 in (0.05, 0.10, 0.15):
+        hit = None if not rec else min(rec, key=lambda r: abs(r - r0))
+        if hit is None or abs(hit - r0) > 0.01:
+            rows.append(_pending(f"surface u_z peak at r = {r0 * 100:.0f} cm (exact Lamb ∗ sine dome)", "lamb", None, "m"))
+            continue
+        v = rec[hit]
+        rows.append(_row(f"surface u_z Rayleigh peak at r = {hit * 100:.2f} cm (exact Lamb ∗ sine dome), cubic", "lamb",
+                         v["peak"], v["peak_exact"], "m",
+                         note=f"peak at {v['peak_time'] * 1e6:.2f} µs (exact {v['peak_time_exact'] * 1e6:.2f}); "
+                              f"RMS/peak {v['rms_norm']:.3f}; receiver at depth {v['depth'] * 1e3:.2f} mm"))
+    # packing independence with rotation
+    if "lamb" in res and "lamb_fcc" in res:
+        a, b = res["lamb"], res["lamb_fcc"]
+        for key, sub, lab in (("p_axis", "peak_radius", "P peak radius"), ("s_ray", "peak_radius", "S peak radius"),
+                              ("surface", "peak_x", "Rayleigh peak x"), ("surface", "peak_value", "Rayleigh peak u_z")):
+            m1, m2 = a[key][sub], b[key][sub]
+            rows.append(_row(f"packing independence with rotation: {lab}, FCC vs cubic", "lamb_fcc / lamb",
+                             m2, m1, "m", note="theory: the same (isotropic long-wave limit); error = relative difference"))
+    else:
+        rows.append(_pending("packing independence with rotation: FCC vs cubic", "lamb_fcc / lamb", None))
+    # no rotation: S at sqrt2 vs, no Rayleigh pulse
+    for n, lab in (("lamb_norotation", "cubic"), ("lamb_fcc_norotation", "FCC")):
+        r = res.get(n)
+        if r is None:
+            rows += [_pending(f"S without rotation at √2·vs, {lab}", n, math.sqrt(2) * VS, "m/s"),
+                     _pending(f"no Rayleigh pulse without rotation, {lab}", n, 0.0)]
+            continue
+        s, su = r["s_ray"], r["surface"]
+        rows.append(_row(f"S at 45° without rotation at √2·vs, {lab}", n, s["speed_measured"], math.sqrt(2) * VS, "m/s",
+                         note=f"peak {s['peak_radius']:.4f} m"))
+        ratio = su["max_abs_in_rayleigh_support"] / abs(su["peak_value_exact"])
+        ref = None
+        w = res.get("lamb" if lab == "cubic" else "lamb_fcc")
+        if w:
+            ref = w["surface"]["max_abs_in_rayleigh_support"] / abs(w["surface"]["peak_value_exact"])
+        rows.append(_row(f"no Rayleigh pulse without rotation, {lab}: max|u_z| on the exact pulse support / exact peak",
+                         n, ratio, 0.0, "", error=ratio,
+                         note=(f"with rotation the same ratio is {ref:.3f}" if ref is not None else "")))
+    return rows, res
+
+
+def loading_rows(results):
+    rows = []
+    for n, claim, tn, tv in LOADING:
+        fn = os.path.join(results, n + ".h5")
+        if not os.path.exists(fn):
+            rows.append(_pending(claim, n, tv, "Pa"))
+            if n == "uniaxial_tension":
+                rows.append(_pending("uniaxial tension: ν from the lateral face", n, NU))
+            continue
+        with h5py.File(fn, "r") as f:
+            dg = loading.diagram(f)
+            if dg is None:
+                rows.append(_pending(claim, n, tv, "Pa", note="no driven face in the file"))
+                continue
+            name, val = loading.theory_modulus(f, dg)
+            k = loading.fit_slope(dg["strain"], dg["stress"])
+            note = f"{name} of the file's material; gauge {dg['gauge_length'] * 1e3:.2f} mm between layer centres"
+            if n == "uniaxial_strain":
+                note += "; the 12-layer lattice column's exact static slope is 270.20 GPa (end layers, docs/output.md)"
+            rows.append(_row(claim, n, k, val, "Pa", note=note))
+            if dg["lateral"] is not None:
+                nu = -loading.fit_slope(dg["strain"], dg["lateral"]["strain"])
+                rows.append(_row(f"{n}: ν from the lateral face {dg['lateral']['face']}", n, nu,
+                                 loading.poisson_theory(f)))
+    return rows
+
+
+def rotation_rows(results):
+    rows = []
+    for claim, n, th, unit in PENDING_OTHER:
+        note = "" if os.path.exists(os.path.join(results, n + ".h5")) else "scenario not in this branch yet"
+        rows.append(_pending(claim, n, th, unit, note))
+    return rows
+
+
+def rust_rows():
+    return [_row(c, s, m, t, u, source="Rust test") for c, s, m, t, u in RUST_TESTS]
+
+
+def build_table(results, t=T40):
+    rows, _ = lamb_rows(results, t)
+    return rows + loading_rows(results) + rotation_rows(results) + rust_rows()
+
+
+def _fmt(v, unit):
+    if v is None:
+        return "—"
+    if unit == "Pa":
+        return f"{v / 1e9:.4g} GPa"
+    if unit == "m":
+        return f"{v * 1e3:.4g} mm" if abs(v) > 1e-6 else f"{v * 1e9:.4g} nm"
+    if unit == "m/s":
+        return f"{v:.6g} m/s"
+    return f"{v:.4g}"
+
+
+def to_markdown(rows):
+    out = ["| claim | scenario | measured | theory | error | source | note |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        m = "pending" if r["source"] == "pending" else _fmt(r["measured"], r["unit"])
+        err = "" if r["error"] is None else f"{r['error'] * 100:+.2f} %"
+        out.append(f"| {r['claim']} | {r['scenario']} | {m} | {_fmt(r['theory'], r['unit'])} | {err} | "
+                   f"{r['source']} | {r['note']} |")
+    return "\n".join(out) + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python3 -m mdca_tools.validation", description=__doc__.split("\n")[0])
+    ap.add_argument("results")
+    ap.add_argument("--json")
+    ap.add_argument("--md")
+    ap.add_argument("--time", type=float, default=T40)
+    a = ap.parse_args(argv)
+    rows = build_table(a.results, a.time)
+    md = to_markdown(rows)
+    print(md)
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump(rows, fh, indent=1, default=float)
+    if a.md:
+        with open(a.md, "w") as fh:
+            fh.write(md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
