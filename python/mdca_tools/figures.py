@@ -63,7 +63,7 @@ def lamb_plane(path, t_target=40e-6):
         mode = mode.decode() if isinstance(mode, bytes) else str(mode)
         out = {"d": _derived(f, "automaton_size"), "vp": _derived(f, "vp"), "vs": _derived(f, "vs"),
                "mode": mode, "dim": dim}
-        o = f["observables"].get("plane_y0")
+        o = f.get("observables/plane_y0")
         if dim == 3 and o is not None and "velocity" in o:
             k = _nearest(o["velocity/time"][:], t_target)
             x0 = o["initial_position"][:]
@@ -168,7 +168,7 @@ def plot_loading(results, path, names=LOADING):
 
 
 def _probe_field(f, probe, field):
-    o = f["observables"].get(probe)
+    o = f.get(f"observables/{probe}")
     if o is None or field not in o:
         return None
     return o, o[f"{field}/time"][:], o[f"{field}/value"]

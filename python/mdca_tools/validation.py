@@ -91,7 +91,7 @@ def probe_receivers(path, probe="surface_receivers"):
     exact Lamb trace convolved with the sine dome at r = |(x, y)| of each automaton.
     Returns {r: {peak, peak_exact, peak_time, peak_time_exact, rms_norm}} or None."""
     with h5py.File(path, "r") as f:
-        o = f["observables"].get(probe)
+        o = f.get(f"observables/{probe}")
         if o is None or "displacement" not in o:
             return None
         x0 = o["initial_position"][:]
@@ -104,11 +104,11 @@ def probe_receivers(path, probe="surface_receivers"):
     dt = ts[1] - ts[0]
     for j in range(len(x0)):
         r = float(np.hypot(x0[j, 0], x0[j, 1]))
-        if r / cR + 2 * T > ts[-1]:
+        if r / cR + T > ts[-1]:  # the Rayleigh pulse must have passed by the end
             continue
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IntegrationWarning)
-            w = (ts >= r / vp) & (ts <= r / cR + 2 * T)
+            w = (ts >= r / vp) & (ts <= r / cR + 2 * T)  # may end at the last sample
             ex = lamb_sine_dome_surface_w(ts[w], r, vp, vs, rho, F0, T)
         sign = 1.0 if ex.max() > -ex.min() else -1.0
         te, ve = fit_peak(ts[w], ex, 2 * dt, sign)

@@ -1,0 +1,229 @@
+"""Tests of mdca_tools.loading, figures and validation on small synthetic H5MD files
+(written here with h5py in the layout of docs/output.md) and, if the release binary
+exists, on a short mdca run of scenarios/uniaxial_strain.toml."""
+
+import json
+import math
+import os
+import subprocess
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from mdca_tools import figures, loading, validation
+from mdca_tools.lamb import lamb_sine_dome_surface_w
+from mdca_tools.rayleigh import rayleigh_speed
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(os.environ.get("MDCA_BIN", ROOT / "target/release/mdca"))
+G, LAM = validation.G, validation.LAM
+E, NU = validation.E, validation.NU
+D = 2.5e-3
+
+
+def _base(f, n_layers=(4, 4, 12), mode="independent", dim=3):
+    nx, ny, nz = n_layers
+    g = np.stack(np.meshgrid(*(np.arange(k) for k in n_layers), indexing="ij"), -1).reshape(-1, 3)
+    x0 = (g + 0.5) * D
+    if dim == 2:
+        x0[:, 2] = 0.0
+    a = f.create_group("particles/automata")
+    a.attrs["dimension_of_model"] = dim
+    a["initial_position"] = x0
+    a["box/offset"] = np.zeros(3)
+    a["box/edges"] = np.array(n_layers, float) * D
+    der = f.create_group("parameters/derived")
+    for k, v in {"shear_modulus": G, "lambda": LAM, "young_modulus": E, "automaton_size": D,
+                 "vp": validation.VP, "vs": validation.VS, "density": validation.RHO}.items():
+        der[k] = v
+    der.attrs["rotation_mode"] = mode
+    return x0
+
+
+def _face(f, name, cond, idx, normal, area, t, u, force=None):
+    g = f.create_group(f"observables/boundary_{name}")
+    g.attrs["condition"] = cond
+    g.attrs["face"] = name
+    g["automaton"] = idx
+    g["area"] = area
+    g["outward_normal"] = np.array(normal, float)
+    g["displacement/value"] = u
+    g["displacement/time"] = t
+    if force is not None:
+        g["force/value"] = force
+        g["force/time"] = t
+
+
+def _tension_file(path, e_mod=E, nu=NU):
+    """Uniaxial tension along z: stress = e_mod eps, lateral strain -nu eps."""
+    with h5py.File(path, "w") as f:
+        x0 = _base(f)
+        t = np.linspace(0, 1e-4, 50)
+        eps = 1e-4 * (t / t[-1]) ** 2
+        top = np.flatnonzero(np.isclose(x0[:, 2], x0[:, 2].max()))
+        bot = np.flatnonzero(np.isclose(x0[:, 2], x0[:, 2].min()))
+        xm = np.flatnonzero(np.isclose(x0[:, 0], x0[:, 0].max()))
+        xl = np.flatnonzero(np.isclose(x0[:, 0], x0[:, 0].min()))
+        L = 11 * D
+        area = 16 * D * D
+        z = np.zeros_like(t)
+        _face(f, "z_max", "velocity", top, [0, 0, 1], area, t,
+              np.column_stack([z, z, eps * L]), np.column_stack([z, z, e_mod * eps * area]))
+        _face(f, "z_min", "fixed", bot, [0, 0, -1], area, t, np.zeros((len(t), 3)), np.zeros((len(t), 3)))
+        # free x faces: -nu eps over the 3 d between the two layers, symmetric
+        Lx = 3 * D
+        _face(f, "x_max", "free", xm, [1, 0, 0], 48 * D * D, t, np.column_stack([-nu * eps * Lx / 2, z, z]))
+        _face(f, "x_min", "free", xl, [-1, 0, 0], 48 * D * D, t, np.column_stack([nu * eps * Lx / 2, z, z]))
+
+
+def _shear_file(path, mode, modulus):
+    """Simple shear: the y_max layer moves along x, y_min fixed, tau = modulus * gamma."""
+    with h5py.File(path, "w") as f:
+        x0 = _base(f, (4, 10, 4), mode=mode)
+        t = np.linspace(0, 1e-4, 40)
+        gam = 2e-4 * t / t[-1]
+        top = np.flatnonzero(np.isclose(x0[:, 1], x0[:, 1].max()))
+        bot = np.flatnonzero(np.isclose(x0[:, 1], x0[:, 1].min()))
+        area = 16 * D * D
+        z = np.zeros_like(t)
+        L = 9 * D
+        _face(f, "y_max", "velocity", top, [0, 1, 0], area, t,
+              np.column_stack([gam * L, z, z]), np.column_stack([modulus * gam * area, z, z]))
+        _face(f, "y_min", "fixed", bot, [0, -1, 0], area, t, np.zeros((len(t), 3)),
+              np.column_stack([-modulus * gam * area, z, z]))
+
+
+def test_tension_diagram_recovers_E_and_nu(tmp_path):
+    p = tmp_path / "uniaxial_tension.h5"
+    _tension_file(p, e_mod=1.1 * E)
+    with h5py.File(p) as f:
+        dg = loading.diagram(f)
+        assert dg["kind"] == "normal" and dg["face"] == "z_max"
+        assert dg["gauge_length"] == pytest.approx(11 * D)
+        assert loading.theory_modulus(f, dg) == ("E", pytest.approx(E))
+        k = loading.fit_slope(dg["strain"], dg["stress"])
+        assert k == pytest.approx(1.1 * E, rel=1e-9)
+        nu = -loading.fit_slope(dg["strain"], dg["lateral"]["strain"])
+        assert nu == pytest.approx(NU, rel=1e-9)
+        assert loading.poisson_theory(f) == pytest.approx(0.2983, abs=1e-4)
+
+
+@pytest.mark.parametrize("mode,theory", [("independent", G), ("none", 2 * G)])
+def test_shear_diagram_theory_follows_rotation_mode(tmp_path, mode, theory):
+    p = tmp_path / "simple_shear.h5"
+    _shear_file(p, mode, theory)
+    with h5py.File(p) as f:
+        dg = loading.diagram(f)
+        assert dg["kind"] == "shear" and dg["component"] == "x" and dg["normal_axis"] == "y"
+        name, val = loading.theory_modulus(f, dg)
+        assert val == pytest.approx(theory)
+        assert loading.fit_slope(dg["strain"], dg["stress"]) == pytest.approx(theory, rel=1e-9)
+
+
+def test_validation_table_rows(tmp_path):
+    _tension_file(tmp_path / "uniaxial_tension.h5")
+    _shear_file(tmp_path / "simple_shear_norotation.h5", "none", 2 * G)
+    rows = validation.build_table(str(tmp_path))
+    by = {(r["scenario"], r["claim"]): r for r in rows}
+    tens = by[("uniaxial_tension", "uniaxial tension: slope E")]
+    assert tens["source"] == "mdca run" and abs(tens["error"]) < 1e-9
+    nu = [r for r in rows if r["scenario"] == "uniaxial_tension" and "ν" in r["claim"]][0]
+    assert nu["measured"] == pytest.approx(NU, rel=1e-9)
+    sh = [r for r in rows if r["scenario"] == "simple_shear_norotation"][0]
+    assert sh["theory"] == pytest.approx(2 * G) and abs(sh["error"]) < 1e-9
+    # missing scenarios stay as pending rows with the theory filled in
+    pend = [r for r in rows if r["source"] == "pending"]
+    assert any(r["scenario"] == "simple_shear" and r["theory"] == pytest.approx(G) for r in pend)
+    assert any(r["scenario"] == "lamb_norotation" and r["theory"] == pytest.approx(math.sqrt(2) * 3190) for r in pend)
+    # the cited Rust-test numbers agree with theory to their known accuracy
+    for r in rows:
+        if r["source"] == "Rust test" and "√2" not in r["claim"] and "continuum" not in r["claim"]:
+            assert abs(r["error"]) < 0.011, r
+    md = validation.to_markdown(rows)
+    assert md.count("\n") == len(rows) + 2 and "pending" in md
+    json.dumps(rows, default=float)
+
+
+def _lamb_like(path, dim, probe):
+    """A field with a ring |v| peaked at R = 0.1 m in the plane y = 0."""
+    with h5py.File(path, "w") as f:
+        x0 = _base(f, (40, 40, 1) if dim == 2 else (40, 2, 40), mode="independent", dim=dim)
+        depth = 1 if dim == 2 else 2
+        R = np.hypot(x0[:, 0], x0[:, depth])
+        v = np.zeros_like(x0)
+        v[:, depth] = np.exp(-((R - 0.05) / 0.005) ** 2)
+        t = np.array([0.0, 40e-6])
+        g = f["particles/automata"]
+        if probe:
+            sel = np.flatnonzero(np.isclose(x0[:, 1], x0[:, 1].min()))
+            o = f.create_group("observables/plane_y0")
+            o["initial_position"] = x0[sel]
+            o["velocity/value"] = np.stack([0 * v[sel], v[sel]])
+            o["velocity/time"] = t
+        else:
+            g["velocity/value"] = np.stack([0 * v, v]).astype(np.float32)
+            g["velocity/time"] = t
+
+
+def test_lamb_plane_and_figures(tmp_path, capsys):
+    _lamb_like(tmp_path / "lamb.h5", 3, probe=True)
+    _lamb_like(tmp_path / "lamb_norotation.h5", 3, probe=False)
+    _lamb_like(tmp_path / "lamb_2d_hex_norotation.h5", 2, probe=False)
+    for n in ("lamb", "lamb_norotation", "lamb_2d_hex_norotation"):
+        p = figures.lamb_plane(str(tmp_path / f"{n}.h5"))
+        assert p["t"] == pytest.approx(40e-6)
+        R = np.hypot(p["x"], p["depth"])
+        j = int(np.argmax(np.abs(p["vertical"])))
+        assert R[j] == pytest.approx(0.05, abs=D)  # the depth axis is z in 3D, y in 2D
+        assert np.all(p["x"] >= 0) and np.all(p["depth"] >= 0)
+    _tension_file(tmp_path / "uniaxial_tension.h5")
+    made = figures.make_all(str(tmp_path), str(tmp_path / "fig"))
+    names = sorted(os.path.basename(m) for m in made)
+    assert names == ["lamb_plane_y0.png", "loading_diagrams.png"]
+    for m in made:
+        assert 1000 < os.path.getsize(m) < 300_000
+    err = capsys.readouterr().err
+    assert "lamb_fcc.h5" in err and "rotation_wave_plane.h5" in err  # missing files are reported
+
+
+def test_probe_receivers_against_exact(tmp_path):
+    """A surface probe that holds the exact trace gives ratio 1; scaled by 0.8, 0.8."""
+    vp, vs, rho, F0, T = 5950.0, 3190.0, 7800.0, 1e4, 5e-6
+    ts = np.arange(0, 40e-6, 0.084e-6)
+    xs = [0.05, 0.10]
+    scen = ('version = 1\n[specimen]\npacking = "cubic"\n[rotation]\nmode = "independent"\n'
+            '[[load]]\namplitude = "10 kN"\nfunction = { type = "sine_dome", duration = "5 us" }\n')
+    p = tmp_path / "lamb.h5"
+    with h5py.File(p, "w") as f:
+        _base(f, (2, 2, 2))
+        f["particles/automata/position/time"] = ts[:2]
+        f["parameters/scenario"] = scen
+        o = f.create_group("observables/surface_receivers")
+        o["initial_position"] = np.array([[x, 0.0, 0.0] for x in xs])
+        u = np.zeros((len(ts), len(xs), 3))
+        for j, x in enumerate(xs):
+            u[:, j, 2] = 0.8 * lamb_sine_dome_surface_w(ts, x, vp, vs, rho, F0, T)
+        o["displacement/value"] = u
+        o["displacement/time"] = ts
+    rec = validation.probe_receivers(str(p))
+    assert sorted(rec) == pytest.approx(xs)
+    for r, v in rec.items():
+        assert v["peak"] / v["peak_exact"] == pytest.approx(0.8, rel=1e-3)
+        assert v["peak_time"] == pytest.approx(v["peak_time_exact"], abs=1e-9)
+        assert abs(v["peak_time_exact"] - r / rayleigh_speed(vp, vs)) < T
+
+
+@pytest.mark.skipif(not BIN.exists(), reason="no release binary (cargo build --release)")
+def test_uniaxial_strain_run_slope(tmp_path):
+    out = tmp_path / "uniaxial_strain.h5"
+    subprocess.run([str(BIN), "run", str(ROOT / "scenarios/uniaxial_strain.toml"), "-o", str(out),
+                    "--force", "--quiet", "-j", "1"], check=True)
+    with h5py.File(out) as f:
+        dg = loading.diagram(f)
+        name, val = loading.theory_modulus(f, dg)
+        k = loading.fit_slope(dg["strain"], dg["stress"])
+    assert name == "λ+2G" and val == pytest.approx(276.14e9, rel=1e-3)
+    # 270.20 GPa: the exact static slope of the 12-layer lattice column (docs/output.md)
+    assert k == pytest.approx(270.20e9, rel=0.01)
