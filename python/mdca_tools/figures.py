@@ -126,8 +126,7 @@ def plot_lamb_variants(results, path, t_target=40e-6, names=LAMB_VARIANTS):
     axs[0][0].set_ylabel("depth [m]", fontsize=8)
     cb = fig.colorbar(im, ax=axs[0].tolist(), shrink=0.9)
     cb.set_label("|v| / max |v|", fontsize=8)
-    fig.suptitle("Lamb's problem, plane Y = 0 (dashed: continuum P white, S red; dotted: √2·vs; ▼ Rayleigh)",
-                 fontsize=8)
+    fig.suptitle("Lamb, plane Y = 0; dashed: P (white), S (red); dotted: √2·vs; ▼: Rayleigh", fontsize=8)
     fig.savefig(path)
     plt.close(fig)
     return path

@@ -157,14 +157,20 @@ def lamb_rows(results, t=T40):
                          if su.get("amplitude_ratio_predicted") else "")),
         ]
     # surface receivers (probe every step; exact solution convolved with the sine dome)
-    rec = probe_receivers(os.path.join(results, "lamb.h5")) if "lamb" in res else None
+    # lamb_receivers.h5 (lamb.toml run on to 56 us) also covers r = 15 cm
+    rec = None
+    for n in ("lamb_receivers", "lamb"):
+        if os.path.exists(os.path.join(results, n + ".h5")):
+            rec = probe_receivers(os.path.join(results, n + ".h5"))
+            break
     for r0 in (0.05, 0.10, 0.15):
         hit = None if not rec else min(rec, key=lambda r: abs(r - r0))
         if hit is None or abs(hit - r0) > 0.01:
-            rows.append(_pending(f"surface u_z peak at r = {r0 * 100:.0f} cm (exact Lamb ∗ sine dome)", "lamb", None, "m"))
+            rows.append(_pending(f"surface u_z peak at r = {r0 * 100:.0f} cm (exact Lamb ∗ sine dome)", "lamb_receivers",
+                                 None, "m", note="needs the run to r/c_R + T (lamb_receivers: 56 us)"))
             continue
         v = rec[hit]
-        rows.append(_row(f"surface u_z Rayleigh peak at r = {hit * 100:.2f} cm (exact Lamb ∗ sine dome), cubic", "lamb",
+        rows.append(_row(f"surface u_z Rayleigh peak at r = {hit * 100:.2f} cm (exact Lamb ∗ sine dome), cubic", n,
                          v["peak"], v["peak_exact"], "m",
                          note=f"peak at {v['peak_time'] * 1e6:.2f} µs (exact {v['peak_time_exact'] * 1e6:.2f}); "
                               f"RMS/peak {v['rms_norm']:.3f}; receiver at depth {v['depth'] * 1e3:.2f} mm"))
