@@ -205,6 +205,80 @@ def lamb_rows(results, t=T40):
     return rows, res
 
 
+def line_source_peak_delay(T, n=4001):
+    """Delay t* of the peak of the 2D far-field pulse of a line source with a sine
+    dome of duration T: the pulse is the half-order integral of F,
+    int_0^t F(s) / sqrt(t - s) ds, so its peak comes at t - R/c = t* (> T/2)."""
+    ts = np.linspace(0.0, 2.5 * T, n)
+    s = np.linspace(0.0, T, n)
+    F = np.sin(np.pi * s / T)
+    best, tbest = -1.0, 0.0
+    for t in ts[1:]:
+        m = s < t
+        if m.sum() < 2:
+            continue
+        # substitution s = t - q^2 removes the endpoint singularity: ds/sqrt(t-s) = 2 dq
+        q = np.sqrt(t - s[m])
+        v = float(np.trapezoid(F[m][::-1] * 2, q[::-1]))
+        if v > best:
+            best, tbest = v, t
+    return tbest
+
+
+def lamb2d_s_peak(path, t=T40, angle_deg=45.0):
+    """Peak radius of sqrt(R) u_T (transverse to the ray at angle_deg from the
+    load axis) in a 2D Lamb run (depth = +y), and the shear speed it implies
+    through the line-source pulse delay. Returns dict or None."""
+    from scipy.interpolate import CloughTocher2DInterpolator
+
+    with h5py.File(path, "r") as f:
+        g = f["particles/automata"]
+        if int(g.attrs.get("dimension_of_model", 3)) != 2 or "position" not in g:
+            return None
+        times = g["position/time"][:]
+        k = int(np.argmin(np.abs(times - t)))
+        x0 = g["initial_position"][:, :2]
+        u = g["position/value"][k][:, :2] - x0
+        der = f["parameters/derived"]
+        vp, vs = float(der["vp"][()]), float(der["vs"][()])
+        mode = der.attrs.get("rotation_mode", "")
+        mode = mode.decode() if isinstance(mode, bytes) else str(mode)
+        d = float(der["automaton_size"][()])
+        tk = float(times[k])
+    th = math.radians(angle_deg)
+    er, et = np.array([math.sin(th), math.cos(th)]), np.array([math.cos(th), -math.sin(th)])
+    ang = np.arctan2(x0[:, 0], x0[:, 1])
+    near = np.abs(ang - th) < math.radians(12)
+    interp = CloughTocher2DInterpolator(x0[near], u[near])
+    c_th = math.sqrt(2) * vs if mode == "none" else vs
+    tstar = line_source_peak_delay(TDOME)
+    R = np.arange(0.6 * c_th * (tk - 2 * TDOME), min(c_th * tk + 4 * d, 0.98 * vp * tk), d / 8)
+    uu = interp(np.outer(R, er))
+    keep = np.all(np.isfinite(uu), axis=1)
+    R, uu = R[keep], uu[keep]
+    y = np.sqrt(R) * (uu @ et)
+    sign = 1.0 if y.max() > -y.min() else -1.0
+    r_peak, _ = fit_peak(R, y, c_th * TDOME / 4, sign)
+    return {"peak_radius": r_peak, "peak_theory": c_th * (tk - tstar), "speed": r_peak / (tk - tstar),
+            "speed_theory": c_th, "mode": mode, "time": tk, "tstar": tstar}
+
+
+def lamb2d_rows(results, t=T40):
+    rows = []
+    for n, lab in (("lamb_2d_hex_norotation", "no rotation: √2·vs"), ("lamb_2d_hex", "own rotation: vs")):
+        th = math.sqrt(2) * VS if "norotation" in n else VS
+        fn = os.path.join(results, n + ".h5")
+        r = lamb2d_s_peak(fn, t) if os.path.exists(fn) else None
+        claim = f"2D close packing, {lab} (S peak at 45°, line-source pulse delay)"
+        if r is None:
+            rows.append(_pending(claim, n, th, "m/s"))
+            continue
+        rows.append(_row(claim, n, r["speed"], th, "m/s",
+                         note=f"peak {r['peak_radius']:.4f} m at {r['time'] * 1e6:.1f} µs; "
+                              f"expected c (t − t*) = {r['peak_theory']:.4f} m, t* = {r['tstar'] * 1e6:.2f} µs"))
+    return rows
+
+
 def loading_rows(results):
     rows = []
     for n, claim, tn, tv in LOADING:
@@ -246,7 +320,7 @@ def rust_rows():
 
 def build_table(results, t=T40):
     rows, _ = lamb_rows(results, t)
-    return rows + loading_rows(results) + rotation_rows(results) + rust_rows()
+    return rows + lamb2d_rows(results, t) + loading_rows(results) + rotation_rows(results) + rust_rows()
 
 
 def _fmt(v, unit):

@@ -227,3 +227,22 @@ def test_uniaxial_strain_run_slope(tmp_path):
     assert name == "λ+2G" and val == pytest.approx(276.14e9, rel=1e-3)
     # 270.20 GPa: the exact static slope of the 12-layer lattice column (docs/output.md)
     assert k == pytest.approx(270.20e9, rel=0.01)
+
+
+def test_line_source_peak_delay():
+    """The 2D pulse peaks later than the dome (T/2): its half-order integral has a
+    tail. Check against a direct quadrature of int_0^min(t,T) sin(pi s/T)/sqrt(t-s) ds."""
+    from scipy.integrate import quad
+
+    T = 5e-6
+    ts = validation.line_source_peak_delay(T)
+
+    def half(t):
+        return quad(lambda s: math.sin(math.pi * s / T), 0, min(t, T), weight="alg", wvar=(0, -0.5))[0] \
+            if t <= T else quad(lambda s: math.sin(math.pi * s / T) / math.sqrt(t - s), 0, T)[0]
+
+    tt = np.linspace(0.3 * T, 1.2 * T, 901)
+    ref = tt[np.argmax([half(t) for t in tt])]
+    assert ts == pytest.approx(ref, abs=0.01 * T)
+    assert T / 2 < ts < T
+    assert validation.line_source_peak_delay(2 * T) == pytest.approx(2 * ts, rel=0.01)
