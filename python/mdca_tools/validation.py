@@ -21,7 +21,7 @@ from scipy.integrate import IntegrationWarning
 
 from . import loading
 from .lamb import lamb_sine_dome_surface_w
-from .lamb_analysis import LambRun, analyse, fit_peak
+from .lamb_analysis import LambRun, _jsonable, analyse, fit_peak
 from .rayleigh import rayleigh_speed
 
 # paper steel (physics.md 6)
@@ -119,14 +119,27 @@ def probe_receivers(path, probe="surface_receivers"):
     return out
 
 
+def _cached_analysis(fn, t):
+    """lamb_analysis.analyse at the frame nearest t, cached next to the file
+    (the exact traces take a minute or two per run)."""
+    cache = f"{fn}.analysis-{t * 1e6:g}us.json"
+    if os.path.exists(cache) and os.path.getmtime(cache) > os.path.getmtime(fn):
+        with open(cache) as fh:
+            return json.load(fh)
+    with LambRun(fn) as run:
+        r = _jsonable(analyse(run, _frame_near(run, t), receivers=False))
+    with open(cache, "w") as fh:
+        json.dump(r, fh)
+    return r
+
+
 def lamb_rows(results, t=T40):
     rows = []
     res = {}
     for n in ("lamb", "lamb_fcc", "lamb_norotation", "lamb_fcc_norotation"):
         fn = os.path.join(results, n + ".h5")
         if os.path.exists(fn):
-            with LambRun(fn) as run:
-                res[n] = analyse(run, _frame_near(run, t), receivers=False)
+            res[n] = _cached_analysis(fn, t)
         else:
             print(f"validation: {n}.h5 not in {results}: Lamb rows pending", file=sys.stderr)
 
