@@ -90,7 +90,15 @@ def probe_receivers(path, probe="surface_receivers"):
     """u_z(t) of a points probe on the surface (sampled every step) against the
     exact Lamb trace convolved with the sine dome at r = |(x, y)| of each automaton.
     Returns {r: {peak, peak_exact, peak_time, peak_time_exact, rms_norm}} or None."""
-    with h5py.File(path, "r") as f:
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:  # e.g. still being written (locked)
+        print(f"validation: cannot open {path}: {e}", file=sys.stderr)
+        return None
+    with f:
+        st = f["parameters"].attrs.get("status", "completed")
+        if (st.decode() if isinstance(st, bytes) else str(st)) != "completed":
+            return None
         o = f.get(f"observables/{probe}")
         if o is None or "displacement" not in o:
             return None
@@ -175,7 +183,8 @@ def lamb_rows(results, t=T40):
     for n in ("lamb_receivers", "lamb"):
         if os.path.exists(os.path.join(results, n + ".h5")):
             rec = probe_receivers(os.path.join(results, n + ".h5"))
-            break
+            if rec:
+                break
     for r0 in (0.05, 0.10, 0.15):
         hit = None if not rec else min(rec, key=lambda r: abs(r - r0))
         if hit is None or abs(hit - r0) > 0.01:
