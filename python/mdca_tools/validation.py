@@ -112,7 +112,7 @@ def probe_receivers(path, probe="surface_receivers"):
     dt = ts[1] - ts[0]
     for j in range(len(x0)):
         r = float(np.hypot(x0[j, 0], x0[j, 1]))
-        if r / cR + T > ts[-1]:  # the Rayleigh pulse must have passed by the end
+        if r / cR + 0.75 * T > ts[-1]:  # the Rayleigh peak (near r/c_R + T/2) must have passed
             continue
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IntegrationWarning)
