@@ -215,17 +215,23 @@ def plot_rotation_wave_spherical(results, path, ntimes=4):
         u, w = [i for i in range(3) if i != a]
         x0 = o["initial_position"][:]
         ks = np.linspace(0, len(times) - 1, ntimes + 1).round().astype(int)[1:]
+        # The driven component (the rotation axis of the source) is the largest one.
+        comp = int(np.argmax([np.abs(val[ks[0]][:, c]).max() for c in range(3)]))
         fig, axs = plt.subplots(1, len(ks), figsize=(2.8 * len(ks) + 0.6, 2.9), dpi=80, squeeze=False,
                                 constrained_layout=True)
-        vmax = max(float(np.max(np.abs(val[k][:, a]))) for k in ks) or 1.0
         for axx, k in zip(axs[0], ks):
-            sc = axx.tripcolor(x0[:, u], x0[:, w], val[k][:, a], cmap="RdBu_r", vmin=-vmax, vmax=vmax,
+            field = val[k][:, comp]
+            # Each panel at its own scale (the field decays as it spreads), saturated at 30 % of
+            # its maximum so that the weaker zones of the other sign show.
+            vmax = float(np.max(np.abs(field))) or 1.0
+            sc = axx.tripcolor(x0[:, u], x0[:, w], field / vmax, cmap="RdBu_r", vmin=-0.3, vmax=0.3,
                                shading="gouraud")
             axx.set_aspect("equal")
-            axx.set_title(f"t = {times[k] * 1e6:.1f} µs", fontsize=8)
+            axx.set_title(f"t = {times[k] * 1e6:.1f} µs, max {vmax:.2g} rad/s", fontsize=8)
             axx.tick_params(labelsize=6)
-        fig.colorbar(sc, ax=axs[0].tolist(), shrink=0.9, label=f"ω_{ax_name} [rad/s]")
-        fig.suptitle(f"spherical rotation wave, plane {ax_name} = centre", fontsize=8)
+        fig.colorbar(sc, ax=axs[0].tolist(), shrink=0.9, label=f"ω_{'xyz'[comp]} / max (saturated at ±0.3)")
+        fig.suptitle(f"spherical rotation wave, ω_{'xyz'[comp]} in the plane {ax_name} = centre "
+                     f"(rotation axis {'xyz'[comp]}, horizontal)", fontsize=8)
         fig.savefig(path)
         plt.close(fig)
     return path

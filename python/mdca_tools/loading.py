@@ -102,3 +102,39 @@ def poisson_theory(f):
     der = f["parameters/derived"]
     G, lam = float(der["shear_modulus"][()]), float(der["lambda"][()])
     return lam / (2 * (lam + G))
+
+
+def interior_shear(f, dg, skip=2):
+    """Shear modulus and automaton rotation in the interior of a simple-shear run, away from
+    the grips' boundary layers: from the displacement and rotation frames, the local shear
+    γ = d<u_c>/dz fitted over the layers more than `skip` layers from either grip, the shear
+    stress from the diagram at the frame times (uniform across the layers at equilibrium).
+    Returns (modulus between the last two frames, mean interior rotation about the shear
+    axis over γ/2 at the last frame, signed), or None without the frames."""
+    g = f["particles/automata"]
+    if dg["kind"] != "shear" or "displacement" not in g:
+        return None
+    a, c = _AX[dg["normal_axis"]], _AX[dg["component"]]
+    x0 = g["initial_position"][:]
+    coord = np.round(x0[:, a] / float(g.attrs["size"]) * 1e6) / 1e6
+    levels = np.unique(coord)
+    inner = levels[skip:-skip] if len(levels) > 2 * skip + 2 else levels
+    t_frames = g["displacement/time"][:]
+    gam, tau = [], []
+    for k in (len(t_frames) - 2, len(t_frames) - 1):
+        u = g["displacement/value"][k][:, c]
+        means = np.array([u[coord == lv].mean() for lv in inner])
+        zc = np.array([x0[coord == lv, a].mean() for lv in inner])
+        gam.append(np.polyfit(zc, means, 1)[0])
+        i = int(np.argmin(np.abs(dg["time"] - t_frames[k])))
+        tau.append(dg["stress"][i])
+    modulus = (tau[1] - tau[0]) / (gam[1] - gam[0])
+    rotation = None
+    if "rotation" in g:
+        # spin of u_c(x_a): θ_b with b = a × c: ½ ∂u_c/∂x_a · ε_bac.
+        b = 3 - a - c
+        sign = 1.0 if (a, c, b) in ((2, 0, 1), (0, 1, 2), (1, 2, 0)) else -1.0
+        th = g["rotation/value"][-1][:, b]
+        sel = np.isin(coord, inner)
+        rotation = float(th[sel].mean() / (sign * 0.5 * gam[1]))
+    return float(modulus), rotation

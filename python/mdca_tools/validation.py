@@ -62,14 +62,18 @@ LOADING = [
 # sc, cube inertia J = m d^2/6, c_t = G (physics.md 4.5): J w^2 = 4 G d^3 + 2 k_t (1 - cos s)
 C4_SC = math.sqrt(6.0) * VS
 
-PENDING_OTHER = [
-    ("plane longitudinal rotation wave: propagates at c4 = √(k_t d²/J) = √6·vs (sc, cube inertia), above the cutoff ω0 = √24·vs/d",
-     "rotation_wave_plane", C4_SC, "m/s"),
-    ("spherical rotation wave: zones of alternating sign of ω (paper Fig. 2b)", "rotation_wave_spherical", None, ""),
-    ("Cosserat mode, α_c = G: identical to own rotation (b)", "cosserat (scenarios pending)", 0.0, ""),
-    ("Cosserat mode, α_c = 0: translation identical to averaged rotation (c)", "cosserat (scenarios pending)", 0.0, ""),
+# Cosserat numbers of the Rust tests (tests/cosserat.rs, tests/waves.rs).
+RUST_COSSERAT = [
+    ("Cosserat, α_c = G: max relative difference to own rotation (b) after 300 steps", "Rust tests (cosserat)", 2.1e-10, 0.0, ""),
+    ("Cosserat, α_c = 0: max relative difference of the translation to averaged (c)", "Rust tests (cosserat)", 0.0, 0.0, ""),
+    ("Cosserat, longitudinal micro-rotation: cutoff ω0 = √(4α_c/J), α_c = 0.01 G (sc, cube inertia)", "Rust tests (cosserat)", 6.251098e5, 6.251098e5, "s-1"),
+    ("Cosserat, longitudinal micro-rotation: c4 from the lowest standing wave (lattice correction −s²/24 included)", "Rust tests (cosserat)", 7791.58, 7791.56, "m/s"),
+    ("Cosserat, S pulse centroid speed, α_c = G/4 (lattice prediction 3215.06)", "Rust tests (waves)", 3214.644, 3215.064, "m/s"),
+    ("simple shear, cubic: slope extrapolated to an infinite column (12/24/48 layers)", "Rust tests (experiments)", 79.26e9, G, "Pa"),
+    ("simple shear, FCC: slope extrapolated to an infinite column (16/32 layers)", "Rust tests (experiments)", 79.30e9, G, "Pa"),
+    ("uniaxial tension: E extrapolated to an infinite section (N = 4, 8)", "Rust tests (experiments)", 206.27e9, E, "Pa"),
+    ("uniaxial tension: ν extrapolated to an infinite section (N = 4, 8)", "Rust tests (experiments)", 0.2959, NU, ""),
 ]
-
 
 def _row(claim, scenario, measured, theory, unit="", source="mdca run", note="", error=None):
     if error is None and measured is not None and theory not in (None, 0) and np.isfinite(measured):
@@ -320,7 +324,15 @@ def loading_rows(results):
             note = f"{name} of the file's material; gauge {dg['gauge_length'] * 1e3:.2f} mm between layer centres"
             if n == "uniaxial_strain":
                 note += "; the 12-layer lattice column's exact static slope is 270.20 GPa (end layers, docs/output.md)"
+            if dg["kind"] == "shear" and name != "2G":
+                note += "; the grips' boundary layers stiffen the diagram by about G·0.6/(layers − 1)"
             rows.append(_row(claim, n, k, val, "Pa", note=note))
+            inner = loading.interior_shear(f, dg)
+            if inner is not None:
+                rows.append(_row(f"{n}: interior slope (layers ≥ 2 from the grips)", n, inner[0], val, "Pa"))
+                if inner[1] is not None:
+                    rows.append(_row(f"{n}: interior automaton rotation / (γ/2), sign included", n, inner[1], 1.0,
+                                     note="θ_y = +γ/2 for u_x = γ z"))
             if dg["lateral"] is not None:
                 nu = -loading.fit_slope(dg["strain"], dg["lateral"]["strain"])
                 rows.append(_row(f"{n}: ν from the lateral face {dg['lateral']['face']}", n, nu,
@@ -329,15 +341,54 @@ def loading_rows(results):
 
 
 def rotation_rows(results):
+    """Rotation waves (paper Fig. 2): the plane wave's peak speed against c4 and its
+    opposite-sign lobe; the point source's opposite-sign zone and its sign changes."""
     rows = []
-    for claim, n, th, unit in PENDING_OTHER:
-        note = "" if os.path.exists(os.path.join(results, n + ".h5")) else "scenario not in this branch yet"
-        rows.append(_pending(claim, n, th, unit, note))
+    fn = os.path.join(results, "rotation_wave_plane.h5")
+    claim = "plane longitudinal rotation wave (cosserat, α_c = 1e-5 G): peak speed = c4"
+    if not os.path.exists(fn):
+        rows.append(_pending(claim, "rotation_wave_plane", C4_SC, "m/s"))
+    else:
+        with h5py.File(fn, "r") as f:
+            o = f["observables/axis"]
+            w = o["angular_velocity/value"][:, :, 0]
+            t = o["angular_velocity/time"][:]
+            x = o["initial_position"][:, 0]
+            d = float(f["particles/automata"].attrs["size"])
+            c4 = float(f["parameters/derived/cosserat_c4_axis"][()])
+
+            def peak(v):
+                i = min(max(int(np.argmax(v)), 1), len(v) - 2)
+                a, b, c = v[i - 1], v[i], v[i + 1]
+                return x[i] + 0.5 * d * (a - c) / (a - 2 * b + c)
+            k0, k1 = len(t) // 4, len(t) - 1
+            speed = (peak(w[k1]) - peak(w[k0])) / (t[k1] - t[k0])
+            rows.append(_row(claim, "rotation_wave_plane", speed, c4, "m/s",
+                             note="lattice group velocity of the 12.5 d pulse: 0.97–1 c4"))
+            rows.append(_row("plane rotation wave keeps its sign: opposite lobe / peak at the last sample",
+                             "rotation_wave_plane", float(-w[k1].min() / w[k1].max()), 0.0,
+                             note="the exact lattice chain gives 0.121 (lattice dispersion); tests/rotation_waves.rs"))
+    fn = os.path.join(results, "rotation_wave_spherical.h5")
+    claim = "spherical rotation wave: zones of alternating sign (opposite zone / peak)"
+    if not os.path.exists(fn):
+        rows.append(_pending(claim, "rotation_wave_spherical", None))
+    else:
+        with h5py.File(fn, "r") as f:
+            o = f["observables/plane_z0"]
+            w = o["angular_velocity/value"][-1, :, 0]
+            x = o["initial_position"][:]
+            c = x[np.argmax(np.abs(o["angular_velocity/value"][2, :, 0]))]
+            on_axis = np.abs(x[:, 1] - c[1]) < 1e-6
+            v = w[on_axis][np.argsort(x[on_axis, 0])]
+            big = v[np.abs(v) > 0.1 * np.abs(v).max()]
+            changes = int(np.sum(np.sign(big[1:]) != np.sign(big[:-1])))
+            rows.append(_row(claim, "rotation_wave_spherical", float(-w.min() / w.max()), None,
+                             note=f"FCC, c_b = G/100; {changes} sign changes along the rotation axis (|ω| > 10 % of the peak)"))
     return rows
 
 
 def rust_rows():
-    return [_row(c, s, m, t, u, source="Rust test") for c, s, m, t, u in RUST_TESTS]
+    return [_row(c, s, m, t, u, source="Rust test") for c, s, m, t, u in RUST_TESTS + RUST_COSSERAT]
 
 
 def build_table(results, t=T40):
