@@ -140,7 +140,10 @@ def test_validation_table_rows(tmp_path):
     # the cited Rust-test numbers agree with theory to their known accuracy
     for r in rows:
         if r["source"] == "Rust test" and "√2" not in r["claim"] and "continuum" not in r["claim"]:
-            assert abs(r["error"]) < 0.011, r
+            if r["theory"] == 0:  # identities (Cosserat limits): differences at round-off
+                assert abs(r["measured"]) < 1e-9, r
+            else:
+                assert abs(r["error"]) < 0.011, r
     md = validation.to_markdown(rows)
     assert md.count("\n") == len(rows) + 2 and "pending" in md
     json.dumps(rows, default=float)
