@@ -64,6 +64,10 @@ pub struct System {
     pub tau_couple: Vec<DVec3>,
     /// Accumulated relative rotation ∫(ω_i − ω_j)dt (independent mode only).
     pub phi: Vec<DVec3>,
+    /// Work arrays of the force pass: the force on the first end of each bond, and the
+    /// relative-rotation moment on it (modes with an own rotation; empty otherwise).
+    pub bond_force: Vec<DVec3>,
+    pub bond_moment: Vec<DVec3>,
 
     // CSR adjacency of real automata: entries are bond ids, SECOND_END set where the automaton is j.
     pub adj_start: Vec<u32>,
@@ -158,6 +162,12 @@ impl System {
                 Vec::new()
             },
             phi: if rotation.mode.has_own_dof() {
+                vec![DVec3::ZERO; nb]
+            } else {
+                Vec::new()
+            },
+            bond_force: vec![DVec3::ZERO; nb],
+            bond_moment: if rotation.mode.has_own_dof() {
                 vec![DVec3::ZERO; nb]
             } else {
                 Vec::new()
@@ -301,11 +311,12 @@ impl System {
     pub fn bytes_per_automaton(&self) -> f64 {
         let v3 = std::mem::size_of::<DVec3>();
         let n_all = self.pos.len();
-        let per_all = n_all * (3 * v3 + 8);
+        let per_all = n_all * (3 * v3 + 8) + self.omega_macro.len() * v3;
         let per_real = self.n_real * (4 * v3 + 3 * 8) + self.a_inv.len() * 48;
         let nb = self.n_bonds();
         let per_bond = nb * (8 + 1 + 8 + 8 + v3)
-            + self.phi.len() * v3
+            + (self.phi.len() + self.tau_couple.len()) * v3
+            + (self.bond_force.len() + self.bond_moment.len()) * v3
             + self.adj.len() * 4
             + self.adj_start.len() * 4
             + std::mem::size_of_val(self.damping.pair_coefficients());

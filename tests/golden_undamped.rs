@@ -92,18 +92,21 @@ fn cases() -> Vec<(String, Simulation)> {
     v
 }
 
-/// Recorded at commit d5c113c (before damping/probes), 150 steps each.
+/// Recorded at commit d5c113c (before damping/probes), 150 steps each. The four
+/// `Independent` cases were re-recorded when the force pass started to compute each bond
+/// force once and the gather to form the moment arm as (r/2) × F instead of (n r/2) × F
+/// (the same value, rounded differently); the other eight kept their bits.
 const GOLDEN: [u64; 12] = [
     0x85e17f131caddda7,
     0x9eb98175c887acd3,
-    0x3fa7ad96f6402d78,
-    0x9d6fcff9a446320a,
+    0x77c971ee4fcb44be,
+    0xfcc919804ec68dae,
     0xad2b9cf765148511,
     0xea9b5e43d8557010,
     0x13e34039b042d3c5,
     0xf0c3b8aecb5fc5be,
-    0x6f891ca2d8309861,
-    0x557efda63752065d,
+    0x0a0136196f5b0e72,
+    0x564ae2121587647e,
     0xfa891df30e7cd1e4,
     0xc15614bb975b593a,
 ];

@@ -251,32 +251,98 @@ impl StepKernels {
         }
     }
 
-    /// Pass C (per real automaton): gather forces and moments from every incident bond.
-    /// With pair viscosity (`damping`), its force is part of each bond force.
+    /// Forces and moments of the current state: the per-bond force pass, then the gather.
     pub fn gather_forces(sys: &mut System) {
+        Self::bond_forces(sys);
+        Self::gather(sys);
+    }
+
+    /// Pass C1 (per bond): the force on the first end F_b (normal, tangential, and with pair
+    /// viscosity its viscous part) and the relative-rotation moment K_b, each computed once.
+    pub fn bond_forces(sys: &mut System) {
         use crate::damping::{VISC_NO_SPIN, VISC_OFF, VISC_SPIN};
         let visc = sys.damping.visc_code(sys.rotation.mode);
         let couple = !sys.tau_couple.is_empty();
         match (sys.rotation.mode.has_own_dof(), couple, visc) {
-            (true, false, VISC_OFF) => Self::gather_forces_mode::<true, false, VISC_OFF>(sys),
-            (true, false, _) => Self::gather_forces_mode::<true, false, VISC_SPIN>(sys),
-            (true, true, VISC_OFF) => Self::gather_forces_mode::<true, true, VISC_OFF>(sys),
-            (true, true, _) => Self::gather_forces_mode::<true, true, VISC_SPIN>(sys),
-            (_, _, VISC_OFF) => Self::gather_forces_mode::<false, false, VISC_OFF>(sys),
-            (_, _, VISC_NO_SPIN) => Self::gather_forces_mode::<false, false, VISC_NO_SPIN>(sys),
-            _ => Self::gather_forces_mode::<false, false, VISC_SPIN>(sys),
+            (true, false, VISC_OFF) => Self::bond_forces_mode::<true, false, VISC_OFF>(sys),
+            (true, false, _) => Self::bond_forces_mode::<true, false, VISC_SPIN>(sys),
+            (true, true, VISC_OFF) => Self::bond_forces_mode::<true, true, VISC_OFF>(sys),
+            (true, true, _) => Self::bond_forces_mode::<true, true, VISC_SPIN>(sys),
+            (_, _, VISC_OFF) => Self::bond_forces_mode::<false, false, VISC_OFF>(sys),
+            (_, _, VISC_NO_SPIN) => Self::bond_forces_mode::<false, false, VISC_NO_SPIN>(sys),
+            _ => Self::bond_forces_mode::<false, false, VISC_SPIN>(sys),
         }
     }
 
-    fn gather_forces_mode<const OWN: bool, const COUPLE: bool, const VISC: u8>(sys: &mut System) {
+    fn bond_forces_mode<const OWN: bool, const COUPLE: bool, const VISC: u8>(sys: &mut System) {
         let p = ElasticParams::of(sys);
-        let n = sys.n_real;
         let (pos, eps_v, tau, phi) = (&sys.pos, &sys.eps_v, &sys.tau, &sys.phi);
         let tau_couple = &sys.tau_couple;
         let (ends, image, shifts, r0, area) =
             (&sys.ends, &sys.image, &sys.image_shifts, &sys.r0, &sys.area);
-        let (adj, start) = (&sys.adj, &sys.adj_start);
         let (vel, omega, visc) = (&sys.vel, &sys.omega, sys.damping.pair_coefficients());
+        let force_of = |b: usize| {
+            let r = pair_vector(pos, shifts, ends[b], image[b]);
+            let [bi, bj] = ends[b].map(|x| x as usize);
+            let (mut force, _, mut k) = bond_force::<OWN>(
+                &p,
+                r,
+                r0[b],
+                area[b],
+                eps_v[bi] + eps_v[bj],
+                if COUPLE {
+                    tau[b] + tau_couple[b]
+                } else {
+                    tau[b]
+                },
+                if OWN { phi[b] } else { DVec3::ZERO },
+            );
+            if VISC != crate::damping::VISC_OFF {
+                let (fv, _, kv) = crate::damping::pair_viscous(
+                    &visc[b],
+                    r,
+                    vel[bj] - vel[bi],
+                    omega[bi],
+                    omega[bj],
+                    VISC == crate::damping::VISC_SPIN,
+                    OWN,
+                );
+                force += fv;
+                k += kv;
+            }
+            (force, k)
+        };
+        if OWN {
+            sys.bond_force
+                .par_iter_mut()
+                .zip(sys.bond_moment.par_iter_mut())
+                .enumerate()
+                .with_min_len(MIN_LEN)
+                .for_each(|(b, (f, k))| (*f, *k) = force_of(b));
+        } else {
+            sys.bond_force
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(MIN_LEN)
+                .for_each(|(b, f)| *f = force_of(b).0);
+        }
+    }
+
+    /// Pass C2 (per real automaton): gather the bond forces and moments, in adjacency order.
+    /// The moment of F_b about either centre is (r/2) × F_b (q_ij = q_ji = r/2).
+    pub fn gather(sys: &mut System) {
+        if sys.rotation.mode.has_own_dof() {
+            Self::gather_mode::<true>(sys)
+        } else {
+            Self::gather_mode::<false>(sys)
+        }
+    }
+
+    fn gather_mode<const OWN: bool>(sys: &mut System) {
+        let n = sys.n_real;
+        let (pos, ends, image, shifts) = (&sys.pos, &sys.ends, &sys.image, &sys.image_shifts);
+        let (bond_force, bond_moment) = (&sys.bond_force, &sys.bond_moment);
+        let (adj, start) = (&sys.adj, &sys.adj_start);
         sys.force[..n]
             .par_iter_mut()
             .zip(sys.moment[..n].par_iter_mut())
@@ -287,42 +353,21 @@ impl StepKernels {
                 let mut m = DVec3::ZERO;
                 for &e in &adj[start[i] as usize..start[i + 1] as usize] {
                     let b = (e & !SECOND_END) as usize;
-                    let r = pair_vector(pos, shifts, ends[b], image[b]);
-                    let (mut force, mut arm_moment, mut k) = bond_force::<OWN>(
-                        &p,
-                        r,
-                        r0[b],
-                        area[b],
-                        eps_v[ends[b][0] as usize] + eps_v[ends[b][1] as usize],
-                        if COUPLE {
-                            tau[b] + tau_couple[b]
-                        } else {
-                            tau[b]
-                        },
-                        if OWN { phi[b] } else { DVec3::ZERO },
-                    );
-                    if VISC != crate::damping::VISC_OFF {
-                        let [bi, bj] = ends[b].map(|x| x as usize);
-                        let (fv, av, kv) = crate::damping::pair_viscous(
-                            &visc[b],
-                            r,
-                            vel[bj] - vel[bi],
-                            omega[bi],
-                            omega[bj],
-                            VISC == crate::damping::VISC_SPIN,
-                            OWN,
-                        );
-                        force += fv;
-                        arm_moment += av;
-                        k += kv;
-                    }
+                    let force = bond_force[b];
                     // Newton's third law exactly: the second end takes the negated force.
                     if e & SECOND_END == 0 {
                         f += force;
-                        m += arm_moment + k;
                     } else {
                         f -= force;
-                        m += arm_moment - k;
+                    }
+                    if OWN {
+                        let r = pair_vector(pos, shifts, ends[b], image[b]);
+                        let arm = (r * 0.5).cross(force);
+                        if e & SECOND_END == 0 {
+                            m += arm + bond_moment[b];
+                        } else {
+                            m += arm - bond_moment[b];
+                        }
                     }
                 }
                 *f_out = f;
