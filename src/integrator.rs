@@ -199,7 +199,12 @@ impl Simulation {
             .zip(&mut self.prescribed_prev)
         {
             for (k, &i) in p.automata.iter().enumerate() {
-                prev[k] = (self.sys.force[i as usize], self.sys.vel[i as usize]);
+                let i = i as usize;
+                prev[k] = if p.angular {
+                    (self.sys.moment[i], self.sys.omega[i])
+                } else {
+                    (self.sys.force[i], self.sys.vel[i])
+                };
             }
         }
     }
@@ -279,7 +284,12 @@ impl Simulation {
             .zip(&mut self.prescribed_vhalf)
         {
             for (k, &i) in p.automata.iter().enumerate() {
-                vh[k] = self.sys.vel[i as usize];
+                let i = i as usize;
+                vh[k] = if p.angular {
+                    self.sys.omega[i]
+                } else {
+                    self.sys.vel[i]
+                };
             }
         }
 
@@ -301,14 +311,23 @@ impl Simulation {
             .zip(&self.prescribed_weights)
             .zip(&self.prescribed_vhalf)
         {
-            if p.angular {
-                continue;
-            }
             for (k, &i) in p.automata.iter().enumerate() {
                 let i = i as usize;
-                let m = 1.0 / self.sys.inv_mass[i];
+                // A prescribed angular velocity: the same with J, ω and the moment M.
+                let (m, f_new, v_new) = if p.angular {
+                    (
+                        1.0 / self.sys.inv_inertia[i],
+                        self.sys.moment[i],
+                        self.sys.omega[i],
+                    )
+                } else {
+                    (
+                        1.0 / self.sys.inv_mass[i],
+                        self.sys.force[i],
+                        self.sys.vel[i],
+                    )
+                };
                 let (f_old, v_old) = prev[k];
-                let (f_new, v_new) = (self.sys.force[i], self.sys.vel[i]);
                 let dke = 0.5 * m * (v_new.length_squared() - v_old.length_squared());
                 work += w[k] * (dke - 0.5 * (f_old + f_new).dot(vh[k]) * dt);
                 prev[k] = (f_new, v_new);

@@ -64,14 +64,18 @@ pub fn energies(sys: &System) -> Energies {
         let r = sys.pair_vector(b);
         let len = r.length();
         let phi = if own { Some(sys.phi[b]) } else { None };
-        let couple = match sys.tau_couple.get(b) {
-            // Cosserat couple part: its own compliance r/(2α_c) (none stored at α_c = 0).
-            Some(c) if sys.rotation.alpha_c > 0.0 => {
-                sys.area[b] * sys.r0[b] * c.length_squared() / (4.0 * sys.rotation.alpha_c)
-            }
-            _ => 0.0,
-        };
-        bond_energy(&p, len, sys.r0[b], sys.area[b], sys.tau[b], phi, r / len) + couple
+        // Cosserat: the energy of the total τ + τ_c with compliance r/(2G), which is exact in
+        // both limits (α_c = G is mode b, α_c = 0 leaves τ_c = 0: mode c); the split
+        // τ²/4G + τ_c²/4α_c is not conserved even at α_c = G (tests/invariants.rs).
+        bond_energy(
+            &p,
+            len,
+            sys.r0[b],
+            sys.area[b],
+            sys.shear_stress(b),
+            phi,
+            r / len,
+        )
     };
     let n = sys.n_real;
     let aw = &sys.automaton_weights;

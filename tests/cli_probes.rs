@@ -13,8 +13,16 @@ fn h5md_layout_of_probes_and_diagrams() {
     require_h5py();
     let tmp = tempdir();
     // quick_probes: every kind of probe and free-face diagrams; uniaxial_strain: fixed and
-    // velocity faces with damping. (tests/cli.rs checks quick.toml.)
-    for name in ["quick_probes.toml", "uniaxial_strain.toml"] {
+    // velocity faces with damping; simple_shear and uniaxial_tension: shear and roller-grip
+    // faces; rotation_wave_plane: a prescribed angular velocity, whose work must balance the
+    // energy (cosserat). (tests/cli.rs checks quick.toml.)
+    for name in [
+        "quick_probes.toml",
+        "uniaxial_strain.toml",
+        "simple_shear.toml",
+        "uniaxial_tension.toml",
+        "rotation_wave_plane.toml",
+    ] {
         let out = tmp.path().join(name.replace(".toml", ".h5"));
         let file = scenario(name);
         let o = run(mdca()

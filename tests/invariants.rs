@@ -292,3 +292,44 @@ fn one_and_two_threads_give_bit_identical_results() {
         }
     }
 }
+
+#[test]
+fn work_of_a_prescribed_angular_velocity_balances_the_energy() {
+    // The constraint's work is ΔKE_rot of the driven automata minus the work of the internal
+    // moments on them (integrator.rs). E − W then only shows velocity Verlet's full-step
+    // energy oscillation, ~(ω Δt)²/8 of the energy in a mode: ωΔt ≈ 0.5 for the rotational
+    // modes (cutoff ω0 = √24 vs/d), so up to ~3 % of their share of E; without the
+    // bookkeeping W would be 0 and the gap 100 %.
+    for m in [RotationMode::Independent, RotationMode::Cosserat] {
+        let mut sys = system(Packing::Cubic, m, [8, 4, 4], [[FaceTopology::Open; 2]; 3]);
+        if m == RotationMode::Cosserat {
+            // α_c = G: the potential case, where the balance is exact up to the integrator.
+            sys.rotation.alpha_c = sys.material.shear_modulus;
+        }
+        let face: Vec<u32> = (0..sys.n_real as u32)
+            .filter(|&i| sys.pos[i as usize].x < D)
+            .collect();
+        let constraints = Constraints {
+            prescribed: vec![mdca::boundary::PrescribedMotion {
+                automata: face,
+                value: DVec3::new(100.0, 30.0, 0.0),
+                function: mdca::loading::TimeFunction::Bell { duration: 2e-6 },
+                start: 0.0,
+                angular: true,
+                components: [true; 3],
+            }],
+            ..Constraints::default()
+        };
+        let mut sim = Simulation::new(sys, constraints, Vec::new(), dt_default());
+        let mut worst: f64 = 0.0;
+        for _ in 0..400 {
+            sim.step().unwrap();
+            let gap = energies(&sim.sys).total() - sim.external_work;
+            worst = worst.max(gap.abs());
+        }
+        let w = sim.external_work;
+        println!("{m:?}: external work {w:e} J, max |E − W| {worst:e} J");
+        assert!(w > 0.0);
+        assert!(worst < 1e-2 * w, "{m:?}: |E − W| = {worst:e} of W = {w:e}");
+    }
+}
