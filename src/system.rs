@@ -60,7 +60,7 @@ pub struct System {
     /// Tangential specific force τ on i (Pa), ⊥ n.
     pub tau: Vec<DVec3>,
     /// Couple part of the tangential specific force (cosserat only; empty otherwise): the
-    /// force uses τ + τ_c, the energy τ²/(4G) + τ_c²/(4α_c).
+    /// force and the energy use τ + τ_c (kept apart for diagnostics of the couple part).
     pub tau_couple: Vec<DVec3>,
     /// Accumulated relative rotation ∫(ω_i − ω_j)dt (independent mode only).
     pub phi: Vec<DVec3>,
