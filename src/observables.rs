@@ -64,9 +64,18 @@ pub fn energies(sys: &System) -> Energies {
         let r = sys.pair_vector(b);
         let len = r.length();
         let phi = if own { Some(sys.phi[b]) } else { None };
-        // Cosserat: the energy of the total τ + τ_c with compliance r/(2G), which is exact in
-        // both limits (α_c = G is mode b, α_c = 0 leaves τ_c = 0: mode c); the split
-        // τ²/4G + τ_c²/4α_c is not conserved even at α_c = G (tests/invariants.rs).
+        // Cosserat: the total τ + τ_c with compliance r/(2G), plus the couple part's excess
+        // compliance r/(2α_c) − r/(2G). Exactly mode b at α_c = G (one spring), mode c at
+        // α_c = 0 (τ_c stays 0), and close to the micropolar split G|sym|² + α|skew|² for
+        // α_c ≪ G. Neither the plain total nor the plain split τ²/4G + τ_c²/4α_c balances
+        // the work of a rotation drive at both ends (docs/physics-notes.md).
+        let couple_excess = match sys.tau_couple.get(b) {
+            Some(c) if sys.rotation.alpha_c > 0.0 => {
+                let a = sys.rotation.alpha_c;
+                sys.area[b] * sys.r0[b] * c.length_squared() * (0.25 / a - 0.25 / p.shear_modulus)
+            }
+            _ => 0.0,
+        };
         bond_energy(
             &p,
             len,
@@ -75,7 +84,7 @@ pub fn energies(sys: &System) -> Energies {
             sys.shear_stress(b),
             phi,
             r / len,
-        )
+        ) + couple_excess
     };
     let n = sys.n_real;
     let aw = &sys.automaton_weights;
