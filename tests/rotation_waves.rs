@@ -74,20 +74,32 @@ fn numbers(out: &str) -> Vec<f64> {
         .collect()
 }
 
-fn plane_run(courant: f64) -> Vec<f64> {
+/// Run a scenario with `--set` overrides and return the RESULT numbers of an h5py script.
+fn run_and_analyse(name: &str, sets: &[String], script: &str) -> Vec<f64> {
     let tmp = tempdir();
-    let out = tmp.path().join("plane.h5");
-    let o = run(mdca()
-        .arg("run")
-        .arg(scenario("rotation_wave_plane.toml"))
+    let out = tmp.path().join(name.replace(".toml", ".h5"));
+    let mut cmd = mdca();
+    cmd.arg("run")
+        .arg(scenario(name))
         .arg("-o")
         .arg(&out)
-        .arg("--quiet")
-        .args(["--set", &format!("time.courant={courant}")]));
+        .arg("--quiet");
+    for s in sets {
+        cmd.args(["--set", s]);
+    }
+    let o = run(&mut cmd);
     assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
-    let text = python(PLANE, &[out.to_str().unwrap()]);
-    eprintln!("courant {courant}:\n{text}");
+    let text = python(script, &[out.to_str().unwrap()]);
+    eprintln!("{name} {sets:?}:\n{text}");
     numbers(&text)
+}
+
+fn plane_run(courant: f64) -> Vec<f64> {
+    run_and_analyse(
+        "rotation_wave_plane.toml",
+        &[format!("time.courant={courant}")],
+        PLANE,
+    )
 }
 
 #[test]
@@ -143,24 +155,18 @@ print("RESULT", ratio, changes)
 #[test]
 fn point_rotation_source_gives_zones_of_alternating_sign() {
     require_h5py();
-    let tmp = tempdir();
-    let out = tmp.path().join("sphere.h5");
     // The scenario at 48³ instead of 72³ layers, to 5 µs (the front stays inside the box).
     let c = "\"43.3109 mm\"";
-    let o = run(mdca()
-        .arg("run")
-        .arg(scenario("rotation_wave_spherical.toml"))
-        .arg("-o")
-        .arg(&out)
-        .arg("--quiet")
-        .args(["--set", "specimen.layers=[48,48,48]"])
-        .args(["--set", &format!("load[0].at=[{c},{c},{c}]")])
-        .args(["--set", &format!("probe[0].at={c}")])
-        .args(["--set", "time.end=\"5 us\""]));
-    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
-    let text = python(SPHERE, &[out.to_str().unwrap()]);
-    eprintln!("{text}");
-    let r = numbers(&text);
+    let r = run_and_analyse(
+        "rotation_wave_spherical.toml",
+        &[
+            "specimen.layers=[48,48,48]".to_string(),
+            format!("load[0].at=[{c},{c},{c}]"),
+            format!("probe[0].at={c}"),
+            "time.end=\"5 us\"".to_string(),
+        ],
+        SPHERE,
+    );
     // The paper's Fig. 2b: unlike the plane wave (opposite lobe < 0.15, test above), the
     // point source leaves zones of both signs of comparable strength, alternating along
     // the rotation axis.

@@ -11,6 +11,7 @@ missing files are skipped with a message. Writes
 """
 
 import argparse
+import contextlib
 import math
 import os
 import sys
@@ -173,15 +174,24 @@ def _probe_field(f, probe, field):
     return o, o[f"{field}/time"][:], o[f"{field}/value"]
 
 
-def plot_rotation_wave_plane(results, path, ntimes=5):
-    fn = os.path.join(results, "rotation_wave_plane.h5")
+@contextlib.contextmanager
+def _open_probe(results, name, probe, field):
+    """(group, times, values) of a probe field of results/<name>.h5, or None (with a message)."""
+    fn = os.path.join(results, name + ".h5")
     if not os.path.exists(fn):
-        _skip(f"rotation_wave_plane.h5 not in {results}")
-        return None
+        _skip(f"{name}.h5 not in {results}")
+        yield None
+        return
     with h5py.File(fn, "r") as f:
-        pf = _probe_field(f, "axis", "angular_velocity")
+        pf = _probe_field(f, probe, field)
         if pf is None:
-            _skip("rotation_wave_plane.h5 has no probe 'axis' with angular_velocity")
+            _skip(f"{name}.h5 has no probe '{probe}' with {field}")
+        yield pf
+
+
+def plot_rotation_wave_plane(results, path, ntimes=5):
+    with _open_probe(results, "rotation_wave_plane", "axis", "angular_velocity") as pf:
+        if pf is None:
             return None
         o, times, val = pf
         x = o["initial_position"][:, 0]
@@ -199,14 +209,8 @@ def plot_rotation_wave_plane(results, path, ntimes=5):
 
 
 def plot_rotation_wave_spherical(results, path, ntimes=4):
-    fn = os.path.join(results, "rotation_wave_spherical.h5")
-    if not os.path.exists(fn):
-        _skip(f"rotation_wave_spherical.h5 not in {results}")
-        return None
-    with h5py.File(fn, "r") as f:
-        pf = _probe_field(f, "plane_z0", "angular_velocity")
+    with _open_probe(results, "rotation_wave_spherical", "plane_z0", "angular_velocity") as pf:
         if pf is None:
-            _skip("rotation_wave_spherical.h5 has no probe 'plane_z0' with angular_velocity")
             return None
         o, times, val = pf
         ax_name = o.attrs.get("axis", "z")
