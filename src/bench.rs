@@ -20,6 +20,8 @@ pub struct BenchResult {
     pub steps: u64,
     pub seconds: f64,
     pub bytes_per_automaton: f64,
+    /// Per-stage times of the timed steps.
+    pub counters: crate::counters::Counters,
 }
 
 impl BenchResult {
@@ -94,6 +96,7 @@ pub fn run_one(
         for _ in 0..2 {
             sim.step().expect("bench stays stable");
         }
+        sim.counters = Default::default();
         let t0 = Instant::now();
         for _ in 0..steps {
             sim.step().expect("bench stays stable");
@@ -108,6 +111,7 @@ pub fn run_one(
             steps,
             seconds,
             bytes_per_automaton: sim.sys.bytes_per_automaton(),
+            counters: sim.counters.clone(),
         }
     })
 }
@@ -140,4 +144,14 @@ pub fn row(r: &BenchResult) -> String {
         r.bond_steps_per_second(),
         r.bytes_per_automaton
     )
+}
+
+/// Thread-time per automaton-step of every stage (ns), one line.
+pub fn stage_line(r: &BenchResult) -> String {
+    let per = 1e9 / (r.automata as f64 * r.steps as f64);
+    crate::counters::STAGES
+        .iter()
+        .map(|&s| format!("{} {:.1}", s.name(), r.counters.get(s).as_secs_f64() * per))
+        .collect::<Vec<_>>()
+        .join(" | ")
 }

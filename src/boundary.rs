@@ -108,15 +108,27 @@ pub fn refresh_ghost_kinematics(sys: &mut System) {
 
 /// Halo step, derived fields: ghosts take the εv (and the averaged Ω) of their source.
 pub fn refresh_ghost_strain(sys: &mut System) {
+    refresh_ghost_volumetric(sys);
+    refresh_ghost_rotation(sys);
+}
+
+/// Halo step: ghosts take the εv of their source.
+pub fn refresh_ghost_volumetric(sys: &mut System) {
     let n = sys.n_real;
-    let mode = sys.rotation.mode;
     for (k, g) in sys.ghosts.iter().enumerate() {
-        let s = g.source as usize;
-        sys.eps_v[n + k] = sys.eps_v[s];
-        match mode {
-            RotationMode::Averaged => sys.omega[n + k] = g.axial(sys.omega[s]),
-            RotationMode::Cosserat => sys.omega_macro[n + k] = g.axial(sys.omega_macro[s]),
-            _ => {}
-        }
+        sys.eps_v[n + k] = sys.eps_v[g.source as usize];
+    }
+}
+
+/// Halo step: ghosts take the mirrored averaged Ω of their source (averaged, cosserat).
+pub fn refresh_ghost_rotation(sys: &mut System) {
+    let n = sys.n_real;
+    let target = match sys.rotation.mode {
+        RotationMode::Averaged => &mut sys.omega,
+        RotationMode::Cosserat => &mut sys.omega_macro,
+        _ => return,
+    };
+    for (k, g) in sys.ghosts.iter().enumerate() {
+        target[n + k] = g.axial(target[g.source as usize]);
     }
 }

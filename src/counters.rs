@@ -9,8 +9,10 @@ pub enum Stage {
     Strain,
     /// Pass B: bond state update.
     Bonds,
-    /// Pass C: force and moment gather.
+    /// Pass C1: the force and moment of every bond.
     Forces,
+    /// Pass C2: the gather of bond forces and moments per automaton.
+    Gather,
     /// Kicks and drift.
     Integrate,
     /// Constraints, ghosts (halo) and loads.
@@ -19,10 +21,11 @@ pub enum Stage {
     Output,
 }
 
-pub const STAGES: [Stage; 6] = [
+pub const STAGES: [Stage; 7] = [
     Stage::Strain,
     Stage::Bonds,
     Stage::Forces,
+    Stage::Gather,
     Stage::Integrate,
     Stage::Boundary,
     Stage::Output,
@@ -33,7 +36,8 @@ impl Stage {
         match self {
             Stage::Strain => "strain (pass A)",
             Stage::Bonds => "bonds (pass B)",
-            Stage::Forces => "forces (pass C)",
+            Stage::Forces => "forces (pass C1)",
+            Stage::Gather => "gather (pass C2)",
             Stage::Integrate => "integration",
             Stage::Boundary => "boundary/halo",
             Stage::Output => "output",
@@ -43,7 +47,7 @@ impl Stage {
 
 #[derive(Clone, Debug, Default)]
 pub struct Counters {
-    totals: [Duration; 6],
+    totals: [Duration; 7],
 }
 
 impl Counters {

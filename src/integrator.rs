@@ -179,7 +179,9 @@ impl Simulation {
     fn compute_forces(&mut self, t: f64) {
         let sys = &mut self.sys;
         self.counters
-            .time(Stage::Forces, || StepKernels::gather_forces(sys));
+            .time(Stage::Forces, || StepKernels::bond_forces(sys));
+        self.counters
+            .time(Stage::Gather, || StepKernels::gather(sys));
         let loads = &self.loads;
         self.counters.time(Stage::Boundary, || {
             for l in loads {
@@ -264,10 +266,18 @@ impl Simulation {
             .time(Stage::Integrate, || Self::drift(sys, dt));
         self.counters
             .time(Stage::Boundary, || boundary::refresh_ghost_kinematics(sys));
-        self.compute_strain();
-        let sys = &mut self.sys;
+        // Ω (averaged, cosserat) before the bond update that uses it; the bond pass also
+        // measures every bond's stretch, from which εv follows.
+        self.counters
+            .time(Stage::Strain, || StepKernels::rotation_average(sys));
+        self.counters
+            .time(Stage::Boundary, || boundary::refresh_ghost_rotation(sys));
         self.counters
             .time(Stage::Bonds, || StepKernels::update_bonds(sys, dt));
+        self.counters
+            .time(Stage::Strain, || StepKernels::volumetric_strain(sys));
+        self.counters
+            .time(Stage::Boundary, || boundary::refresh_ghost_volumetric(sys));
 
         // Load work: ½(F_n + F_{n+1})·Δx with Δx = Δt v_{n+½}.
         let mut work = 0.0;
@@ -336,7 +346,10 @@ impl Simulation {
         self.external_work += work;
         self.step += 1;
         self.time = t_new;
-        self.check_stability()
+        let t0 = std::time::Instant::now();
+        let status = self.check_stability();
+        self.counters.add(Stage::Integrate, t0.elapsed());
+        status
     }
 
     fn check_stability(&self) -> Result<(), Instability> {

@@ -20,5 +20,6 @@ pub mod report;
 pub mod rotation;
 pub mod run;
 pub mod scenario;
+pub mod simd;
 pub mod system;
 pub mod units;

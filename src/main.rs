@@ -260,8 +260,8 @@ fn cmd_check(scenario: &Path, set: &[String]) -> Result<ExitCode, Failure> {
 fn cmd_bench(quick: bool, threads: &[usize]) -> Result<ExitCode, Failure> {
     let cases: Vec<(Packing, RotationMode, usize, u64)> = if quick {
         vec![
-            (Packing::Cubic, RotationMode::Independent, 22, 20),
-            (Packing::Fcc, RotationMode::Independent, 22, 20),
+            (Packing::Cubic, RotationMode::Independent, 22, 200),
+            (Packing::Fcc, RotationMode::Independent, 22, 100),
         ]
     } else {
         vec![
@@ -280,6 +280,9 @@ fn cmd_bench(quick: bool, threads: &[usize]) -> Result<ExitCode, Failure> {
         for &t in threads {
             let r = bench::run_one(p, m, n, t, steps);
             println!("{}", bench::row(&r));
+            if std::env::var_os("MDCA_BENCH_STAGES").is_some() {
+                println!("  ns/automaton-step: {}", bench::stage_line(&r));
+            }
         }
     }
     Ok(ExitCode::SUCCESS)

@@ -64,6 +64,9 @@ pub struct System {
     pub tau_couple: Vec<DVec3>,
     /// Accumulated relative rotation ∫(ω_i − ω_j)dt (independent mode only).
     pub phi: Vec<DVec3>,
+    /// ½S(r − r0) of every bond at the current positions (written by the bond pass, summed
+    /// into εv).
+    pub stretch: Vec<f64>,
     /// Work arrays of the force pass: the force on the first end of each bond, and the
     /// relative-rotation moment on it (modes with an own rotation; empty otherwise).
     pub bond_force: Vec<DVec3>,
@@ -166,6 +169,7 @@ impl System {
             } else {
                 Vec::new()
             },
+            stretch: vec![0.0; nb],
             bond_force: vec![DVec3::ZERO; nb],
             bond_moment: if rotation.mode.has_own_dof() {
                 vec![DVec3::ZERO; nb]
@@ -314,7 +318,7 @@ impl System {
         let per_all = n_all * (3 * v3 + 8) + self.omega_macro.len() * v3;
         let per_real = self.n_real * (4 * v3 + 3 * 8) + self.a_inv.len() * 48;
         let nb = self.n_bonds();
-        let per_bond = nb * (8 + 1 + 8 + 8 + v3)
+        let per_bond = nb * (8 + 1 + 8 + 8 + v3 + 8)
             + (self.phi.len() + self.tau_couple.len()) * v3
             + (self.bond_force.len() + self.bond_moment.len()) * v3
             + self.adj.len() * 4

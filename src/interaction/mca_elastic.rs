@@ -20,8 +20,10 @@
 //! keeps the memory per automaton low.
 
 use crate::rotation::RotationMode;
+use crate::simd::{LANES, Lanes, Vec3s};
 use crate::system::{SECOND_END, System};
 use glam::DVec3;
+use multiversion::multiversion;
 use rayon::prelude::*;
 
 /// Material constants the kernels need.
@@ -87,167 +89,417 @@ pub fn rotate_about(x: DVec3, n: DVec3, angle: f64) -> DVec3 {
     x + nx * sin + n.cross(nx) * one_minus_cos
 }
 
+/// Bonds per task of the parallel bond passes (a multiple of the SIMD width).
+const BOND_CHUNK: usize = 4096;
+
+/// Read-only inputs of the bond-update kernel.
+struct BondUpdateInputs<'a> {
+    pos: &'a [DVec3],
+    vel: &'a [DVec3],
+    omega: &'a [DVec3],
+    omega_macro: &'a [DVec3],
+    ends: &'a [[u32; 2]],
+    image: &'a [u8],
+    shifts: &'a [DVec3; 27],
+    r0: &'a [f64],
+    area: &'a [f64],
+    dt: f64,
+    g2: f64,
+    alpha2: f64,
+    micro_share: f64,
+}
+
+/// Bond state of one chunk, written by the bond-update kernel (`phi` and `couple` are empty
+/// in the modes that do not keep them).
+struct BondChunk<'a> {
+    first: usize,
+    tau: &'a mut [DVec3],
+    phi: &'a mut [DVec3],
+    couple: &'a mut [DVec3],
+    stretch: &'a mut [f64],
+}
+
+/// Bond ids of the N lanes starting at `first + c`; lanes past the chunk repeat its last
+/// bond (computed, never stored).
+#[inline(always)]
+fn lane_ids<const N: usize>(first: usize, c: usize, len: usize) -> [usize; N] {
+    let mut ids = [0usize; N];
+    for (l, id) in ids.iter_mut().enumerate() {
+        *id = first + (c + l).min(len - 1);
+    }
+    ids
+}
+
+/// Rotate x about unit axis n by a small angle, N lanes (the same operations as
+/// `rotate_about`).
+#[inline(always)]
+fn rotate_about_lanes<const N: usize>(x: Vec3s<N>, n: Vec3s<N>, angle: Lanes<N>) -> Vec3s<N> {
+    let a2 = angle * angle;
+    let sin = angle * (1.0 - a2 / 6.0);
+    let one_minus_cos = 0.5 * a2 * (1.0 - a2 / 12.0);
+    let nx = n.cross(x);
+    x + nx * sin + n.cross(nx) * one_minus_cos
+}
+
+/// Pass B for one chunk of bonds, N at a time: rotate and increment τ (and Δφ, τ_c), and
+/// store the stretch ½S(r − r0) of each bond for the volumetric strain.
+#[multiversion(targets("x86_64+avx2"))]
+fn update_bond_chunk<const MODE: u8, const N: usize>(inp: &BondUpdateInputs, out: BondChunk) {
+    let len = out.tau.len();
+    let dt = inp.dt;
+    let mut c = 0;
+    while c < len {
+        let ids: [usize; N] = lane_ids(out.first, c, len);
+        let i: [usize; N] = ids.map(|b| inp.ends[b][0] as usize);
+        let j: [usize; N] = ids.map(|b| inp.ends[b][1] as usize);
+        let r = Vec3s::<N>::from_fn(|l| {
+            inp.pos[j[l]] + inp.shifts[inp.image[ids[l]] as usize] - inp.pos[i[l]]
+        });
+        let du = (Vec3s::gather(inp.vel, &j) - Vec3s::gather(inp.vel, &i)) * dt;
+        let length = r.length();
+        let n = r * length.recip();
+        // The axis before the drift is r − Δu (no stored normal needed). The increment
+        // uses the mid-step vector r − Δu/2, which keeps it second order (an end-of-step
+        // axis leaves an O(Δt²) error per step in a rotating pair).
+        let n_old = (r - du).normalize();
+        let r_mid = r - du * 0.5;
+        let (wi, wj) = match MODE {
+            MODE_NONE => (Vec3s::zero(), Vec3s::zero()),
+            MODE_COSSERAT => (
+                Vec3s::gather(inp.omega_macro, &i),
+                Vec3s::gather(inp.omega_macro, &j),
+            ),
+            _ => (Vec3s::gather(inp.omega, &i), Vec3s::gather(inp.omega, &j)),
+        };
+        let mut w_sum = wi + wj;
+        // Δl = Δu⊥ − (r/2)(ω̃_i + ω̃_j)Δt × n at mid-step.
+        let inv_len_mid = r_mid.length().recip();
+        let dl = du
+            - r_mid * (r_mid.dot(du) * inv_len_mid * inv_len_mid)
+            - (w_sum * (0.5 * dt)).cross(r_mid);
+        // Cosserat couple slip −(r/2)((φ̇_i − Ω_i) + (φ̇_j − Ω_j))Δt × n.
+        let mut dl_couple = Vec3s::zero();
+        let mut micro = (Vec3s::zero(), Vec3s::zero());
+        if MODE == MODE_COSSERAT || MODE == MODE_INDEPENDENT {
+            micro = (Vec3s::gather(inp.omega, &i), Vec3s::gather(inp.omega, &j));
+        }
+        if MODE == MODE_COSSERAT {
+            let micro_sum = micro.0 + micro.1;
+            dl_couple = -((micro_sum - w_sum) * (0.5 * dt)).cross(r_mid);
+            w_sum += (micro_sum - w_sum) * inp.micro_share;
+        }
+        // τ ⊥ n_old, so the rotation n_old → n reduces to τ − (τ·n)(n_old + n)/(1 + n_old·n).
+        let inv_c1 = (1.0 + n_old.dot(n)).recip();
+        let tau = Vec3s::from_fn(|l| out.tau[(c + l).min(len - 1)]);
+        let mut t = tau - (n_old + n) * (tau.dot(n) * inv_c1);
+        let spin = 0.5 * w_sum.dot(r_mid) * inv_len_mid * dt;
+        if MODE != MODE_NONE {
+            t = rotate_about_lanes(t, n, spin);
+        }
+        // Compliance q_ij/(2G) + q_ji/(2G) = r/(2G) at mid-step.
+        t += dl * (inp.g2 * inv_len_mid);
+        let tau_new = t - n * t.dot(n);
+        let stretch =
+            Lanes::<N>::from_fn(|l| 0.5 * inp.area[ids[l]] * (length.0[l] - inp.r0[ids[l]]));
+        let couple_new = if MODE == MODE_COSSERAT {
+            let cpl = Vec3s::from_fn(|l| out.couple[(c + l).min(len - 1)]);
+            let mut tc = cpl - (n_old + n) * (cpl.dot(n) * inv_c1);
+            tc = rotate_about_lanes(tc, n, spin);
+            tc += dl_couple * (inp.alpha2 * inv_len_mid);
+            tc - n * tc.dot(n)
+        } else {
+            Vec3s::zero()
+        };
+        let phi_new = if MODE == MODE_COSSERAT || MODE == MODE_INDEPENDENT {
+            // Δφ has a twist part along n_old, so it takes the full Rodrigues rotation.
+            let p = Vec3s::from_fn(|l| out.phi[(c + l).min(len - 1)]);
+            let k = n_old.cross(n);
+            let kp = k.cross(p);
+            let q = rotate_about_lanes(p + kp + k.cross(kp) * inv_c1, n, spin);
+            q + (micro.0 - micro.1) * dt
+        } else {
+            Vec3s::zero()
+        };
+        for l in 0..N.min(len - c) {
+            out.tau[c + l] = tau_new.lane(l);
+            out.stretch[c + l] = stretch.0[l];
+            if MODE == MODE_COSSERAT {
+                out.couple[c + l] = couple_new.lane(l);
+            }
+            if MODE == MODE_COSSERAT || MODE == MODE_INDEPENDENT {
+                out.phi[c + l] = phi_new.lane(l);
+            }
+        }
+        c += N;
+    }
+}
+
+/// Stretch ½S(r − r0) of one chunk of bonds, N at a time (no bond update).
+#[allow(clippy::too_many_arguments)]
+#[multiversion(targets("x86_64+avx2"))]
+fn stretch_chunk<const N: usize>(
+    pos: &[DVec3],
+    ends: &[[u32; 2]],
+    image: &[u8],
+    shifts: &[DVec3; 27],
+    r0: &[f64],
+    area: &[f64],
+    first: usize,
+    out: &mut [f64],
+) {
+    let len = out.len();
+    let mut c = 0;
+    while c < len {
+        let ids: [usize; N] = lane_ids(first, c, len);
+        let r = Vec3s::<N>::from_fn(|l| {
+            let [i, j] = ends[ids[l]];
+            pos[j as usize] + shifts[image[ids[l]] as usize] - pos[i as usize]
+        });
+        let length = r.length();
+        let stretch = Lanes::<N>::from_fn(|l| 0.5 * area[ids[l]] * (length.0[l] - r0[ids[l]]));
+        let valid = N.min(len - c);
+        out[c..c + valid].copy_from_slice(&stretch.0[..valid]);
+        c += N;
+    }
+}
+
+/// Read-only inputs of the elastic bond-force kernel.
+struct BondForceInputs<'a> {
+    p: ElasticParams,
+    pos: &'a [DVec3],
+    eps_v: &'a [f64],
+    tau: &'a [DVec3],
+    tau_couple: &'a [DVec3],
+    phi: &'a [DVec3],
+    ends: &'a [[u32; 2]],
+    image: &'a [u8],
+    shifts: &'a [DVec3; 27],
+    r0: &'a [f64],
+    area: &'a [f64],
+}
+
+/// Pass C1 without pair viscosity for one chunk of bonds, N at a time: F_b and K_b (the
+/// same operations as `bond_force`).
+#[multiversion(targets("x86_64+avx2"))]
+fn bond_force_chunk<const OWN: bool, const COUPLE: bool, const N: usize>(
+    inp: &BondForceInputs,
+    first: usize,
+    force_out: &mut [DVec3],
+    moment_out: &mut [DVec3],
+) {
+    let len = force_out.len();
+    let p = &inp.p;
+    let mut c = 0;
+    while c < len {
+        let ids: [usize; N] = lane_ids(first, c, len);
+        let i: [usize; N] = ids.map(|b| inp.ends[b][0] as usize);
+        let j: [usize; N] = ids.map(|b| inp.ends[b][1] as usize);
+        let r = Vec3s::<N>::from_fn(|l| {
+            inp.pos[j[l]] + inp.shifts[inp.image[ids[l]] as usize] - inp.pos[i[l]]
+        });
+        let length = r.length();
+        let n = r * length.recip();
+        let r0 = Lanes::<N>::from_fn(|l| inp.r0[ids[l]]);
+        let area = Lanes::from_fn(|l| inp.area[ids[l]]);
+        let eps = (length - r0) / r0;
+        let eps_v_sum = Lanes::from_fn(|l| inp.eps_v[i[l]] + inp.eps_v[j[l]]);
+        let sigma = 2.0 * p.shear_modulus * eps + 0.5 * p.lambda * eps_v_sum;
+        let tau = if COUPLE {
+            Vec3s::from_fn(|l| inp.tau[ids[l]] + inp.tau_couple[ids[l]])
+        } else {
+            Vec3s::from_fn(|l| inp.tau[ids[l]])
+        };
+        let force = (n * sigma + tau) * area;
+        let k = if OWN {
+            let phi = Vec3s::from_fn(|l| inp.phi[ids[l]]);
+            let twist = n * phi.dot(n);
+            -((twist * p.c_t + (phi - twist) * p.c_b) * (area * length))
+        } else {
+            Vec3s::zero()
+        };
+        for l in 0..N.min(len - c) {
+            force_out[c + l] = force.lane(l);
+            if OWN {
+                moment_out[c + l] = k.lane(l);
+            }
+        }
+        c += N;
+    }
+}
+
 impl StepKernels {
-    /// Pass A (per real automaton): εv_i, and in averaged and cosserat modes
-    /// Ω_i = A⁻¹ Σ r × (v_j − v_i), written into `omega` (averaged) or `omega_macro`
-    /// (cosserat). Ghost values are filled by the halo step afterwards.
+    /// Pass A (per real automaton): εv_i from the current positions, and in averaged and
+    /// cosserat modes Ω_i (see `rotation_average`). Ghost values are filled by the halo step.
     pub fn strain_and_average(sys: &mut System) {
-        let n = sys.n_real;
-        let (pos, vel, ends, image, shifts) =
-            (&sys.pos, &sys.vel, &sys.ends, &sys.image, &sys.image_shifts);
-        let (r0, area, inv_v, adj, start) = (
+        Self::stretch(sys);
+        Self::volumetric_strain(sys);
+        Self::rotation_average(sys);
+    }
+
+    /// The stretch ½S(r − r0) of every bond from the current positions.
+    pub fn stretch(sys: &mut System) {
+        let (pos, ends, image, shifts, r0, area) = (
+            &sys.pos,
+            &sys.ends,
+            &sys.image,
+            &sys.image_shifts,
             &sys.r0,
             &sys.area,
-            &sys.inv_volume,
-            &sys.adj,
-            &sys.adj_start,
         );
-        let volumetric = |i: usize| {
-            let mut ev = 0.0;
-            for &e in &adj[start[i] as usize..start[i + 1] as usize] {
-                let b = (e & !SECOND_END) as usize;
-                let len = pair_vector(pos, shifts, ends[b], image[b]).length();
-                // q0 S ε with q0 = r0/2 and ε = (r − r0)/r0.
-                ev += 0.5 * area[b] * (len - r0[b]);
-            }
-            ev * inv_v[i]
-        };
+        sys.stretch
+            .par_chunks_mut(BOND_CHUNK)
+            .enumerate()
+            .for_each(|(k, out)| {
+                stretch_chunk::<LANES>(pos, ends, image, shifts, r0, area, k * BOND_CHUNK, out)
+            });
+    }
+
+    /// εv_i = (1/V_i) Σ q0 S ε_ij (q0 = r0/2): the bond stretches summed in adjacency order.
+    pub fn volumetric_strain(sys: &mut System) {
+        let n = sys.n_real;
+        let (stretch, inv_v, adj, start) =
+            (&sys.stretch, &sys.inv_volume, &sys.adj, &sys.adj_start);
         sys.eps_v[..n]
             .par_iter_mut()
             .enumerate()
             .with_min_len(MIN_LEN)
-            .for_each(|(i, out)| *out = volumetric(i));
-        if sys.rotation.mode.uses_average() {
-            let a_inv = &sys.a_inv;
-            let target = if sys.rotation.mode == RotationMode::Cosserat {
-                &mut sys.omega_macro
-            } else {
-                &mut sys.omega
-            };
-            target[..n]
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(MIN_LEN)
-                .for_each(|(i, out)| {
-                    let mut l = DVec3::ZERO;
-                    for &e in &adj[start[i] as usize..start[i + 1] as usize] {
-                        let b = (e & !SECOND_END) as usize;
-                        let [bi, bj] = ends[b];
-                        let r = pair_vector(pos, shifts, ends[b], image[b]);
-                        // r_ij × (v_j − v_i) is the same seen from either end.
-                        l += r.cross(vel[bj as usize] - vel[bi as usize]);
-                    }
-                    let m = a_inv[i];
-                    *out = DVec3::new(
-                        m[0] * l.x + m[3] * l.y + m[4] * l.z,
-                        m[3] * l.x + m[1] * l.y + m[5] * l.z,
-                        m[4] * l.x + m[5] * l.y + m[2] * l.z,
-                    );
-                });
-        }
+            .for_each(|(i, out)| {
+                let mut ev = 0.0;
+                for &e in &adj[start[i] as usize..start[i + 1] as usize] {
+                    ev += stretch[(e & !SECOND_END) as usize];
+                }
+                *out = ev * inv_v[i];
+            });
     }
 
-    /// Pass B (per bond): objective update of τ (and Δφ in independent mode) over one step.
-    /// Positions are at the end of the drift, velocities at the half step.
-    pub fn update_bonds(sys: &mut System, dt: f64) {
-        match mode_code(sys.rotation.mode) {
-            MODE_NONE => Self::update_bonds_mode::<MODE_NONE>(sys, dt),
-            MODE_INDEPENDENT => Self::update_bonds_mode::<MODE_INDEPENDENT>(sys, dt),
-            MODE_COSSERAT => Self::update_bonds_mode::<MODE_COSSERAT>(sys, dt),
-            _ => Self::update_bonds_mode::<MODE_AVERAGED>(sys, dt),
+    /// Averaged and cosserat modes: Ω_i = A⁻¹ Σ r × (v_j − v_i), written into `omega`
+    /// (averaged) or `omega_macro` (cosserat); nothing in the other modes.
+    pub fn rotation_average(sys: &mut System) {
+        if !sys.rotation.mode.uses_average() {
+            return;
         }
-    }
-
-    fn update_bonds_mode<const MODE: u8>(sys: &mut System, dt: f64) {
-        let g = sys.material.shear_modulus;
-        let g2 = 2.0 * g;
-        let (pos, vel, omega) = (&sys.pos, &sys.vel, &sys.omega);
-        // Cosserat: the symmetric part follows Ω (modulus G), the couple part φ̇ − Ω (α_c).
-        let omega_macro = &sys.omega_macro;
-        let alpha2 = 2.0 * sys.rotation.alpha_c;
-        // The stored τ turns with the micro spin at α_c ≥ G, with the macro spin at α_c = 0,
-        // and in between with the blend: exact in both limits (modes b and c), and objective,
-        // because a superposed rigid rotation shifts φ̇ and Ω alike.
-        let micro_share = (sys.rotation.alpha_c / g).min(1.0);
-        let (ends, image, shifts) = (&sys.ends, &sys.image, &sys.image_shifts);
-        let bond = move |b: usize,
-                         tau: &mut DVec3,
-                         phi: Option<&mut DVec3>,
-                         couple: Option<&mut DVec3>| {
-            let e = ends[b];
-            let (i, j) = (e[0] as usize, e[1] as usize);
-            let r = pair_vector(pos, shifts, e, image[b]);
-            let du = (vel[j] - vel[i]) * dt;
-            let inv_len = 1.0 / r.length();
-            let n = r * inv_len;
-            // The axis before the drift is r − Δu (no stored normal needed). The increment
-            // uses the mid-step vector r − Δu/2, which keeps it second order (an end-of-step
-            // axis leaves an O(Δt²) error per step in a rotating pair).
-            let n_old = (r - du).normalize();
-            let r_mid = r - du * 0.5;
-            let (wi, wj) = match MODE {
-                MODE_NONE => (DVec3::ZERO, DVec3::ZERO),
-                MODE_COSSERAT => (omega_macro[i], omega_macro[j]),
-                _ => (omega[i], omega[j]),
-            };
-            let mut w_sum = wi + wj;
-            // Δl = Δu⊥ − (r/2)(ω̃_i + ω̃_j)Δt × n at mid-step.
-            let inv_len_mid = 1.0 / r_mid.length();
-            let dl = du
-                - r_mid * (r_mid.dot(du) * inv_len_mid * inv_len_mid)
-                - (w_sum * (0.5 * dt)).cross(r_mid);
-            // Cosserat couple slip −(r/2)((φ̇_i − Ω_i) + (φ̇_j − Ω_j))Δt × n.
-            let mut dl_couple = DVec3::ZERO;
-            if MODE == MODE_COSSERAT {
-                let micro_sum = omega[i] + omega[j];
-                dl_couple = -((micro_sum - w_sum) * (0.5 * dt)).cross(r_mid);
-                w_sum += (micro_sum - w_sum) * micro_share;
-            }
-            // τ ⊥ n_old, so the rotation n_old → n reduces to τ − (τ·n)(n_old + n)/(1 + n_old·n).
-            let inv_c1 = 1.0 / (1.0 + n_old.dot(n));
-            let mut t = *tau - (n_old + n) * (tau.dot(n) * inv_c1);
-            let spin = 0.5 * w_sum.dot(r_mid) * inv_len_mid * dt;
-            if MODE != MODE_NONE {
-                t = rotate_about(t, n, spin);
-            }
-            // Compliance q_ij/(2G) + q_ji/(2G) = r/(2G) at mid-step.
-            t += dl * (g2 * inv_len_mid);
-            *tau = t - n * t.dot(n);
-            if let Some(c) = couple {
-                let mut tc = *c - (n_old + n) * (c.dot(n) * inv_c1);
-                tc = rotate_about(tc, n, spin);
-                tc += dl_couple * (alpha2 * inv_len_mid);
-                *c = tc - n * tc.dot(n);
-            }
-            if let Some(p) = phi {
-                // Δφ has a twist part along n_old, so it takes the full Rodrigues rotation.
-                let k = n_old.cross(n);
-                let kp = k.cross(*p);
-                let q = rotate_about(*p + kp + k.cross(kp) * inv_c1, n, spin);
-                *p = q + (omega[i] - omega[j]) * dt;
-            }
-        };
-        if MODE == MODE_COSSERAT {
-            sys.tau
-                .par_iter_mut()
-                .zip(sys.phi.par_iter_mut())
-                .zip(sys.tau_couple.par_iter_mut())
-                .enumerate()
-                .with_min_len(MIN_LEN)
-                .for_each(|(b, ((t, p), c))| bond(b, t, Some(p), Some(c)));
-        } else if MODE == MODE_INDEPENDENT {
-            sys.tau
-                .par_iter_mut()
-                .zip(sys.phi.par_iter_mut())
-                .enumerate()
-                .with_min_len(MIN_LEN)
-                .for_each(|(b, (t, p))| bond(b, t, Some(p), None));
+        let n = sys.n_real;
+        let (pos, vel, ends, image, shifts) =
+            (&sys.pos, &sys.vel, &sys.ends, &sys.image, &sys.image_shifts);
+        let (adj, start, a_inv) = (&sys.adj, &sys.adj_start, &sys.a_inv);
+        let target = if sys.rotation.mode == RotationMode::Cosserat {
+            &mut sys.omega_macro
         } else {
-            sys.tau
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(MIN_LEN)
-                .for_each(|(b, t)| bond(b, t, None, None));
+            &mut sys.omega
+        };
+        target[..n]
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(MIN_LEN)
+            .for_each(|(i, out)| {
+                let mut l = DVec3::ZERO;
+                for &e in &adj[start[i] as usize..start[i + 1] as usize] {
+                    let b = (e & !SECOND_END) as usize;
+                    let [bi, bj] = ends[b];
+                    let r = pair_vector(pos, shifts, ends[b], image[b]);
+                    // r_ij × (v_j − v_i) is the same seen from either end.
+                    l += r.cross(vel[bj as usize] - vel[bi as usize]);
+                }
+                let m = a_inv[i];
+                *out = DVec3::new(
+                    m[0] * l.x + m[3] * l.y + m[4] * l.z,
+                    m[3] * l.x + m[1] * l.y + m[5] * l.z,
+                    m[4] * l.x + m[5] * l.y + m[2] * l.z,
+                );
+            });
+    }
+
+    /// Pass B (per bond): objective update of τ (and Δφ, τ_c) over one step, and the stretch
+    /// of every bond at the new positions. Positions are at the end of the drift,
+    /// velocities at the half step, Ω (averaged, cosserat) from `rotation_average`.
+    pub fn update_bonds(sys: &mut System, dt: f64) {
+        Self::update_bonds_lanes::<LANES>(sys, dt)
+    }
+
+    /// Pass B with N bonds per kernel iteration (N = 1 is the scalar reference; every N
+    /// gives the same bits).
+    pub fn update_bonds_lanes<const N: usize>(sys: &mut System, dt: f64) {
+        match mode_code(sys.rotation.mode) {
+            MODE_NONE => Self::update_bonds_mode::<MODE_NONE, N>(sys, dt),
+            MODE_INDEPENDENT => Self::update_bonds_mode::<MODE_INDEPENDENT, N>(sys, dt),
+            MODE_COSSERAT => Self::update_bonds_mode::<MODE_COSSERAT, N>(sys, dt),
+            _ => Self::update_bonds_mode::<MODE_AVERAGED, N>(sys, dt),
+        }
+    }
+
+    fn update_bonds_mode<const MODE: u8, const N: usize>(sys: &mut System, dt: f64) {
+        let g = sys.material.shear_modulus;
+        let inp = BondUpdateInputs {
+            pos: &sys.pos,
+            vel: &sys.vel,
+            omega: &sys.omega,
+            omega_macro: &sys.omega_macro,
+            ends: &sys.ends,
+            image: &sys.image,
+            shifts: &sys.image_shifts,
+            r0: &sys.r0,
+            area: &sys.area,
+            dt,
+            g2: 2.0 * g,
+            // Cosserat: the symmetric part follows Ω (modulus G), the couple part φ̇ − Ω (α_c).
+            alpha2: 2.0 * sys.rotation.alpha_c,
+            // The stored τ turns with the micro spin at α_c ≥ G, with the macro spin at
+            // α_c = 0, and in between with the blend: exact in both limits (modes b and c),
+            // and objective, because a superposed rigid rotation shifts φ̇ and Ω alike.
+            micro_share: (sys.rotation.alpha_c / g).min(1.0),
+        };
+        let chunks = sys
+            .tau
+            .par_chunks_mut(BOND_CHUNK)
+            .zip(sys.stretch.par_chunks_mut(BOND_CHUNK))
+            .enumerate();
+        match MODE {
+            MODE_COSSERAT => chunks
+                .zip(sys.phi.par_chunks_mut(BOND_CHUNK))
+                .zip(sys.tau_couple.par_chunks_mut(BOND_CHUNK))
+                .for_each(|(((k, (tau, stretch)), phi), couple)| {
+                    let first = k * BOND_CHUNK;
+                    update_bond_chunk::<MODE, N>(
+                        &inp,
+                        BondChunk {
+                            first,
+                            tau,
+                            phi,
+                            couple,
+                            stretch,
+                        },
+                    )
+                }),
+            MODE_INDEPENDENT => chunks.zip(sys.phi.par_chunks_mut(BOND_CHUNK)).for_each(
+                |((k, (tau, stretch)), phi)| {
+                    let first = k * BOND_CHUNK;
+                    let couple = &mut [][..];
+                    update_bond_chunk::<MODE, N>(
+                        &inp,
+                        BondChunk {
+                            first,
+                            tau,
+                            phi,
+                            couple,
+                            stretch,
+                        },
+                    )
+                },
+            ),
+            _ => chunks.for_each(|(k, (tau, stretch))| {
+                let first = k * BOND_CHUNK;
+                let (phi, couple) = (&mut [][..], &mut [][..]);
+                update_bond_chunk::<MODE, N>(
+                    &inp,
+                    BondChunk {
+                        first,
+                        tau,
+                        phi,
+                        couple,
+                        stretch,
+                    },
+                )
+            }),
         }
     }
 
@@ -260,20 +512,54 @@ impl StepKernels {
     /// Pass C1 (per bond): the force on the first end F_b (normal, tangential, and with pair
     /// viscosity its viscous part) and the relative-rotation moment K_b, each computed once.
     pub fn bond_forces(sys: &mut System) {
+        Self::bond_forces_lanes::<LANES>(sys)
+    }
+
+    /// Pass C1 with N bonds per kernel iteration (the elastic part; every N gives the same bits).
+    pub fn bond_forces_lanes<const N: usize>(sys: &mut System) {
         use crate::damping::{VISC_NO_SPIN, VISC_OFF, VISC_SPIN};
         let visc = sys.damping.visc_code(sys.rotation.mode);
         let couple = !sys.tau_couple.is_empty();
         match (sys.rotation.mode.has_own_dof(), couple, visc) {
-            (true, false, VISC_OFF) => Self::bond_forces_mode::<true, false, VISC_OFF>(sys),
+            (true, false, VISC_OFF) => Self::elastic_bond_forces::<true, false, N>(sys),
             (true, false, _) => Self::bond_forces_mode::<true, false, VISC_SPIN>(sys),
-            (true, true, VISC_OFF) => Self::bond_forces_mode::<true, true, VISC_OFF>(sys),
+            (true, true, VISC_OFF) => Self::elastic_bond_forces::<true, true, N>(sys),
             (true, true, _) => Self::bond_forces_mode::<true, true, VISC_SPIN>(sys),
-            (_, _, VISC_OFF) => Self::bond_forces_mode::<false, false, VISC_OFF>(sys),
+            (_, _, VISC_OFF) => Self::elastic_bond_forces::<false, false, N>(sys),
             (_, _, VISC_NO_SPIN) => Self::bond_forces_mode::<false, false, VISC_NO_SPIN>(sys),
             _ => Self::bond_forces_mode::<false, false, VISC_SPIN>(sys),
         }
     }
 
+    fn elastic_bond_forces<const OWN: bool, const COUPLE: bool, const N: usize>(sys: &mut System) {
+        let inp = BondForceInputs {
+            p: ElasticParams::of(sys),
+            pos: &sys.pos,
+            eps_v: &sys.eps_v,
+            tau: &sys.tau,
+            tau_couple: &sys.tau_couple,
+            phi: &sys.phi,
+            ends: &sys.ends,
+            image: &sys.image,
+            shifts: &sys.image_shifts,
+            r0: &sys.r0,
+            area: &sys.area,
+        };
+        let forces = sys.bond_force.par_chunks_mut(BOND_CHUNK).enumerate();
+        if OWN {
+            forces
+                .zip(sys.bond_moment.par_chunks_mut(BOND_CHUNK))
+                .for_each(|((k, f), m)| {
+                    bond_force_chunk::<OWN, COUPLE, N>(&inp, k * BOND_CHUNK, f, m)
+                });
+        } else {
+            forces.for_each(|(k, f)| {
+                bond_force_chunk::<OWN, COUPLE, N>(&inp, k * BOND_CHUNK, f, &mut [])
+            });
+        }
+    }
+
+    /// Pass C1 with pair viscosity (quasi-static runs), one bond at a time.
     fn bond_forces_mode<const OWN: bool, const COUPLE: bool, const VISC: u8>(sys: &mut System) {
         let p = ElasticParams::of(sys);
         let (pos, eps_v, tau, phi) = (&sys.pos, &sys.eps_v, &sys.tau, &sys.phi);
