@@ -66,14 +66,14 @@ pub fn block(packing: Packing, mode: RotationMode, layers: usize) -> Simulation 
         },
     };
     let mut sys = System::from_lattice(&lat, steel, rotation);
-    for (i, v) in sys.vel.iter_mut().enumerate().take(sys.n_real) {
+    for i in 0..sys.n_real {
         let h = |k: u64| {
             let x = (i as u64)
                 .wrapping_mul(0x9E37_79B9_7F4A_7C15)
                 .wrapping_add(k.wrapping_mul(0xBF58_476D_1CE4_E5B9));
             ((x >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         };
-        *v = DVec3::new(h(1), h(2), h(3)) * 1e-2;
+        sys.vel.set(i, DVec3::new(h(1), h(2), h(3)) * 1e-2);
     }
     let dt = 0.2 * 2.5e-3 / steel.vp();
     Simulation::new(sys, Constraints::default(), Vec::new(), dt)

@@ -48,11 +48,11 @@ impl Constraints {
             let i = i as usize;
             for a in 0..3 {
                 if mask & (1 << a) != 0 {
-                    sys.vel[i][a] = 0.0;
+                    sys.vel.set_component(i, a, 0.0);
                     if own {
                         for c in 0..3 {
                             if c != a {
-                                sys.omega[i][c] = 0.0;
+                                sys.omega.set_component(i, c, 0.0);
                             }
                         }
                     }
@@ -60,9 +60,9 @@ impl Constraints {
             }
         }
         for &i in &self.fixed {
-            sys.vel[i as usize] = DVec3::ZERO;
+            sys.vel.set(i as usize, DVec3::ZERO);
             if own {
-                sys.omega[i as usize] = DVec3::ZERO;
+                sys.omega.set(i as usize, DVec3::ZERO);
             }
         }
         for p in &self.prescribed {
@@ -74,13 +74,13 @@ impl Constraints {
             };
             if p.components == ALL_COMPONENTS {
                 for &i in &p.automata {
-                    target[i as usize] = v;
+                    target.set(i as usize, v);
                 }
             } else {
                 for &i in &p.automata {
                     for c in 0..3 {
                         if p.components[c] {
-                            target[i as usize][c] = v[c];
+                            target.set_component(i as usize, c, v[c]);
                         }
                     }
                 }
@@ -100,35 +100,23 @@ pub fn refresh_ghost_kinematics(sys: &mut System) {
     let n = sys.n_real;
     for (k, g) in sys.ghosts.iter().enumerate() {
         let s = g.source as usize;
-        sys.pos[n + k] = g.position(sys.pos[s]);
-        sys.vel[n + k] = g.polar(sys.vel[s]);
-        sys.omega[n + k] = g.axial(sys.omega[s]);
+        sys.pos.set(n + k, g.position(sys.pos.get(s)));
+        sys.vel.set(n + k, g.polar(sys.vel.get(s)));
+        sys.omega.set(n + k, g.axial(sys.omega.get(s)));
     }
 }
 
 /// Halo step, derived fields: ghosts take the εv (and the averaged Ω) of their source.
 pub fn refresh_ghost_strain(sys: &mut System) {
-    refresh_ghost_volumetric(sys);
-    refresh_ghost_rotation(sys);
-}
-
-/// Halo step: ghosts take the εv of their source.
-pub fn refresh_ghost_volumetric(sys: &mut System) {
     let n = sys.n_real;
+    let mode = sys.rotation.mode;
     for (k, g) in sys.ghosts.iter().enumerate() {
-        sys.eps_v[n + k] = sys.eps_v[g.source as usize];
-    }
-}
-
-/// Halo step: ghosts take the mirrored averaged Ω of their source (averaged, cosserat).
-pub fn refresh_ghost_rotation(sys: &mut System) {
-    let n = sys.n_real;
-    let target = match sys.rotation.mode {
-        RotationMode::Averaged => &mut sys.omega,
-        RotationMode::Cosserat => &mut sys.omega_macro,
-        _ => return,
-    };
-    for (k, g) in sys.ghosts.iter().enumerate() {
-        target[n + k] = g.axial(target[g.source as usize]);
+        let s = g.source as usize;
+        sys.eps_v[n + k] = sys.eps_v[s];
+        match mode {
+            RotationMode::Averaged => sys.omega.set(n + k, g.axial(sys.omega.get(s))),
+            RotationMode::Cosserat => sys.omega_macro.set(n + k, g.axial(sys.omega_macro.get(s))),
+            _ => {}
+        }
     }
 }

@@ -7,12 +7,10 @@ use std::time::{Duration, Instant};
 pub enum Stage {
     /// Pass A: volumetric strain and averaged rotation.
     Strain,
-    /// Pass B: bond state update.
+    /// Passes B+C fused: bond state update and bond forces.
     Bonds,
-    /// Pass C1: the force and moment of every bond.
+    /// Pass C alone: the forces and moments of a state (initial evaluation).
     Forces,
-    /// Pass C2: the gather of bond forces and moments per automaton.
-    Gather,
     /// Kicks and drift.
     Integrate,
     /// Constraints, ghosts (halo) and loads.
@@ -21,11 +19,10 @@ pub enum Stage {
     Output,
 }
 
-pub const STAGES: [Stage; 7] = [
+pub const STAGES: [Stage; 6] = [
     Stage::Strain,
     Stage::Bonds,
     Stage::Forces,
-    Stage::Gather,
     Stage::Integrate,
     Stage::Boundary,
     Stage::Output,
@@ -35,9 +32,8 @@ impl Stage {
     pub fn name(self) -> &'static str {
         match self {
             Stage::Strain => "strain (pass A)",
-            Stage::Bonds => "bonds (pass B)",
-            Stage::Forces => "forces (pass C1)",
-            Stage::Gather => "gather (pass C2)",
+            Stage::Bonds => "bonds+forces (B+C)",
+            Stage::Forces => "forces (pass C)",
             Stage::Integrate => "integration",
             Stage::Boundary => "boundary/halo",
             Stage::Output => "output",
@@ -47,7 +43,7 @@ impl Stage {
 
 #[derive(Clone, Debug, Default)]
 pub struct Counters {
-    totals: [Duration; 7],
+    totals: [Duration; 6],
 }
 
 impl Counters {

@@ -25,7 +25,6 @@
 
 use crate::system::System;
 use glam::DVec3;
-use rayon::prelude::*;
 
 /// The damping of a run.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -117,7 +116,7 @@ impl PairViscosity {
             1.0 / (a + b)
         };
         let coef = sys
-            .ends
+            .ends()
             .iter()
             .enumerate()
             .map(|(b, e)| {
@@ -233,35 +232,23 @@ pub fn kick(sys: &mut System, h: f64) -> bool {
     match sys.damping {
         Damping::Local { alpha } => {
             let (f, im) = (&sys.force, &sys.inv_mass);
-            sys.vel[..n]
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(4096)
-                .for_each(|(i, v)| *v += local(f[i], *v, alpha) * (h * im[i]));
+            crate::soa::par_map(&mut sys.vel, n, |i, v| {
+                v + local(f.get(i), v, alpha) * (h * im[i])
+            });
             if own {
                 let (m, ij) = (&sys.moment, &sys.inv_inertia);
-                sys.omega[..n]
-                    .par_iter_mut()
-                    .enumerate()
-                    .with_min_len(4096)
-                    .for_each(|(i, w)| *w += local(m[i], *w, alpha) * (h * ij[i]));
+                crate::soa::par_map(&mut sys.omega, n, |i, w| {
+                    w + local(m.get(i), w, alpha) * (h * ij[i])
+                });
             }
             true
         }
         Damping::Global { c } => {
             let (f, im) = (&sys.force, &sys.inv_mass);
-            sys.vel[..n]
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(4096)
-                .for_each(|(i, v)| *v += (f[i] * im[i] - *v * c) * h);
+            crate::soa::par_map(&mut sys.vel, n, |i, v| v + (f.get(i) * im[i] - v * c) * h);
             if own {
                 let (m, ij) = (&sys.moment, &sys.inv_inertia);
-                sys.omega[..n]
-                    .par_iter_mut()
-                    .enumerate()
-                    .with_min_len(4096)
-                    .for_each(|(i, w)| *w += (m[i] * ij[i] - *w * c) * h);
+                crate::soa::par_map(&mut sys.omega, n, |i, w| w + (m.get(i) * ij[i] - w * c) * h);
             }
             true
         }

@@ -5,8 +5,8 @@
 //! 1. half kick v += ½Δt F/m, ω += ½Δt M/J; constraints at t + Δt/2;
 //! 2. drift R += Δt v, θ += Δt ω; halo: ghost kinematics;
 //! 3. pass A: εv (and Ω); halo: ghost εv (and Ω);
-//! 4. pass B: bond state τ, Δφ;
-//! 5. pass C: forces and moments; external loads at t + Δt;
+//! 4. passes B+C, fused per bond: bond state τ, Δφ, then forces and moments;
+//! 5. external loads at t + Δt;
 //! 6. half kick; constraints at t + Δt; instability check.
 
 use crate::boundary::{self, Constraints};
@@ -179,15 +179,19 @@ impl Simulation {
     fn compute_forces(&mut self, t: f64) {
         let sys = &mut self.sys;
         self.counters
-            .time(Stage::Forces, || StepKernels::bond_forces(sys));
-        self.counters
-            .time(Stage::Gather, || StepKernels::gather(sys));
+            .time(Stage::Forces, || StepKernels::gather_forces(sys));
+        self.add_loads(t);
+    }
+
+    /// External forces at time t, added to the internal ones.
+    fn add_loads(&mut self, t: f64) {
+        let sys = &mut self.sys;
         let loads = &self.loads;
         self.counters.time(Stage::Boundary, || {
             for l in loads {
                 let f = l.force_at(t);
                 for &i in &l.automata {
-                    sys.force[i as usize] += f;
+                    sys.force.add(i as usize, f);
                 }
             }
         });
@@ -203,9 +207,9 @@ impl Simulation {
             for (k, &i) in p.automata.iter().enumerate() {
                 let i = i as usize;
                 prev[k] = if p.angular {
-                    (self.sys.moment[i], self.sys.omega[i])
+                    (self.sys.moment.get(i), self.sys.omega.get(i))
                 } else {
-                    (self.sys.force[i], self.sys.vel[i])
+                    (self.sys.force.get(i), self.sys.vel.get(i))
                 };
             }
         }
@@ -217,37 +221,17 @@ impl Simulation {
             return;
         }
         let n = sys.n_real;
-        let (f, im) = (&sys.force, &sys.inv_mass);
-        sys.vel[..n]
-            .par_iter_mut()
-            .enumerate()
-            .with_min_len(4096)
-            .for_each(|(i, v)| *v += f[i] * (h * im[i]));
+        crate::soa::par_add_scaled(&mut sys.vel, n, &sys.force, &sys.inv_mass, h);
         if sys.rotation.mode.has_own_dof() {
-            let (m, ij) = (&sys.moment, &sys.inv_inertia);
-            sys.omega[..n]
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(4096)
-                .for_each(|(i, w)| *w += m[i] * (h * ij[i]));
+            crate::soa::par_add_scaled(&mut sys.omega, n, &sys.moment, &sys.inv_inertia, h);
         }
     }
 
     fn drift(sys: &mut System, dt: f64) {
         let n = sys.n_real;
-        let vel = &sys.vel;
-        sys.pos[..n]
-            .par_iter_mut()
-            .enumerate()
-            .with_min_len(4096)
-            .for_each(|(i, x)| *x += vel[i] * dt);
+        crate::soa::par_add_uniform(&mut sys.pos, n, &sys.vel, dt);
         if sys.rotation.mode != crate::rotation::RotationMode::None {
-            let omega = &sys.omega;
-            sys.theta
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(4096)
-                .for_each(|(i, th)| *th += omega[i] * dt);
+            crate::soa::par_add_uniform(&mut sys.theta, n, &sys.omega, dt);
         }
     }
 
@@ -266,25 +250,19 @@ impl Simulation {
             .time(Stage::Integrate, || Self::drift(sys, dt));
         self.counters
             .time(Stage::Boundary, || boundary::refresh_ghost_kinematics(sys));
-        // Ω (averaged, cosserat) before the bond update that uses it; the bond pass also
-        // measures every bond's stretch, from which εv follows.
-        self.counters
-            .time(Stage::Strain, || StepKernels::rotation_average(sys));
-        self.counters
-            .time(Stage::Boundary, || boundary::refresh_ghost_rotation(sys));
-        self.counters
-            .time(Stage::Bonds, || StepKernels::update_bonds(sys, dt));
-        self.counters
-            .time(Stage::Strain, || StepKernels::volumetric_strain(sys));
-        self.counters
-            .time(Stage::Boundary, || boundary::refresh_ghost_volumetric(sys));
+        self.compute_strain();
+        // Passes B and C fused: each bond is updated, then its force added, in one visit.
+        let sys = &mut self.sys;
+        self.counters.time(Stage::Bonds, || {
+            StepKernels::update_bonds_and_forces(sys, dt)
+        });
 
         // Load work: ½(F_n + F_{n+1})·Δx with Δx = Δt v_{n+½}.
         let mut work = 0.0;
         for (l, w) in self.loads.iter().zip(&self.load_weights) {
             let f = 0.5 * (l.force_at(self.time) + l.force_at(t_new));
             for (&i, &wi) in l.automata.iter().zip(w) {
-                work += wi * f.dot(self.sys.vel[i as usize]) * dt;
+                work += wi * f.dot(self.sys.vel.get(i as usize)) * dt;
             }
         }
         for (p, vh) in self
@@ -296,14 +274,14 @@ impl Simulation {
             for (k, &i) in p.automata.iter().enumerate() {
                 let i = i as usize;
                 vh[k] = if p.angular {
-                    self.sys.omega[i]
+                    self.sys.omega.get(i)
                 } else {
-                    self.sys.vel[i]
+                    self.sys.vel.get(i)
                 };
             }
         }
 
-        self.compute_forces(t_new);
+        self.add_loads(t_new);
         let sys = &mut self.sys;
         let cons = &self.constraints;
         self.counters
@@ -327,14 +305,14 @@ impl Simulation {
                 let (m, f_new, v_new) = if p.angular {
                     (
                         1.0 / self.sys.inv_inertia[i],
-                        self.sys.moment[i],
-                        self.sys.omega[i],
+                        self.sys.moment.get(i),
+                        self.sys.omega.get(i),
                     )
                 } else {
                     (
                         1.0 / self.sys.inv_mass[i],
-                        self.sys.force[i],
-                        self.sys.vel[i],
+                        self.sys.force.get(i),
+                        self.sys.vel.get(i),
                     )
                 };
                 let (f_old, v_old) = prev[k];
@@ -358,21 +336,21 @@ impl Simulation {
         let own = sys.rotation.mode.has_own_dof();
         let half = 0.5 * sys.size;
         let bad = |i: usize| {
-            let v2 = sys.vel[i].length_squared();
+            let v2 = sys.vel.get(i).length_squared();
             let w2 = if own {
-                sys.omega[i].length_squared() * half * half
+                sys.omega.get(i).length_squared() * half * half
             } else {
                 0.0
             };
-            !(v2 <= limit2 && w2 <= limit2 && sys.pos[i].is_finite())
+            !(v2 <= limit2 && w2 <= limit2 && sys.pos.get(i).is_finite())
         };
         let any_bad = (0..sys.n_real).into_par_iter().with_min_len(4096).any(bad);
         if !any_bad {
             return Ok(());
         }
         let i = (0..sys.n_real).find(|&i| bad(i)).unwrap_or(0);
-        let (v, w) = (sys.vel[i], sys.omega[i]);
-        let what = if !v.is_finite() || !w.is_finite() || !sys.pos[i].is_finite() {
+        let (v, w) = (sys.vel.get(i), sys.omega.get(i));
+        let what = if !v.is_finite() || !w.is_finite() || !sys.pos.get(i).is_finite() {
             "a non-finite position or velocity".to_string()
         } else {
             format!(
@@ -386,7 +364,7 @@ impl Simulation {
             step: self.step,
             time: self.time,
             automaton: i,
-            position: sys.pos0[i],
+            position: sys.pos0.get(i),
             what,
         })
     }

@@ -210,6 +210,8 @@ pub struct BondEnds {
     pub j: u32,
     /// Index into `Lattice::image_shifts`: r_ij = R_j + shift − R_i.
     pub image: u8,
+    /// Direction: the index of the neighbour offset from i to j (`Packing::neighbour_offsets`).
+    pub class: u8,
 }
 
 /// The built lattice: real automata first, then ghosts.
@@ -419,7 +421,7 @@ impl Lattice {
         let mut ghost_ids: HashMap<(u32, [i8; 3]), u32> = HashMap::new();
         let mut bonds = Vec::with_capacity(n_real * p.coordination() / 2 + n_real / 8);
         for (i, g) in grid.iter().enumerate() {
-            'offsets: for o in p.neighbour_offsets() {
+            'offsets: for (class, o) in p.neighbour_offsets().iter().enumerate() {
                 let mut c = [0i64; 3];
                 let mut image = [0i32; 3];
                 // mirror[a]: 0 none, −1 across the min plane, +1 across the max plane.
@@ -467,6 +469,7 @@ impl Lattice {
                             i: i as u32,
                             j,
                             image: img,
+                            class: class as u8,
                         });
                     }
                     continue;
@@ -494,6 +497,7 @@ impl Lattice {
                     i: i as u32,
                     j: gid,
                     image: img,
+                    class: class as u8,
                 });
             }
         }

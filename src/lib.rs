@@ -21,5 +21,6 @@ pub mod rotation;
 pub mod run;
 pub mod scenario;
 pub mod simd;
+pub mod soa;
 pub mod system;
 pub mod units;

@@ -50,10 +50,10 @@ fn weight_correction(weights: &[(u32, f64)], f: impl Fn(usize) -> f64) -> f64 {
 pub fn energies(sys: &System) -> Energies {
     let p = ElasticParams::of(sys);
     let own = sys.rotation.mode.has_own_dof();
-    let kin = |i: usize| 0.5 * sys.vel[i].length_squared() / sys.inv_mass[i];
+    let kin = |i: usize| 0.5 * sys.vel.get(i).length_squared() / sys.inv_mass[i];
     let rot = |i: usize| {
         if own {
-            0.5 * sys.omega[i].length_squared() / sys.inv_inertia[i]
+            0.5 * sys.omega.get(i).length_squared() / sys.inv_inertia[i]
         } else {
             0.0
         }
@@ -63,13 +63,13 @@ pub fn energies(sys: &System) -> Energies {
     let bond = |b: usize| {
         let r = sys.pair_vector(b);
         let len = r.length();
-        let phi = if own { Some(sys.phi[b]) } else { None };
+        let phi = if own { Some(sys.phi.get(b)) } else { None };
         // Cosserat: the total τ + τ_c with compliance r/(2G), plus the couple part's excess
         // compliance r/(2α_c) − r/(2G). Exactly mode b at α_c = G (one spring), mode c at
         // α_c = 0 (τ_c stays 0), and close to the micropolar split G|sym|² + α|skew|² for
         // α_c ≪ G. Neither the plain total nor the plain split τ²/4G + τ_c²/4α_c balances
         // the work of a rotation drive at both ends (docs/physics-notes.md).
-        let couple_excess = match sys.tau_couple.get(b) {
+        let couple_excess = match sys.tau_couple.try_get(b) {
             Some(c) if sys.rotation.alpha_c > 0.0 => {
                 let a = sys.rotation.alpha_c;
                 sys.area[b] * sys.r0[b] * c.length_squared() * (0.25 / a - 0.25 / p.shear_modulus)
@@ -100,16 +100,16 @@ pub fn energies(sys: &System) -> Energies {
 
 /// Total linear momentum of the real automata (no symmetry weights).
 pub fn linear_momentum(sys: &System) -> DVec3 {
-    deterministic_sum_vec(sys.n_real, |i| sys.vel[i] / sys.inv_mass[i])
+    deterministic_sum_vec(sys.n_real, |i| sys.vel.get(i) / sys.inv_mass[i])
 }
 
 /// Total angular momentum about the origin: Σ R × m v + J ω.
 pub fn angular_momentum(sys: &System) -> DVec3 {
     let own = sys.rotation.mode.has_own_dof();
     deterministic_sum_vec(sys.n_real, |i| {
-        let l = sys.pos[i].cross(sys.vel[i]) / sys.inv_mass[i];
+        let l = sys.pos.get(i).cross(sys.vel.get(i)) / sys.inv_mass[i];
         if own {
-            l + sys.omega[i] / sys.inv_inertia[i]
+            l + sys.omega.get(i) / sys.inv_inertia[i]
         } else {
             l
         }
@@ -123,7 +123,7 @@ pub fn automaton_stress(sys: &System, i: usize) -> DMat3 {
     let mut s = DMat3::ZERO;
     for (b, second) in sys.bonds_of(i) {
         let r = sys.pair_vector(b);
-        let [bi, bj] = sys.ends[b];
+        let [bi, bj] = sys.ends()[b];
         let ev = sys.eps_v[bi as usize] + sys.eps_v[bj as usize];
         let (f, _, _) = bond_force::<false>(
             &p,

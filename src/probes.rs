@@ -638,11 +638,11 @@ pub fn resolve_layers(
 #[inline]
 fn field_row(sys: &System, f: Field, i: usize, row: &mut [f64]) {
     let v = match f {
-        Field::Position => sys.pos[i],
-        Field::Velocity => sys.vel[i],
-        Field::AngularVelocity => sys.omega[i],
-        Field::Rotation => sys.theta[i],
-        Field::Displacement => sys.pos[i] - sys.pos0[i],
+        Field::Position => sys.pos.get(i),
+        Field::Velocity => sys.vel.get(i),
+        Field::AngularVelocity => sys.omega.get(i),
+        Field::Rotation => sys.theta.get(i),
+        Field::Displacement => sys.pos.get(i) - sys.pos0.get(i),
         Field::Stress => {
             row.copy_from_slice(&observables::symmetric_stress(sys, i));
             return;
@@ -716,10 +716,10 @@ pub fn layer_sample(sim: &Simulation, l: &Layer) -> (DVec3, DVec3) {
     let mut wsum = 0.0;
     for (&i, &w) in l.automata.iter().zip(&l.weights) {
         let i = i as usize;
-        disp += (sys.pos[i] - sys.pos0[i]) * w;
+        disp += (sys.pos.get(i) - sys.pos0.get(i)) * w;
         wsum += w;
         if l.reaction != Reaction::None {
-            force += (acc / sys.inv_mass[i] - sys.force[i]) * w;
+            force += (acc / sys.inv_mass[i] - sys.force.get(i)) * w;
         }
     }
     (force * mask, disp / wsum)

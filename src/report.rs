@@ -403,7 +403,7 @@ pub fn run_metadata(text: &ScenarioText, setup: &Setup, built: &Built) -> RunMet
     let sys = &built.sim.sys;
     let n = sys.n_real as u32;
     let (bonds, mirror_bonds): (Vec<[u32; 2]>, Vec<[u32; 2]>) =
-        sys.ends.iter().partition(|e| e[1] < n);
+        sys.ends().iter().partition(|e| e[1] < n);
     let mirror_bonds = mirror_bonds
         .into_iter()
         .map(|e| [e[0], sys.ghosts[(e[1] - n) as usize].source])
@@ -413,7 +413,7 @@ pub fn run_metadata(text: &ScenarioText, setup: &Setup, built: &Built) -> RunMet
         packing: setup.lattice.packing.name().to_string(),
         dimension: setup.lattice.packing.dimension() as u8,
         size: setup.lattice.size,
-        initial_position: sys.pos0.clone(),
+        initial_position: sys.pos0.to_vecs(),
         mass: sys.inv_mass.iter().map(|x| 1.0 / x).collect(),
         inertia: sys.inv_inertia.iter().map(|x| 1.0 / x).collect(),
         bonds,

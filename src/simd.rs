@@ -57,6 +57,17 @@ impl<const N: usize> Lanes<N> {
     pub fn recip(self) -> Self {
         Lanes::splat(1.0) / self
     }
+    /// Lane l is `a` where `mask[l]` is set, else `b` (a bitwise blend: NaNs in the lanes
+    /// not taken do not leak).
+    #[inline(always)]
+    pub fn select(mask: &Mask<N>, a: Self, b: Self) -> Self {
+        let mut r = [0.0; N];
+        for l in 0..N {
+            let m = mask.0[l];
+            r[l] = f64::from_bits((a.0[l].to_bits() & m) | (b.0[l].to_bits() & !m));
+        }
+        Lanes(r)
+    }
     #[inline(always)]
     pub fn min(self, o: Self) -> Self {
         let mut r = self.0;
@@ -120,7 +131,27 @@ impl<const N: usize> Neg for Lanes<N> {
     }
 }
 
+/// A lane mask: all bits set (true) or clear (false) per lane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Mask<const N: usize>(pub [u64; N]);
+
+impl<const N: usize> Mask<N> {
+    #[inline(always)]
+    pub fn from_fn(f: impl Fn(usize) -> bool) -> Self {
+        Mask(std::array::from_fn(|l| if f(l) { u64::MAX } else { 0 }))
+    }
+}
+
 impl<const N: usize> Vec3s<N> {
+    /// Lane-wise `a` where `mask` is set, else `b`.
+    #[inline(always)]
+    pub fn select(mask: &Mask<N>, a: Self, b: Self) -> Self {
+        Vec3s {
+            x: Lanes::select(mask, a.x, b.x),
+            y: Lanes::select(mask, a.y, b.y),
+            z: Lanes::select(mask, a.z, b.z),
+        }
+    }
     #[inline(always)]
     pub fn zero() -> Self {
         Self::splat(DVec3::ZERO)

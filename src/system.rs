@@ -9,10 +9,199 @@ use crate::damping::Damping;
 use crate::lattice::{Ghost, Lattice};
 use crate::material::{Material, Plane};
 use crate::rotation::{Rotation, RotationMode};
+use crate::soa::Soa3;
 use glam::DVec3;
 
 /// High bit of an adjacency entry: the automaton is the bond's second end `j`.
 pub const SECOND_END: u32 = 1 << 31;
+
+/// First ends per block of the bond order.
+const LOCALITY_BLOCK: usize = 512;
+/// Bonds per task of the bond passes.
+pub const TASK_BONDS: usize = 2048;
+/// Automata per block of the conflict test between tasks.
+const CONFLICT_BLOCK: usize = 64;
+/// Phases that may run tasks in parallel; a task that needs more goes to a final serial phase.
+const MAX_PARALLEL_PHASES: usize = 63;
+
+/// A phase of the bond passes: tasks (bond ranges) that write disjoint automata when
+/// `parallel`, else tasks to run one after the other.
+#[derive(Clone, Debug)]
+pub struct Phase {
+    pub parallel: bool,
+    pub tasks: Vec<std::ops::Range<usize>>,
+}
+
+/// CSR adjacency of the real automata: entries are bond ids, `SECOND_END` set where the
+/// automaton is j, in bond order.
+#[derive(Clone, Debug)]
+struct Adjacency {
+    start: Vec<u32>,
+    entries: Vec<u32>,
+}
+
+/// The bond graph: the ends and periodic image of every bond, and the schedule of the bond
+/// passes. Bonds are cut into tasks of consecutive bonds; the tasks are coloured into
+/// phases so that the tasks of one phase never write the same automaton. A bond pass runs
+/// the phases one after the other and the tasks of a phase in parallel, each task adding
+/// its bonds' contributions to both ends in bond order. Every automaton thus receives its
+/// contributions in the same order for any number of threads (no atomics), and each bond is
+/// computed once (compute per bond, scatter in a conflict-free order).
+///
+/// Built only through `Topology::new`, which checks every index and the disjointness of the
+/// tasks of each phase: the kernels rely on both to index and write without checks.
+#[derive(Clone, Debug)]
+pub struct Topology {
+    n_real: usize,
+    n_all: usize,
+    ends: Vec<[u32; 2]>,
+    image: Vec<u8>,
+    phases: Vec<Phase>,
+    adjacency: std::sync::OnceLock<Adjacency>,
+}
+
+impl Topology {
+    /// Validate the bonds (i real, j real or ghost, not i itself, image < 27) of `n_real`
+    /// real and `n_all` real and ghost automata, and schedule them.
+    pub fn new(
+        n_real: usize,
+        n_all: usize,
+        ends: Vec<[u32; 2]>,
+        image: Vec<u8>,
+    ) -> Result<Topology, String> {
+        if ends.len() != image.len() {
+            return Err(format!("{} bonds but {} images", ends.len(), image.len()));
+        }
+        if n_all >= SECOND_END as usize || ends.len() >= SECOND_END as usize {
+            return Err("too many automata or bonds for 31-bit indices".into());
+        }
+        for (b, (&[i, j], &m)) in ends.iter().zip(&image).enumerate() {
+            if i as usize >= n_real || j as usize >= n_all || (i == j && m == 13) || m >= 27 {
+                return Err(format!("bond {b} ({i}, {j}, image {m}) is out of range"));
+            }
+        }
+        let phases = Self::schedule(n_real, &ends);
+        Ok(Topology {
+            n_real,
+            n_all,
+            ends,
+            image,
+            phases,
+            adjacency: std::sync::OnceLock::new(),
+        })
+    }
+
+    /// Greedy colouring of the tasks by the blocks of automata they write.
+    fn schedule(n_real: usize, ends: &[[u32; 2]]) -> Vec<Phase> {
+        let blocks = n_real.div_ceil(CONFLICT_BLOCK);
+        let mut used = vec![0u64; blocks];
+        let mut phases: Vec<Phase> = Vec::new();
+        let mut serial = Vec::new();
+        let mut touched = Vec::new();
+        for first in (0..ends.len()).step_by(TASK_BONDS) {
+            let range = first..(first + TASK_BONDS).min(ends.len());
+            touched.clear();
+            for e in &ends[range.clone()] {
+                for &a in e {
+                    if (a as usize) < n_real {
+                        touched.push(a as usize / CONFLICT_BLOCK);
+                    }
+                }
+            }
+            touched.sort_unstable();
+            touched.dedup();
+            let taken = touched.iter().fold(0u64, |m, &k| m | used[k]);
+            let colour = (!taken).trailing_zeros() as usize;
+            if colour >= MAX_PARALLEL_PHASES {
+                serial.push(range);
+                continue;
+            }
+            for &k in &touched {
+                used[k] |= 1 << colour;
+            }
+            while phases.len() <= colour {
+                phases.push(Phase {
+                    parallel: true,
+                    tasks: Vec::new(),
+                });
+            }
+            phases[colour].tasks.push(range);
+        }
+        if !serial.is_empty() {
+            phases.push(Phase {
+                parallel: false,
+                tasks: serial,
+            });
+        }
+        phases
+    }
+
+    pub fn n_bonds(&self) -> usize {
+        self.ends.len()
+    }
+    /// Real and ghost automata.
+    pub fn n_all(&self) -> usize {
+        self.n_all
+    }
+    pub fn ends(&self) -> &[[u32; 2]] {
+        &self.ends
+    }
+    pub fn image(&self) -> &[u8] {
+        &self.image
+    }
+    /// The phases of the bond passes.
+    pub fn phases(&self) -> &[Phase] {
+        &self.phases
+    }
+
+    fn adjacency(&self) -> &Adjacency {
+        self.adjacency.get_or_init(|| {
+            let n = self.n_real;
+            let mut start = vec![0u32; n + 1];
+            for e in &self.ends {
+                start[e[0] as usize + 1] += 1;
+                if (e[1] as usize) < n {
+                    start[e[1] as usize + 1] += 1;
+                }
+            }
+            for i in 0..n {
+                start[i + 1] += start[i];
+            }
+            let mut fill = start.clone();
+            let mut entries = vec![0u32; start[n] as usize];
+            for (b, e) in self.ends.iter().enumerate() {
+                let i = e[0] as usize;
+                entries[fill[i] as usize] = b as u32;
+                fill[i] += 1;
+                let j = e[1] as usize;
+                if j < n {
+                    entries[fill[j] as usize] = b as u32 | SECOND_END;
+                    fill[j] += 1;
+                }
+            }
+            Adjacency { start, entries }
+        })
+    }
+
+    /// Bonds of real automaton i in bond order, with a flag telling whether i is the second
+    /// end (from an adjacency built on first use, outside the time step).
+    pub fn bonds_of(&self, i: usize) -> impl Iterator<Item = (usize, bool)> + '_ {
+        let a = self.adjacency();
+        let (s, e) = (a.start[i] as usize, a.start[i + 1] as usize);
+        a.entries[s..e]
+            .iter()
+            .map(|&x| ((x & !SECOND_END) as usize, x & SECOND_END != 0))
+    }
+
+    /// Bytes held (the adjacency only once something has asked for it).
+    pub fn bytes(&self) -> usize {
+        let adjacency = self
+            .adjacency
+            .get()
+            .map_or(0, |a| 4 * (a.start.len() + a.entries.len()));
+        self.ends.len() * 9 + adjacency
+    }
+}
 
 #[derive(Clone, Debug)]
 pub struct System {
@@ -25,22 +214,22 @@ pub struct System {
     pub plane: Option<Plane>,
 
     // Per automaton, real and ghost.
-    pub pos: Vec<DVec3>,
-    pub vel: Vec<DVec3>,
+    pub pos: Soa3,
+    pub vel: Soa3,
     /// Angular velocity: the own DOF (independent; the micro-rotation rate φ̇ in cosserat)
     /// or the averaged rate Ω (averaged).
-    pub omega: Vec<DVec3>,
+    pub omega: Soa3,
     /// Macro-rotation rate Ω of the surroundings (cosserat only; empty otherwise).
-    pub omega_macro: Vec<DVec3>,
+    pub omega_macro: Soa3,
     /// Volumetric strain εv (physics.md §2.4).
     pub eps_v: Vec<f64>,
 
     // Per real automaton.
     /// Accumulated rotation vector θ (small-rotation sum of ω dt).
-    pub theta: Vec<DVec3>,
-    pub force: Vec<DVec3>,
-    pub moment: Vec<DVec3>,
-    pub pos0: Vec<DVec3>,
+    pub theta: Soa3,
+    pub force: Soa3,
+    pub moment: Soa3,
+    pub pos0: Soa3,
     pub inv_mass: Vec<f64>,
     pub inv_inertia: Vec<f64>,
     pub inv_volume: Vec<f64>,
@@ -49,32 +238,22 @@ pub struct System {
 
     pub ghosts: Vec<Ghost>,
 
-    // Per bond.
-    pub ends: Vec<[u32; 2]>,
-    pub image: Vec<u8>,
+    /// The bond graph (ends, periodic images, adjacency), validated.
+    pub topology: Topology,
     pub image_shifts: [DVec3; 27],
+
+    // Per bond.
     /// Reference length r0 (initial distance).
     pub r0: Vec<f64>,
     /// Contact area S.
     pub area: Vec<f64>,
     /// Tangential specific force τ on i (Pa), ⊥ n.
-    pub tau: Vec<DVec3>,
+    pub tau: Soa3,
     /// Couple part of the tangential specific force (cosserat only; empty otherwise): the
     /// force and the energy use τ + τ_c (kept apart for diagnostics of the couple part).
-    pub tau_couple: Vec<DVec3>,
+    pub tau_couple: Soa3,
     /// Accumulated relative rotation ∫(ω_i − ω_j)dt (independent mode only).
-    pub phi: Vec<DVec3>,
-    /// ½S(r − r0) of every bond at the current positions (written by the bond pass, summed
-    /// into εv).
-    pub stretch: Vec<f64>,
-    /// Work arrays of the force pass: the force on the first end of each bond, and the
-    /// relative-rotation moment on it (modes with an own rotation; empty otherwise).
-    pub bond_force: Vec<DVec3>,
-    pub bond_moment: Vec<DVec3>,
-
-    // CSR adjacency of real automata: entries are bond ids, SECOND_END set where the automaton is j.
-    pub adj_start: Vec<u32>,
-    pub adj: Vec<u32>,
+    pub phi: Soa3,
 
     /// Weights (≠ 1) of automata and bonds that lie on or across symmetry planes, for the
     /// energies of the modelled part of a symmetric body.
@@ -95,39 +274,17 @@ impl System {
         let mass = material.density * volume;
         let inertia = rotation.inertia.moment(mass, d);
 
-        let ends: Vec<[u32; 2]> = lat.bonds.iter().map(|b| [b.i, b.j]).collect();
-        let image: Vec<u8> = lat.bonds.iter().map(|b| b.image).collect();
-        let r0: Vec<f64> = lat
-            .bonds
-            .iter()
-            .map(|b| lat.bond_vector(b).length())
-            .collect();
+        // Bond order: blocks of first ends, within a block by direction, then by first end.
+        // Along a direction consecutive bonds then join consecutive automata (the kernels
+        // load them as contiguous vectors), and a task of consecutive bonds touches a
+        // compact set of automata.
+        let mut bonds = lat.bonds.clone();
+        bonds.sort_by_key(|b| (b.i as usize / LOCALITY_BLOCK, b.class, b.i));
+        let ends: Vec<[u32; 2]> = bonds.iter().map(|b| [b.i, b.j]).collect();
+        let image: Vec<u8> = bonds.iter().map(|b| b.image).collect();
+        let r0: Vec<f64> = bonds.iter().map(|b| lat.bond_vector(b).length()).collect();
         let nb = ends.len();
-
-        // CSR adjacency in bond order, so that every gather sums in a fixed order.
-        let mut count = vec![0u32; n_real + 1];
-        for e in &ends {
-            count[e[0] as usize + 1] += 1;
-            if (e[1] as usize) < n_real {
-                count[e[1] as usize + 1] += 1;
-            }
-        }
-        for i in 0..n_real {
-            count[i + 1] += count[i];
-        }
-        let adj_start = count.clone();
-        let mut fill = count;
-        let mut adj = vec![0u32; adj_start[n_real] as usize];
-        for (b, e) in ends.iter().enumerate() {
-            let i = e[0] as usize;
-            adj[fill[i] as usize] = b as u32;
-            fill[i] += 1;
-            let j = e[1] as usize;
-            if j < n_real {
-                adj[fill[j] as usize] = b as u32 | SECOND_END;
-                fill[j] += 1;
-            }
-        }
+        let topology = Topology::new(n_real, n_all, ends, image).expect("lattice bonds are valid");
 
         let mut sys = System {
             n_real,
@@ -135,49 +292,39 @@ impl System {
             material,
             rotation,
             plane: lat.packing.is_2d().then_some(Plane::Strain),
-            pos: lat.positions.clone(),
-            vel: vec![DVec3::ZERO; n_all],
-            omega: vec![DVec3::ZERO; n_all],
+            pos: Soa3::from_vecs(&lat.positions),
+            vel: Soa3::zeros(n_all),
+            omega: Soa3::zeros(n_all),
             omega_macro: if rotation.mode == RotationMode::Cosserat {
-                vec![DVec3::ZERO; n_all]
+                Soa3::zeros(n_all)
             } else {
-                Vec::new()
+                Soa3::default()
             },
             eps_v: vec![0.0; n_all],
-            theta: vec![DVec3::ZERO; n_real],
-            force: vec![DVec3::ZERO; n_real],
-            moment: vec![DVec3::ZERO; n_real],
-            pos0: lat.positions[..n_real].to_vec(),
+            theta: Soa3::zeros(n_real),
+            force: Soa3::zeros(n_real),
+            moment: Soa3::zeros(n_real),
+            pos0: Soa3::from_vecs(&lat.positions[..n_real]),
             inv_mass: vec![1.0 / mass; n_real],
             inv_inertia: vec![1.0 / inertia; n_real],
             inv_volume: vec![1.0 / volume; n_real],
             a_inv: Vec::new(),
             ghosts: lat.ghosts.clone(),
-            ends,
-            image,
+            topology,
             image_shifts: lat.image_shifts,
             r0,
             area: vec![area; nb],
-            tau: vec![DVec3::ZERO; nb],
+            tau: Soa3::zeros(nb),
             tau_couple: if rotation.mode == RotationMode::Cosserat {
-                vec![DVec3::ZERO; nb]
+                Soa3::zeros(nb)
             } else {
-                Vec::new()
+                Soa3::default()
             },
             phi: if rotation.mode.has_own_dof() {
-                vec![DVec3::ZERO; nb]
+                Soa3::zeros(nb)
             } else {
-                Vec::new()
+                Soa3::default()
             },
-            stretch: vec![0.0; nb],
-            bond_force: vec![DVec3::ZERO; nb],
-            bond_moment: if rotation.mode.has_own_dof() {
-                vec![DVec3::ZERO; nb]
-            } else {
-                Vec::new()
-            },
-            adj_start,
-            adj,
             automaton_weights: Vec::new(),
             bond_weights: Vec::new(),
             damping: Damping::None,
@@ -208,31 +355,90 @@ impl System {
     }
 
     pub fn n_bonds(&self) -> usize {
-        self.ends.len()
+        self.topology.n_bonds()
+    }
+
+    /// Ends [i, j] of every bond (j may be a ghost).
+    pub fn ends(&self) -> &[[u32; 2]] {
+        &self.topology.ends
+    }
+
+    /// Periodic image of every bond (index into `image_shifts`).
+    pub fn image(&self) -> &[u8] {
+        &self.topology.image
+    }
+
+    /// Replace the bonds (ends and images) and rebuild the adjacency. The per-bond state
+    /// arrays are the caller's to reorder.
+    pub fn set_bonds(&mut self, ends: Vec<[u32; 2]>, image: Vec<u8>) -> Result<(), String> {
+        self.topology = Topology::new(self.n_real, self.pos.len(), ends, image)?;
+        Ok(())
+    }
+
+    /// Check that every per-automaton and per-bond array has the length the topology was
+    /// validated for: the kernels then index them without bounds checks.
+    pub fn check_lengths(&self) {
+        let (n, n_all, nb) = (self.n_real, self.topology.n_all, self.n_bonds());
+        assert_eq!(
+            self.topology.n_real, n,
+            "the topology is for another system"
+        );
+        assert!(
+            self.pos.len() == n_all
+                && self.vel.len() == n_all
+                && self.omega.len() == n_all
+                && self.eps_v.len() == n_all
+                && (self.omega_macro.is_empty() || self.omega_macro.len() == n_all)
+                && self.force.len() == n
+                && self.moment.len() == n
+                && self.inv_volume.len() == n
+                && (self.a_inv.is_empty() || self.a_inv.len() == n),
+            "per-automaton arrays do not match the topology"
+        );
+        assert!(
+            self.r0.len() == nb
+                && self.area.len() == nb
+                && self.tau.len() == nb
+                && (self.phi.is_empty() || self.phi.len() == nb)
+                && (self.tau_couple.is_empty() || self.tau_couple.len() == nb),
+            "per-bond arrays do not match the topology"
+        );
+        assert!(
+            !self.rotation.mode.has_own_dof() || self.phi.len() == nb,
+            "the rotation mode needs the relative rotations of every bond"
+        );
+        assert!(
+            self.rotation.mode != RotationMode::Cosserat
+                || (self.tau_couple.len() == nb && self.omega_macro.len() == n_all),
+            "cosserat mode needs the couple stresses and the macro rotations"
+        );
+        assert!(
+            !self.rotation.mode.uses_average() || self.a_inv.len() == n,
+            "an averaged mode needs the averaging inverses"
+        );
     }
 
     /// Pair vector r_ij of bond b in the current configuration.
     #[inline(always)]
     pub fn pair_vector(&self, b: usize) -> DVec3 {
-        let [i, j] = self.ends[b];
-        self.pos[j as usize] + self.image_shifts[self.image[b] as usize] - self.pos[i as usize]
+        let [i, j] = self.topology.ends[b];
+        self.pos.get(j as usize) + self.image_shifts[self.topology.image[b] as usize]
+            - self.pos.get(i as usize)
     }
 
     /// Total tangential specific force of bond b (τ, plus τ_c in cosserat mode).
     #[inline]
     pub fn shear_stress(&self, b: usize) -> DVec3 {
-        match self.tau_couple.get(b) {
-            Some(c) => self.tau[b] + *c,
-            None => self.tau[b],
+        match self.tau_couple.try_get(b) {
+            Some(c) => self.tau.get(b) + c,
+            None => self.tau.get(b),
         }
     }
 
-    /// Bonds of real automaton i, with a flag telling whether i is the second end.
+    /// Bonds of real automaton i in slot order, with a flag telling whether i is the
+    /// second end.
     pub fn bonds_of(&self, i: usize) -> impl Iterator<Item = (usize, bool)> + '_ {
-        let (s, e) = (self.adj_start[i] as usize, self.adj_start[i + 1] as usize);
-        self.adj[s..e]
-            .iter()
-            .map(|&x| ((x & !SECOND_END) as usize, x & SECOND_END != 0))
+        self.topology.bonds_of(i)
     }
 
     fn averaging_inverses(&self) -> Vec<[f64; 6]> {
@@ -276,7 +482,7 @@ impl System {
             let w: f64 = planes
                 .iter()
                 .map(|p| {
-                    if dist(self.pos[i], p) == 0.0 {
+                    if dist(self.pos.get(i), p) == 0.0 {
                         0.5
                     } else {
                         1.0
@@ -288,7 +494,7 @@ impl System {
             }
         }
         for b in 0..self.n_bonds() {
-            let xi = self.pos[self.ends[b][0] as usize];
+            let xi = self.pos.get(self.topology.ends[b][0] as usize);
             let xj = xi + self.pair_vector(b);
             let w: f64 = planes
                 .iter()
@@ -318,11 +524,9 @@ impl System {
         let per_all = n_all * (3 * v3 + 8) + self.omega_macro.len() * v3;
         let per_real = self.n_real * (4 * v3 + 3 * 8) + self.a_inv.len() * 48;
         let nb = self.n_bonds();
-        let per_bond = nb * (8 + 1 + 8 + 8 + v3 + 8)
+        let per_bond = nb * (8 + 8 + v3)
             + (self.phi.len() + self.tau_couple.len()) * v3
-            + (self.bond_force.len() + self.bond_moment.len()) * v3
-            + self.adj.len() * 4
-            + self.adj_start.len() * 4
+            + self.topology.bytes()
             + std::mem::size_of_val(self.damping.pair_coefficients());
         (per_all + per_real + per_bond) as f64 / self.n_real as f64
     }

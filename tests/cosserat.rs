@@ -28,9 +28,9 @@ fn agitated_block(
     let n = 6;
     let mut sys = with_alpha(system(packing, mode, [n; 3], faces), alpha_c);
     for i in 0..sys.n_real {
-        sys.vel[i] = random_vec(i, 1) * 0.5;
+        sys.vel.set(i, random_vec(i, 1) * 0.5);
         if mode.has_own_dof() {
-            sys.omega[i] = random_vec(i, 2) * (0.5 / D);
+            sys.omega.set(i, random_vec(i, 2) * (0.5 / D));
         }
     }
     Simulation::new(sys, Constraints::default(), Vec::new(), dt_default())
@@ -66,8 +66,8 @@ fn alpha_c_equal_to_g_is_the_independent_mode() {
         // (2G Δl_G + 2α Δl_c instead of 2G Δl), ~1e-16 per step relative to τ, grown
         // over 300 steps of a random (non-smooth) field to ~1e-10.
         let n = a.sys.n_real;
-        let dv = max_rel_diff(&a.sys.vel[..n], &b.sys.vel[..n]);
-        let dw = max_rel_diff(&a.sys.omega[..n], &b.sys.omega[..n]);
+        let dv = max_rel_diff(&a.sys.vel.head(n), &b.sys.vel.head(n));
+        let dw = max_rel_diff(&a.sys.omega.head(n), &b.sys.omega.head(n));
         let total = |s: &System| {
             (0..s.n_bonds())
                 .map(|k| s.shear_stress(k))
@@ -81,7 +81,7 @@ fn alpha_c_equal_to_g_is_the_independent_mode() {
         for _ in 0..300 {
             c.step().unwrap();
         }
-        assert!(max_rel_diff(&a.sys.vel[..n], &c.sys.vel[..n]) > 1e-4);
+        assert!(max_rel_diff(&a.sys.vel.head(n), &c.sys.vel.head(n)) > 1e-4);
     }
 }
 
@@ -97,17 +97,21 @@ fn alpha_c_zero_translation_is_the_averaged_mode() {
             b.step().unwrap();
         }
         let n = a.sys.n_real;
-        let dv = max_rel_diff(&a.sys.vel[..n], &b.sys.vel[..n]);
+        let dv = max_rel_diff(&a.sys.vel.head(n), &b.sys.vel.head(n));
         let dx = max_rel_diff(
-            &a.sys.pos[..n]
+            &a.sys
+                .pos
+                .head(n)
                 .iter()
-                .zip(&a.sys.pos0)
-                .map(|(x, x0)| *x - *x0)
+                .zip(a.sys.pos0.iter())
+                .map(|(x, x0)| *x - x0)
                 .collect::<Vec<_>>(),
-            &b.sys.pos[..n]
+            &b.sys
+                .pos
+                .head(n)
                 .iter()
-                .zip(&b.sys.pos0)
-                .map(|(x, x0)| *x - *x0)
+                .zip(b.sys.pos0.iter())
+                .map(|(x, x0)| *x - x0)
                 .collect::<Vec<_>>(),
         );
         println!("{packing:?}: velocity {dv:e}, displacement {dx:e}");
@@ -117,7 +121,7 @@ fn alpha_c_zero_translation_is_the_averaged_mode() {
         );
         // The micro-rotation is driven (by the moments of the tangential forces) but
         // does not drive back.
-        assert!(b.sys.omega[..n].iter().any(|w| w.length() > 0.0));
+        assert!(b.sys.omega.head(n).iter().any(|w| w.length() > 0.0));
     }
 }
 
@@ -139,19 +143,23 @@ fn longitudinal_rotation_frequency(
     );
     let k = std::f64::consts::TAU * m as f64 / (layers_x as f64 * D);
     for i in 0..sys.n_real {
-        sys.omega[i] = DVec3::X * 1e3 * (k * (sys.pos[i].x - 0.5 * D)).cos();
+        sys.omega
+            .set(i, DVec3::X * 1e3 * (k * (sys.pos.get(i).x - 0.5 * D)).cos());
     }
     let dt = dt_default();
     let mut sim = Simulation::new(sys, Constraints::default(), Vec::new(), dt);
     let probe = (0..sim.sys.n_real)
-        .min_by(|&a, &b| sim.sys.pos[a].x.total_cmp(&sim.sys.pos[b].x))
+        .min_by(|&a, &b| sim.sys.pos.get(a).x.total_cmp(&sim.sys.pos.get(b).x))
         .unwrap();
-    let mut w = vec![sim.sys.omega[probe].x];
+    let mut w = vec![sim.sys.omega.get(probe).x];
     let mut max_v: f64 = 0.0;
     for _ in 0..3000 {
         sim.step().unwrap();
-        w.push(sim.sys.omega[probe].x);
-        max_v = sim.sys.vel[..sim.sys.n_real]
+        w.push(sim.sys.omega.get(probe).x);
+        max_v = sim
+            .sys
+            .vel
+            .head(sim.sys.n_real)
             .iter()
             .map(|v| v.length())
             .fold(max_v, f64::max);

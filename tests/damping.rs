@@ -54,10 +54,12 @@ fn pair_viscosity_conserves_momentum_and_angular_momentum() {
             let e0 = energies(&sim.sys).total();
             let n = sim.sys.n_real;
             let scale_p: f64 = (0..n)
-                .map(|i| sim.sys.vel[i].length() / sim.sys.inv_mass[i])
+                .map(|i| sim.sys.vel.get(i).length() / sim.sys.inv_mass[i])
                 .sum();
             let scale_l: f64 = (0..n)
-                .map(|i| sim.sys.pos[i].length() * sim.sys.vel[i].length() / sim.sys.inv_mass[i])
+                .map(|i| {
+                    sim.sys.pos.get(i).length() * sim.sys.vel.get(i).length() / sim.sys.inv_mass[i]
+                })
                 .sum();
             for _ in 0..500 {
                 sim.step().unwrap();
@@ -77,10 +79,10 @@ fn pair_viscosity_conserves_momentum_and_angular_momentum() {
             let s = &sim.sys;
             let (mut f, mut fa, mut t, mut ta) = (DVec3::ZERO, 0.0, DVec3::ZERO, 0.0);
             for i in 0..n {
-                f += s.force[i];
-                fa += s.force[i].length();
-                t += s.pos[i].cross(s.force[i]) + s.moment[i];
-                ta += s.pos[i].cross(s.force[i]).length() + s.moment[i].length();
+                f += s.force.get(i);
+                fa += s.force.get(i).length();
+                t += s.pos.get(i).cross(s.force.get(i)) + s.moment.get(i);
+                ta += s.pos.get(i).cross(s.force.get(i)).length() + s.moment.get(i).length();
             }
             assert!(f.length() < 1e-13 * fa, "{p:?} {m:?}: ΣF = {f}");
             if m == RotationMode::Independent {
@@ -104,8 +106,12 @@ fn viscous_forces(sim: &Simulation, damping: &Damping) -> (Vec<DVec3>, Vec<DVec3
     }
     let n = sim.sys.n_real;
     (
-        (0..n).map(|i| with.force[i] - without.force[i]).collect(),
-        (0..n).map(|i| with.moment[i] - without.moment[i]).collect(),
+        (0..n)
+            .map(|i| with.force.get(i) - without.force.get(i))
+            .collect(),
+        (0..n)
+            .map(|i| with.moment.get(i) - without.moment.get(i))
+            .collect(),
     )
 }
 
@@ -128,9 +134,11 @@ fn pair_viscosity_leaves_rigid_motion_undamped() {
             let v0 = DVec3::new(0.3, -0.2, 0.5);
             for rotate in [false, true] {
                 for i in 0..n {
-                    let x = sim.sys.pos[i];
-                    sim.sys.vel[i] = v0 + if rotate { w.cross(x) } else { DVec3::ZERO };
-                    sim.sys.omega[i] = if rotate { w } else { DVec3::ZERO };
+                    let x = sim.sys.pos.get(i);
+                    sim.sys
+                        .vel
+                        .set(i, v0 + if rotate { w.cross(x) } else { DVec3::ZERO });
+                    sim.sys.omega.set(i, if rotate { w } else { DVec3::ZERO });
                 }
                 if rotate && m == RotationMode::None {
                     // Without rotation a rigid rotation slips at every contact (the mode's
@@ -161,11 +169,14 @@ fn a_spinning_free_block_keeps_spinning() {
         0.0,
     );
     let n = sim.sys.n_real;
-    let centre = sim.sys.pos[..n].iter().sum::<DVec3>() / n as f64;
+    let centre = sim.sys.pos.head(n).iter().sum::<DVec3>() / n as f64;
     let w = DVec3::new(3.0, -5.0, 7.0);
     for i in 0..n {
-        sim.sys.vel[i] = w.cross(sim.sys.pos[i] - centre) + DVec3::new(0.1, 0.0, 0.0);
-        sim.sys.omega[i] = w;
+        sim.sys.vel.set(
+            i,
+            w.cross(sim.sys.pos.get(i) - centre) + DVec3::new(0.1, 0.0, 0.0),
+        );
+        sim.sys.omega.set(i, w);
     }
     let mut sys = sim.sys.clone();
     sys.damping = Damping::Pair(PairViscosity::new(&sys, 0.3, 0.3, 0.3));
@@ -284,7 +295,11 @@ fn damped_runs_do_not_depend_on_the_thread_count() {
                     .flat_map(|x| x.to_array().map(f64::to_bits))
                     .collect::<Vec<_>>()
             };
-            (bits(&sim.sys.pos), bits(&sim.sys.vel), bits(&sim.sys.omega))
+            (
+                bits(&sim.sys.pos.to_vecs()),
+                bits(&sim.sys.vel.to_vecs()),
+                bits(&sim.sys.omega.to_vecs()),
+            )
         })
     };
     for m in MODES {

@@ -45,9 +45,9 @@ fn constrained(packing: Packing, mode: RotationMode, faces: FaceTopology) -> Sim
     );
     let mut sys = mdca::system::System::from_lattice(&lat, steel(), rotation(mode, packing));
     for i in 0..sys.n_real {
-        sys.vel[i] = random_vec(i, 1) * 0.5;
+        sys.vel.set(i, random_vec(i, 1) * 0.5);
         if mode.has_own_dof() {
-            sys.omega[i] = random_vec(i, 2) * (0.5 / D);
+            sys.omega.set(i, random_vec(i, 2) * (0.5 / D));
         }
     }
     let constraints = Constraints {
@@ -92,23 +92,25 @@ fn cases() -> Vec<(String, Simulation)> {
     v
 }
 
-/// Recorded at commit d5c113c (before damping/probes), 150 steps each. The four
-/// `Independent` cases were re-recorded when the force pass started to compute each bond
-/// force once and the gather to form the moment arm as (r/2) × F instead of (n r/2) × F
-/// (the same value, rounded differently); the other eight kept their bits.
+/// Recorded at commit d5c113c (before damping/probes), 150 steps each; the four
+/// `Independent` cases re-recorded when the force pass started to compute each bond force
+/// once. All twelve re-recorded when the bond passes became a conflict-free scatter (issue
+/// 7): the bonds are stored in blocks by direction, and each automaton sums its bond
+/// forces in the order of the schedule instead of its adjacency order (the same values,
+/// rounded in another order).
 const GOLDEN: [u64; 12] = [
-    0x85e17f131caddda7,
-    0x9eb98175c887acd3,
-    0x77c971ee4fcb44be,
-    0xfcc919804ec68dae,
-    0xad2b9cf765148511,
-    0xea9b5e43d8557010,
-    0x13e34039b042d3c5,
-    0xf0c3b8aecb5fc5be,
-    0x0a0136196f5b0e72,
-    0x564ae2121587647e,
-    0xfa891df30e7cd1e4,
-    0xc15614bb975b593a,
+    0x6b8b6c0720d314af,
+    0x24191d4ffb604f64,
+    0x77e9a1daa0a1b00a,
+    0x15844ab6f68e64da,
+    0xdb17b6e2af050567,
+    0x9f7dd1efa8f5cd73,
+    0xae0767e82b4365c5,
+    0xef37a6703b522821,
+    0xc6328c8322c55ece,
+    0xf81b7769fa50b2ce,
+    0x8963199f3396e9be,
+    0x20b51dfb5ab27d8e,
 ];
 
 #[test]

@@ -41,11 +41,12 @@ fn newtons_third_law_total_force_and_torque_vanish() {
             let mut torque = DVec3::ZERO;
             let mut torque_abs = 0.0;
             for i in 0..s.n_real {
-                f_sum += s.force[i];
-                f_abs += s.force[i].length();
-                let t = s.pos[i].cross(s.force[i]) + s.moment[i];
+                f_sum += s.force.get(i);
+                f_abs += s.force.get(i).length();
+                let t = s.pos.get(i).cross(s.force.get(i)) + s.moment.get(i);
                 torque += t;
-                torque_abs += s.pos[i].cross(s.force[i]).length() + s.moment[i].length();
+                torque_abs +=
+                    s.pos.get(i).cross(s.force.get(i)).length() + s.moment.get(i).length();
             }
             assert!(f_abs > 0.0);
             // Every bond adds F to one end and exactly −F to the other: only summation round-off remains.
@@ -72,10 +73,12 @@ fn momentum_and_angular_momentum_are_conserved() {
             let p0 = linear_momentum(&sim.sys);
             let l0 = angular_momentum(&sim.sys);
             let scale_p: f64 = (0..sim.sys.n_real)
-                .map(|i| sim.sys.vel[i].length() / sim.sys.inv_mass[i])
+                .map(|i| sim.sys.vel.get(i).length() / sim.sys.inv_mass[i])
                 .sum();
             let scale_l: f64 = (0..sim.sys.n_real)
-                .map(|i| sim.sys.pos[i].length() * sim.sys.vel[i].length() / sim.sys.inv_mass[i])
+                .map(|i| {
+                    sim.sys.pos.get(i).length() * sim.sys.vel.get(i).length() / sim.sys.inv_mass[i]
+                })
                 .sum();
             for _ in 0..500 {
                 sim.step().unwrap();
@@ -189,36 +192,17 @@ fn reversed(sim: &Simulation) -> Simulation {
     let mut ends = Vec::with_capacity(nb);
     let mut image = Vec::with_capacity(nb);
     for b in (0..nb).rev() {
-        let [i, j] = sys.ends[b];
+        let [i, j] = sys.ends()[b];
         assert!((j as usize) < n, "test lattices have no ghosts");
         ends.push([j, i]);
-        image.push(26 - sys.image[b]);
+        image.push(26 - sys.image()[b]);
     }
-    sys.ends = ends;
-    sys.image = image;
+    sys.set_bonds(ends, image).unwrap();
     sys.r0.reverse();
     sys.area.reverse();
     sys.tau.reverse();
     sys.phi.reverse();
     sys.tau_couple.reverse();
-    let mut count = vec![0u32; n + 1];
-    for e in &sys.ends {
-        count[e[0] as usize + 1] += 1;
-        count[e[1] as usize + 1] += 1;
-    }
-    for i in 0..n {
-        count[i + 1] += count[i];
-    }
-    let mut fill = count.clone();
-    let mut adj = vec![0u32; count[n] as usize];
-    for (b, e) in sys.ends.iter().enumerate() {
-        adj[fill[e[0] as usize] as usize] = b as u32;
-        fill[e[0] as usize] += 1;
-        adj[fill[e[1] as usize] as usize] = b as u32 | mdca::system::SECOND_END;
-        fill[e[1] as usize] += 1;
-    }
-    sys.adj_start = count;
-    sys.adj = adj;
     Simulation::new(sys, Constraints::default(), Vec::new(), sim.dt)
 }
 
@@ -236,8 +220,8 @@ fn swapping_bond_ends_and_order_changes_nothing() {
             let scale = a.sys.vel.iter().map(|v| v.length()).fold(0.0, f64::max);
             let mut worst: f64 = 0.0;
             for i in 0..a.sys.n_real {
-                worst = worst.max((a.sys.vel[i] - b.sys.vel[i]).length());
-                worst = worst.max((a.sys.omega[i] - b.sys.omega[i]).length() * D);
+                worst = worst.max((a.sys.vel.get(i) - b.sys.vel.get(i)).length());
+                worst = worst.max((a.sys.omega.get(i) - b.sys.omega.get(i)).length() * D);
             }
             assert!(
                 worst < 1e-10 * scale,
@@ -261,10 +245,10 @@ fn one_and_two_threads_give_bit_identical_results() {
             }
             let e = energies(&sim.sys);
             (
-                sim.sys.pos,
-                sim.sys.vel,
-                sim.sys.omega,
-                sim.sys.tau,
+                sim.sys.pos.to_vecs(),
+                sim.sys.vel.to_vecs(),
+                sim.sys.omega.to_vecs(),
+                sim.sys.tau.to_vecs(),
                 e.total(),
             )
         })
@@ -307,7 +291,7 @@ fn work_of_a_prescribed_angular_velocity_balances_the_energy() {
             sys.rotation.alpha_c = sys.material.shear_modulus;
         }
         let face: Vec<u32> = (0..sys.n_real as u32)
-            .filter(|&i| sys.pos[i as usize].x < D)
+            .filter(|&i| sys.pos.get(i as usize).x < D)
             .collect();
         let constraints = Constraints {
             prescribed: vec![mdca::boundary::PrescribedMotion {

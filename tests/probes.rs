@@ -218,9 +218,9 @@ fn driven(packing: Packing, mode: RotationMode) -> (Simulation, Lattice) {
     let lat = lattice(packing, [5, 5, 8], [[FaceTopology::Open; 2]; 3]);
     let mut sys = System::from_lattice(&lat, steel(), rotation(mode, packing));
     for i in 0..sys.n_real {
-        sys.vel[i] = random_vec(i, 1) * 0.3;
+        sys.vel.set(i, random_vec(i, 1) * 0.3);
         if mode.has_own_dof() {
-            sys.omega[i] = random_vec(i, 2) * (0.3 / D);
+            sys.omega.set(i, random_vec(i, 2) * (0.3 / D));
         }
     }
     let constraints = Constraints {
@@ -291,7 +291,7 @@ fn reaction_forces_balance_the_momentum_exactly() {
             assert_eq!(layers.len(), 2);
             let momentum = |s: &System| {
                 (0..s.n_real)
-                    .map(|i| s.vel[i] / s.inv_mass[i])
+                    .map(|i| s.vel.get(i) / s.inv_mass[i])
                     .sum::<DVec3>()
             };
             let external = |sim: &Simulation| {
@@ -469,8 +469,8 @@ fn a_large_plane_is_captured_in_parallel_with_the_same_values() {
         rotation(RotationMode::Independent, Packing::Cubic),
     );
     for i in 0..sys.n_real {
-        sys.vel[i] = random_vec(i, 1);
-        sys.omega[i] = random_vec(i, 2) / D;
+        sys.vel.set(i, random_vec(i, 1));
+        sys.omega.set(i, random_vec(i, 2) / D);
     }
     let mut sim = Simulation::new(sys, Constraints::default(), Vec::new(), dt_default());
     for _ in 0..3 {
@@ -493,8 +493,8 @@ fn a_large_plane_is_captured_in_parallel_with_the_same_values() {
             values[0][6 * k..6 * k + 6],
             mdca::observables::symmetric_stress(&sim.sys, i)
         );
-        assert_eq!(values[1][3 * k..3 * k + 3], sim.sys.vel[i].to_array());
-        assert_eq!(values[2][3 * k..3 * k + 3], sim.sys.theta[i].to_array());
+        assert_eq!(values[1][3 * k..3 * k + 3], sim.sys.vel.get(i).to_array());
+        assert_eq!(values[2][3 * k..3 * k + 3], sim.sys.theta.get(i).to_array());
     }
 }
 

@@ -37,8 +37,8 @@ fn fast_kernels_match_the_reference() {
                 let dt = sim.dt;
                 let mut fast = sim.sys.clone();
                 for i in 0..fast.n_real {
-                    let v = fast.vel[i];
-                    fast.pos[i] += v * dt;
+                    let v = fast.vel.get(i);
+                    fast.pos.add(i, v * dt);
                 }
                 mdca::boundary::refresh_ghost_kinematics(&mut fast);
                 StepKernels::strain_and_average(&mut fast);
@@ -46,15 +46,15 @@ fn fast_kernels_match_the_reference() {
                 let mut slow = fast.clone();
                 StepKernels::update_bonds(&mut fast, dt);
                 reference::update_bonds(&mut slow, dt);
-                let scale = max_len(&slow.tau);
-                let d_tau = max_diff(&fast.tau, &slow.tau);
+                let scale = max_len(&slow.tau.to_vecs());
+                let d_tau = max_diff(&fast.tau.to_vecs(), &slow.tau.to_vecs());
                 assert!(
                     scale > 0.0 && d_tau < 1e-10 * scale,
                     "{p:?} {m:?} {faces:?}: τ differs by {d_tau:e} of {scale:e}"
                 );
                 if m.has_own_dof() {
-                    let s = max_len(&slow.phi);
-                    let d = max_diff(&fast.phi, &slow.phi);
+                    let s = max_len(&slow.phi.to_vecs());
+                    let d = max_diff(&fast.phi.to_vecs(), &slow.phi.to_vecs());
                     assert!(
                         d < 1e-10 * s,
                         "{p:?} {faces:?}: Δφ differs by {d:e} of {s:e}"
@@ -64,14 +64,14 @@ fn fast_kernels_match_the_reference() {
                 let (f_ref, m_ref) = reference::forces(&fast);
                 let n = fast.n_real;
                 let fs = max_len(&f_ref);
-                let df = max_diff(&fast.force[..n], &f_ref);
+                let df = max_diff(&fast.force.head(n), &f_ref);
                 assert!(
                     df < 1e-10 * fs,
                     "{p:?} {m:?} {faces:?}: forces differ by {df:e} of {fs:e}"
                 );
                 if m.has_own_dof() {
                     let ms = max_len(&m_ref);
-                    let dm = max_diff(&fast.moment[..n], &m_ref);
+                    let dm = max_diff(&fast.moment.head(n), &m_ref);
                     assert!(
                         dm < 1e-10 * ms,
                         "{p:?} {faces:?}: moments differ by {dm:e} of {ms:e}"

@@ -49,14 +49,14 @@ fn forces(sys: &mut System) {
 /// steps of Δt, so that the total displacement gradient is L·STEPS·Δt.
 fn drive_affine(sys: &mut System, l: DMat3, spin: DVec3) {
     let dt = dt_default();
-    let c = sys.pos[..sys.n_real].iter().sum::<DVec3>() / sys.n_real as f64;
+    let c = sys.pos.head(sys.n_real).iter().sum::<DVec3>() / sys.n_real as f64;
     for _ in 0..STEPS {
         for i in 0..sys.n_real {
-            sys.vel[i] = l * (sys.pos[i] - c);
+            sys.vel.set(i, l * (sys.pos.get(i) - c));
             if sys.rotation.mode.has_own_dof() {
-                sys.omega[i] = spin;
+                sys.omega.set(i, spin);
             }
-            sys.pos[i] += sys.vel[i] * dt;
+            sys.pos.add(i, sys.vel.get(i) * dt);
         }
         StepKernels::strain_and_average(sys);
         StepKernels::update_bonds(sys, dt);
@@ -214,13 +214,13 @@ fn rotation_by_half_the_shear_angle_is_the_equilibrium() {
         let mut fixed = block(p, RotationMode::Independent);
         drive_affine(&mut fixed.sys, gradient(rate, &[(0, 1)]), DVec3::ZERO);
         for &i in &turned.interior {
-            let m = turned.sys.moment[i].length();
+            let m = turned.sys.moment.get(i).length();
             assert!(
                 m < TOL * scale,
                 "{p:?}: |M| = {m:e} at θ = −γ/2 (scale {scale:e})"
             );
         }
-        let m0 = fixed.sys.moment[fixed.interior[0]].z;
+        let m0 = fixed.sys.moment.get(fixed.interior[0]).z;
         assert!(
             m0 < -0.1 * scale,
             "{p:?}: without rotation the moment should turn the automaton negatively, M_z = {m0:e}"
@@ -241,17 +241,17 @@ fn rigid_rotation_is_stress_free_except_without_rotation() {
             let sys = &mut blk.sys;
             let dt = dt_default();
             let steps = 500;
-            let x0: Vec<DVec3> = sys.pos[..sys.n_real].to_vec();
+            let x0: Vec<DVec3> = sys.pos.head(sys.n_real);
             let c = x0.iter().sum::<DVec3>() / x0.len() as f64;
             let rate = angle / (steps as f64 * dt);
             for k in 1..=steps {
                 let q = DQuat::from_axis_angle(axis, angle * k as f64 / steps as f64);
                 for i in 0..sys.n_real {
                     let x = c + q * (x0[i] - c);
-                    sys.vel[i] = (x - sys.pos[i]) / dt;
-                    sys.pos[i] = x;
+                    sys.vel.set(i, (x - sys.pos.get(i)) / dt);
+                    sys.pos.set(i, x);
                     if mode.has_own_dof() {
-                        sys.omega[i] = axis * rate;
+                        sys.omega.set(i, axis * rate);
                     }
                 }
                 StepKernels::strain_and_average(sys);
@@ -299,26 +299,26 @@ fn tau_points_along_the_motion_of_j_relative_to_i() {
     let dt = dt_default();
     let t = DVec3::Y * 1e-3;
     // Bond 0 joins automaton 0 and 1 along x.
-    let [i, j] = sys.ends[0];
+    let [i, j] = sys.ends()[0];
     assert!(
-        (sys.pos[j as usize] - sys.pos[i as usize])
+        (sys.pos.get(j as usize) - sys.pos.get(i as usize))
             .normalize()
             .abs_diff_eq(DVec3::X, 1e-12)
     );
-    sys.vel[j as usize] = t;
-    sys.pos[j as usize] += t * dt;
+    sys.vel.set(j as usize, t);
+    sys.pos.add(j as usize, t * dt);
     StepKernels::strain_and_average(&mut sys);
     StepKernels::update_bonds(&mut sys, dt);
     assert!(
-        sys.tau[0].y > 0.0 && sys.tau[0].x.abs() < 1e-6 * sys.tau[0].y,
+        sys.tau.get(0).y > 0.0 && sys.tau.get(0).x.abs() < 1e-6 * sys.tau.get(0).y,
         "τ = {}",
-        sys.tau[0]
+        sys.tau.get(0)
     );
     StepKernels::gather_forces(&mut sys);
     assert!(
-        sys.force[i as usize].y > 0.0,
+        sys.force.get(i as usize).y > 0.0,
         "force on i = {}",
-        sys.force[i as usize]
+        sys.force.get(i as usize)
     );
-    assert!(sys.force[j as usize].y < 0.0);
+    assert!(sys.force.get(j as usize).y < 0.0);
 }

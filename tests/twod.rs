@@ -118,14 +118,14 @@ fn dt() -> f64 {
 /// Impose v = L (x − c) and, with an own rotational DOF, ω = spin, for `STEPS` steps.
 fn drive_affine(sys: &mut System, l: DMat3, spin: DVec3) {
     let dt = dt();
-    let c = sys.pos[..sys.n_real].iter().sum::<DVec3>() / sys.n_real as f64;
+    let c = sys.pos.head(sys.n_real).iter().sum::<DVec3>() / sys.n_real as f64;
     for _ in 0..STEPS {
         for i in 0..sys.n_real {
-            sys.vel[i] = l * (sys.pos[i] - c);
+            sys.vel.set(i, l * (sys.pos.get(i) - c));
             if sys.rotation.mode.has_own_dof() {
-                sys.omega[i] = spin;
+                sys.omega.set(i, spin);
             }
-            sys.pos[i] += sys.vel[i] * dt;
+            sys.pos.add(i, sys.vel.get(i) * dt);
         }
         StepKernels::strain_and_average(sys);
         StepKernels::update_bonds(sys, dt);
@@ -360,7 +360,7 @@ fn simple_shear_slope_is_g_with_rotation_and_2g_without() {
             );
             if mode == RotationMode::Averaged {
                 // Ω = Σ r² ω_ij / Σ r² reproduces the continuum spin −γ̇/2.
-                let w = blk.sys.omega[i];
+                let w = blk.sys.omega.get(i);
                 assert!(
                     (w.z + 0.5 * rate(gamma)).abs() < 1e-6 * rate(gamma)
                         && w.x == 0.0
@@ -393,10 +393,10 @@ fn rotation_by_half_the_shear_angle_is_the_equilibrium() {
             DVec3::ZERO,
         );
         for &i in &turned.interior {
-            let m = turned.sys.moment[i].length();
+            let m = turned.sys.moment.get(i).length();
             assert!(m < TOL * scale, "{p:?}: |M| = {m:e} at θ = −γ/2");
         }
-        let m0 = fixed.sys.moment[fixed.interior[0]].z;
+        let m0 = fixed.sys.moment.get(fixed.interior[0]).z;
         assert!(m0 < -0.1 * scale, "{p:?}: M_z = {m0:e} at θ = 0");
     }
 }
@@ -411,17 +411,17 @@ fn rigid_rotation_is_stress_free_except_without_rotation() {
             let sys = &mut blk.sys;
             let dt = dt();
             let steps = 500;
-            let x0: Vec<DVec3> = sys.pos[..sys.n_real].to_vec();
+            let x0: Vec<DVec3> = sys.pos.head(sys.n_real);
             let c = x0.iter().sum::<DVec3>() / x0.len() as f64;
             let w = angle / (steps as f64 * dt);
             for k in 1..=steps {
                 let q = glam::DQuat::from_rotation_z(angle * k as f64 / steps as f64);
                 for i in 0..sys.n_real {
                     let x = c + q * (x0[i] - c);
-                    sys.vel[i] = (x - sys.pos[i]) / dt;
-                    sys.pos[i] = x;
+                    sys.vel.set(i, (x - sys.pos.get(i)) / dt);
+                    sys.pos.set(i, x);
                     if mode.has_own_dof() {
-                        sys.omega[i] = DVec3::Z * w;
+                        sys.omega.set(i, DVec3::Z * w);
                     }
                 }
                 StepKernels::strain_and_average(sys);
@@ -465,9 +465,10 @@ fn agitated(
 ) -> Simulation {
     let mut sys = system(p, mode, layers(p, rows), faces);
     for i in 0..sys.n_real {
-        sys.vel[i] = DVec3::new(noise(i, 1), noise(i, 2), 0.0) * v;
+        sys.vel
+            .set(i, DVec3::new(noise(i, 1), noise(i, 2), 0.0) * v);
         if mode.has_own_dof() {
-            sys.omega[i] = DVec3::new(0.0, 0.0, noise(i, 3) * v / D);
+            sys.omega.set(i, DVec3::new(0.0, 0.0, noise(i, 3) * v / D));
         }
     }
     Simulation::new(sys, Constraints::default(), Vec::new(), dt())
@@ -488,16 +489,16 @@ fn motion_stays_in_the_plane() {
                 let s = &sim.sys;
                 assert!(s.force.iter().any(|f| f.length() > 0.0));
                 for i in 0..s.n_real {
-                    assert_eq!(s.force[i].z, 0.0, "{p:?} {mode:?}");
-                    assert_eq!(s.pos[i].z, 0.0);
-                    assert_eq!(s.vel[i].z, 0.0);
-                    assert_eq!(s.moment[i].x, 0.0);
-                    assert_eq!(s.moment[i].y, 0.0);
-                    assert_eq!(s.omega[i].x, 0.0);
-                    assert_eq!(s.omega[i].y, 0.0);
+                    assert_eq!(s.force.get(i).z, 0.0, "{p:?} {mode:?}");
+                    assert_eq!(s.pos.get(i).z, 0.0);
+                    assert_eq!(s.vel.get(i).z, 0.0);
+                    assert_eq!(s.moment.get(i).x, 0.0);
+                    assert_eq!(s.moment.get(i).y, 0.0);
+                    assert_eq!(s.omega.get(i).x, 0.0);
+                    assert_eq!(s.omega.get(i).y, 0.0);
                 }
                 for b in 0..s.n_bonds() {
-                    assert_eq!(s.tau[b].z, 0.0);
+                    assert_eq!(s.tau.get(b).z, 0.0);
                 }
                 if mode == RotationMode::Independent {
                     assert!(s.moment.iter().any(|m| m.z != 0.0));
@@ -516,10 +517,12 @@ fn momentum_and_angular_momentum_are_conserved() {
             let l0 = angular_momentum(&sim.sys);
             let n = sim.sys.n_real;
             let scale_p: f64 = (0..n)
-                .map(|i| sim.sys.vel[i].length() / sim.sys.inv_mass[i])
+                .map(|i| sim.sys.vel.get(i).length() / sim.sys.inv_mass[i])
                 .sum();
             let scale_l: f64 = (0..n)
-                .map(|i| sim.sys.pos[i].length() * sim.sys.vel[i].length() / sim.sys.inv_mass[i])
+                .map(|i| {
+                    sim.sys.pos.get(i).length() * sim.sys.vel.get(i).length() / sim.sys.inv_mass[i]
+                })
                 .sum();
             for _ in 0..500 {
                 sim.step().unwrap();
@@ -602,7 +605,13 @@ fn one_and_two_threads_give_bit_identical_results() {
                 sim.step().unwrap();
             }
             let e = energies(&sim.sys).total();
-            (sim.sys.pos, sim.sys.vel, sim.sys.omega, sim.sys.tau, e)
+            (
+                sim.sys.pos.to_vecs(),
+                sim.sys.vel.to_vecs(),
+                sim.sys.omega.to_vecs(),
+                sim.sys.tau.to_vecs(),
+                e,
+            )
         })
     };
     let bits = |v: &[DVec3]| {
@@ -693,9 +702,11 @@ fn fast_kernels_match_the_reference_in_2d() {
                 let mut sys = System::from_lattice(&lat, steel(), rotation(mode));
                 sys.plane = Some(plane);
                 for i in 0..sys.n_real {
-                    sys.vel[i] = DVec3::new(noise(i, 1), noise(i, 2), 0.0) * 5.0;
+                    sys.vel
+                        .set(i, DVec3::new(noise(i, 1), noise(i, 2), 0.0) * 5.0);
                     if mode.has_own_dof() {
-                        sys.omega[i] = DVec3::new(0.0, 0.0, noise(i, 3) * 5.0 / D);
+                        sys.omega
+                            .set(i, DVec3::new(0.0, 0.0, noise(i, 3) * 5.0 / D));
                     }
                 }
                 let cons = Constraints {
@@ -709,8 +720,8 @@ fn fast_kernels_match_the_reference_in_2d() {
                 let dt = sim.dt;
                 let mut fast = sim.sys.clone();
                 for i in 0..fast.n_real {
-                    let v = fast.vel[i];
-                    fast.pos[i] += v * dt;
+                    let v = fast.vel.get(i);
+                    fast.pos.add(i, v * dt);
                 }
                 mdca::boundary::refresh_ghost_kinematics(&mut fast);
                 StepKernels::strain_and_average(&mut fast);
@@ -718,8 +729,8 @@ fn fast_kernels_match_the_reference_in_2d() {
                 let mut slow = fast.clone();
                 StepKernels::update_bonds(&mut fast, dt);
                 reference::update_bonds(&mut slow, dt);
-                let scale = max_len(&slow.tau);
-                let d_tau = max_diff(&fast.tau, &slow.tau);
+                let scale = max_len(&slow.tau.to_vecs());
+                let d_tau = max_diff(&fast.tau.to_vecs(), &slow.tau.to_vecs());
                 assert!(
                     scale > 0.0 && d_tau < 1e-10 * scale,
                     "{p:?} {mode:?}: τ differs by {d_tau:e} of {scale:e}"
@@ -727,13 +738,13 @@ fn fast_kernels_match_the_reference_in_2d() {
                 StepKernels::gather_forces(&mut fast);
                 let (f_ref, m_ref) = reference::forces(&fast);
                 let n = fast.n_real;
-                let df = max_diff(&fast.force[..n], &f_ref);
+                let df = max_diff(&fast.force.head(n), &f_ref);
                 assert!(
                     df < 1e-10 * max_len(&f_ref),
                     "{p:?} {mode:?} {plane:?}: forces"
                 );
                 if mode.has_own_dof() {
-                    let dm = max_diff(&fast.moment[..n], &m_ref);
+                    let dm = max_diff(&fast.moment.head(n), &m_ref);
                     assert!(dm < 1e-10 * max_len(&m_ref), "{p:?} {plane:?}: moments");
                 }
             }
@@ -809,9 +820,9 @@ fn square_packing_equals_a_z_invariant_cubic_slab() {
         let (mut dv, mut dw): (f64, f64) = (0.0, 0.0);
         for (i3, g) in lat3.grid.iter().enumerate() {
             let i2 = index2[&[g[0], g[1]]];
-            dv = dv.max((a.sys.vel[i2] - b.sys.vel[i3]).length());
-            dw = dw.max((a.sys.omega[i2] - b.sys.omega[i3]).length());
-            let dx = a.sys.pos[i2] - b.sys.pos[i3];
+            dv = dv.max((a.sys.vel.get(i2) - b.sys.vel.get(i3)).length());
+            dw = dw.max((a.sys.omega.get(i2) - b.sys.omega.get(i3)).length());
+            let dx = a.sys.pos.get(i2) - b.sys.pos.get(i3);
             assert!(dx.x.abs() + dx.y.abs() < 1e-12 * D, "{mode:?}: positions");
         }
         let (e2, e3) = (

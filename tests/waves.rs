@@ -649,7 +649,7 @@ fn run(case: &Case) -> Outcome {
     for _ in 0..steps {
         sim.step().expect("stable run");
         for (r, list) in receivers.iter().enumerate() {
-            let v = list.iter().map(|&i| sim.sys.vel[i][axis]).sum::<f64>();
+            let v = list.iter().map(|&i| sim.sys.vel.get(i)[axis]).sum::<f64>();
             rec[r].push(v / list.len() as f64);
         }
     }

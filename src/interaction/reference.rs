@@ -30,9 +30,9 @@ pub fn update_bonds(sys: &mut System, dt: f64) {
     let g = sys.material.shear_modulus;
     let mode = sys.rotation.mode;
     for b in 0..sys.n_bonds() {
-        let [i, j] = sys.ends[b].map(|x| x as usize);
+        let [i, j] = sys.ends()[b].map(|x| x as usize);
         let r = sys.pair_vector(b);
-        let dv = sys.vel[j] - sys.vel[i];
+        let dv = sys.vel.get(j) - sys.vel.get(i);
         let n = r.normalize();
         let r_old = r - dv * dt;
         let n_old = r_old.normalize();
@@ -42,8 +42,8 @@ pub fn update_bonds(sys: &mut System, dt: f64) {
         let cosserat = mode == RotationMode::Cosserat;
         let (wi, wj) = match mode {
             RotationMode::None => (DVec3::ZERO, DVec3::ZERO),
-            RotationMode::Cosserat => (sys.omega_macro[i], sys.omega_macro[j]),
-            _ => (sys.omega[i], sys.omega[j]),
+            RotationMode::Cosserat => (sys.omega_macro.get(i), sys.omega_macro.get(j)),
+            _ => (sys.omega.get(i), sys.omega.get(j)),
         };
         // Pair-axis rate ω_ij = n × (v_j − v_i)/r and the contact-point slip (physics.md §1.4).
         let w_pair = n_mid.cross(dv) / r_mid.length();
@@ -52,25 +52,27 @@ pub fn update_bonds(sys: &mut System, dt: f64) {
         if cosserat {
             // The spin blends macro and micro rates by min(α_c/G, 1) (mca_elastic).
             let share = (sys.rotation.alpha_c / g).min(1.0);
-            let micro = 0.5 * (sys.omega[i] + sys.omega[j]).dot(n_mid) * dt;
+            let micro = 0.5 * (sys.omega.get(i) + sys.omega.get(j)).dot(n_mid) * dt;
             spin += (micro - spin) * share;
         }
-        let mut t = rodrigues(rotate_between(sys.tau[b], n_old, n), n, spin);
+        let mut t = rodrigues(rotate_between(sys.tau.get(b), n_old, n), n, spin);
         t += dl / (q_i / (2.0 * g) + q_j / (2.0 * g));
         let alpha = sys.rotation.alpha_c;
         if cosserat && alpha > 0.0 {
             // Couple part, physics.md §3d: [q_ij(Ω_i − φ̇_i) + q_ji(Ω_j − φ̇_j)] × n Δt over the
             // series compliance q_ij/(2α) + q_ji/(2α), stored apart (its own energy).
-            let dl_c = ((wi - sys.omega[i]) * q_i + (wj - sys.omega[j]) * q_j).cross(n_mid) * dt;
-            let mut c = rodrigues(rotate_between(sys.tau_couple[b], n_old, n), n, spin);
+            let dl_c =
+                ((wi - sys.omega.get(i)) * q_i + (wj - sys.omega.get(j)) * q_j).cross(n_mid) * dt;
+            let mut c = rodrigues(rotate_between(sys.tau_couple.get(b), n_old, n), n, spin);
             c += dl_c / (q_i / (2.0 * alpha) + q_j / (2.0 * alpha));
-            sys.tau_couple[b] = c - n * c.dot(n);
+            sys.tau_couple.set(b, c - n * c.dot(n));
         }
         t -= n * t.dot(n);
-        sys.tau[b] = t;
+        sys.tau.set(b, t);
         if mode.has_own_dof() {
-            let p = rodrigues(rotate_between(sys.phi[b], n_old, n), n, spin);
-            sys.phi[b] = p + (sys.omega[i] - sys.omega[j]) * dt;
+            let p = rodrigues(rotate_between(sys.phi.get(b), n_old, n), n, spin);
+            sys.phi
+                .set(b, p + (sys.omega.get(i) - sys.omega.get(j)) * dt);
         }
     }
 }
@@ -85,7 +87,7 @@ pub fn forces(sys: &System) -> (Vec<DVec3>, Vec<DVec3>) {
     let mut f = vec![DVec3::ZERO; n_real];
     let mut mom = vec![DVec3::ZERO; n_real];
     for b in 0..sys.n_bonds() {
-        let [i, j] = sys.ends[b].map(|x| x as usize);
+        let [i, j] = sys.ends()[b].map(|x| x as usize);
         let r = sys.pair_vector(b);
         let len = r.length();
         let n = r / len;
@@ -94,7 +96,7 @@ pub fn forces(sys: &System) -> (Vec<DVec3>, Vec<DVec3>) {
         let force = (n * sigma + sys.shear_stress(b)) * sys.area[b];
         let (q_i, q_j) = (0.5 * len, 0.5 * len);
         let k = if own {
-            let phi = sys.phi[b];
+            let phi = sys.phi.get(b);
             let twist = n * phi.dot(n);
             -(twist * rot.c_t + (phi - twist) * rot.c_b) * (sys.area[b] * len)
         } else {

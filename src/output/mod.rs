@@ -133,11 +133,13 @@ pub fn capture(sys: &System, settings: &OutputSettings, step: u64, time: f64, wo
         .map(|&f| {
             let wide = settings.is_f64(f);
             match f {
-                Field::Position => flatten(n, 3, wide, |i, k| sys.pos[i][k]),
-                Field::Velocity => flatten(n, 3, wide, |i, k| sys.vel[i][k]),
-                Field::AngularVelocity => flatten(n, 3, wide, |i, k| sys.omega[i][k]),
-                Field::Rotation => flatten(n, 3, wide, |i, k| sys.theta[i][k]),
-                Field::Displacement => flatten(n, 3, wide, |i, k| sys.pos[i][k] - sys.pos0[i][k]),
+                Field::Position => flatten(n, 3, wide, |i, k| sys.pos.get(i)[k]),
+                Field::Velocity => flatten(n, 3, wide, |i, k| sys.vel.get(i)[k]),
+                Field::AngularVelocity => flatten(n, 3, wide, |i, k| sys.omega.get(i)[k]),
+                Field::Rotation => flatten(n, 3, wide, |i, k| sys.theta.get(i)[k]),
+                Field::Displacement => {
+                    flatten(n, 3, wide, |i, k| sys.pos.get(i)[k] - sys.pos0.get(i)[k])
+                }
                 Field::Stress => {
                     let s: Vec<[f64; 6]> = (0..n)
                         .into_par_iter()

@@ -78,9 +78,9 @@ pub fn agitated(
 ) -> Simulation {
     let mut sys = system(packing, mode, [n; 3], [[faces; 2]; 3]);
     for i in 0..sys.n_real {
-        sys.vel[i] = random_vec(i, 1) * speed;
+        sys.vel.set(i, random_vec(i, 1) * speed);
         if mode.has_own_dof() {
-            sys.omega[i] = random_vec(i, 2) * (speed / D);
+            sys.omega.set(i, random_vec(i, 2) * (speed / D));
         }
     }
     let dt = 0.2 * D / steel().vp();

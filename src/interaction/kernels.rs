@@ -1,0 +1,839 @@
+//! The passes of one force evaluation of the `mca_elastic` law over a whole `System`.
+//!
+//! * Pass A (per bond): the stretch ½S(r − r0) of every bond added to εv of both ends
+//!   (then εv_i = Σ/V_i); in the averaged modes r × (v_j − v_i) added to both ends
+//!   (then Ω_i = A_i⁻¹ Σ).
+//! * Pass B+C (per bond): the objective update of τ, Δφ, τ_c, then the bond force F_b and
+//!   the relative-rotation moment K_b, added to the first end (F_b, (r/2) × F_b + K_b) and
+//!   to the second (−F_b, (r/2) × F_b − K_b): Newton's third law holds exactly.
+//!
+//! Each bond is computed once. The bond passes follow the schedule of `Topology`: phases one
+//! after the other, the tasks of a phase in parallel, each task in bond order. The tasks of
+//! a phase write disjoint automata, so every automaton receives its contributions in one
+//! fixed order, whatever the number of threads, with no atomics.
+//!
+//! The kernels compute N bonds at a time with the lane types of `simd` and add the results
+//! lane by lane, in bond order; every N gives the same bits, N = 1 being the scalar
+//! reference (tests/kernels.rs). Groups of bonds that join consecutive automata to
+//! consecutive automata (the bulk of a regular packing) load them as contiguous vectors.
+
+use super::mca_elastic::ElasticParams;
+use crate::rotation::RotationMode;
+use crate::simd::{LANES, Lanes, Vec3s};
+use crate::soa::Soa3;
+use crate::system::{Phase, System};
+use glam::DVec3;
+use multiversion::multiversion;
+use rayon::prelude::*;
+use std::marker::PhantomData;
+use std::ops::Range;
+
+/// Marker for the kernel passes of one force evaluation.
+pub struct StepKernels;
+
+/// Automata per task of the per-automaton passes.
+const AUTOMATON_CHUNK: usize = 4096;
+
+const MODE_NONE: u8 = 0;
+const MODE_INDEPENDENT: u8 = 1;
+const MODE_AVERAGED: u8 = 2;
+const MODE_COSSERAT: u8 = 3;
+
+fn mode_code(m: RotationMode) -> u8 {
+    match m {
+        RotationMode::None => MODE_NONE,
+        RotationMode::Independent => MODE_INDEPENDENT,
+        RotationMode::Averaged => MODE_AVERAGED,
+        RotationMode::Cosserat => MODE_COSSERAT,
+    }
+}
+
+/// `a[i]` without a bounds check.
+///
+/// Every index the kernels use comes from a validated `Topology` (bond ends < n_all,
+/// images < 27) or from a task range of it (< n_bonds), and each pass first calls
+/// `System::check_lengths`, which asserts that every array it reads has the length the
+/// topology was validated for.
+#[inline(always)]
+fn ld<T: Copy>(a: &[T], i: usize) -> T {
+    debug_assert!(i < a.len());
+    // SAFETY: see above.
+    unsafe { *a.get_unchecked(i) }
+}
+
+/// Lane l's index: `idx[0] + l` for a contiguous group (so that the compiler emits vector
+/// loads and stores), else `idx[l]`.
+#[inline(always)]
+fn at<const CONTIG: bool, const N: usize>(idx: &[usize; N], l: usize) -> usize {
+    if CONTIG { idx[0] + l } else { idx[l] }
+}
+
+#[inline(always)]
+fn consecutive<const N: usize>(idx: &[usize; N]) -> bool {
+    (1..N).all(|l| idx[l] == idx[0] + l)
+}
+
+#[inline(always)]
+fn lanes_of<const N: usize, const CONTIG: bool>(a: &[f64], idx: &[usize; N]) -> Lanes<N> {
+    Lanes::from_fn(|l| ld(a, at::<CONTIG, N>(idx, l)))
+}
+
+/// A read-only view of a `Soa3` for lane loads.
+#[derive(Clone, Copy)]
+struct View3<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    z: &'a [f64],
+}
+
+impl<'a> View3<'a> {
+    fn of(a: &'a Soa3) -> Self {
+        View3 {
+            x: &a.x,
+            y: &a.y,
+            z: &a.z,
+        }
+    }
+    #[inline(always)]
+    fn get(&self, i: usize) -> DVec3 {
+        DVec3::new(ld(self.x, i), ld(self.y, i), ld(self.z, i))
+    }
+    #[inline(always)]
+    fn lanes<const N: usize, const CONTIG: bool>(&self, idx: &[usize; N]) -> Vec3s<N> {
+        Vec3s {
+            x: lanes_of::<N, CONTIG>(self.x, idx),
+            y: lanes_of::<N, CONTIG>(self.y, idx),
+            z: lanes_of::<N, CONTIG>(self.z, idx),
+        }
+    }
+}
+
+/// Per-automaton sums (or per-bond state) that the tasks of a phase write concurrently.
+///
+/// The tasks of one phase write disjoint automata (checked when the `Topology` is built),
+/// each task writes only the bonds of its own range, and a task makes its writes one after
+/// the other, so no element is ever accessed by two threads at once.
+struct Shared<'a, const K: usize> {
+    ptr: [*mut f64; K],
+    len: usize,
+    _data: PhantomData<&'a mut [f64]>,
+}
+
+// SAFETY: concurrent tasks touch disjoint elements (see the type's documentation).
+unsafe impl<const K: usize> Sync for Shared<'_, K> {}
+unsafe impl<const K: usize> Send for Shared<'_, K> {}
+
+impl<'a> Shared<'a, 1> {
+    fn scalars(a: &'a mut [f64]) -> Self {
+        Shared {
+            ptr: [a.as_mut_ptr()],
+            len: a.len(),
+            _data: PhantomData,
+        }
+    }
+    /// `self[i] += v`.
+    #[inline(always)]
+    fn add(&self, i: usize, v: f64) {
+        debug_assert!(i < self.len);
+        // SAFETY: i < len (a real automaton of the running task) and no other thread
+        // touches element i during this phase (see the type's documentation).
+        unsafe { *self.ptr[0].add(i) += v }
+    }
+    /// `self[i0 + l] += v[l]` for the N lanes.
+    #[inline(always)]
+    fn add_lanes<const N: usize>(&self, i0: usize, v: &Lanes<N>) {
+        debug_assert!(i0 + N <= self.len);
+        for l in 0..N {
+            // SAFETY: as in `add`.
+            unsafe { *self.ptr[0].add(i0 + l) += v.0[l] }
+        }
+    }
+}
+
+impl<'a> Shared<'a, 3> {
+    /// The first n elements of a `Soa3` (an empty view of an empty one).
+    fn vectors(a: &'a mut Soa3, n: usize) -> Self {
+        if a.is_empty() {
+            return Shared {
+                ptr: [std::ptr::null_mut(); 3],
+                len: 0,
+                _data: PhantomData,
+            };
+        }
+        Shared {
+            ptr: [
+                a.x[..n].as_mut_ptr(),
+                a.y[..n].as_mut_ptr(),
+                a.z[..n].as_mut_ptr(),
+            ],
+            len: n,
+            _data: PhantomData,
+        }
+    }
+    #[inline(always)]
+    fn add(&self, i: usize, v: DVec3) {
+        debug_assert!(i < self.len);
+        // SAFETY: as in `Shared::<1>::add`.
+        unsafe {
+            *self.ptr[0].add(i) += v.x;
+            *self.ptr[1].add(i) += v.y;
+            *self.ptr[2].add(i) += v.z;
+        }
+    }
+    #[inline(always)]
+    fn add_lanes<const N: usize>(&self, i0: usize, v: &Vec3s<N>) {
+        debug_assert!(i0 + N <= self.len);
+        for l in 0..N {
+            // SAFETY: as in `add`.
+            unsafe {
+                *self.ptr[0].add(i0 + l) += v.x.0[l];
+                *self.ptr[1].add(i0 + l) += v.y.0[l];
+                *self.ptr[2].add(i0 + l) += v.z.0[l];
+            }
+        }
+    }
+    /// Element i, which only the calling iteration touches.
+    #[inline(always)]
+    fn get(&self, i: usize) -> DVec3 {
+        debug_assert!(i < self.len);
+        // SAFETY: as in `add`.
+        unsafe {
+            DVec3::new(
+                *self.ptr[0].add(i),
+                *self.ptr[1].add(i),
+                *self.ptr[2].add(i),
+            )
+        }
+    }
+    #[inline(always)]
+    fn set(&self, i: usize, v: DVec3) {
+        debug_assert!(i < self.len);
+        // SAFETY: as in `add`.
+        unsafe {
+            *self.ptr[0].add(i) = v.x;
+            *self.ptr[1].add(i) = v.y;
+            *self.ptr[2].add(i) = v.z;
+        }
+    }
+    /// Lane loads (bond state of the running task's own bonds).
+    #[inline(always)]
+    fn lanes<const N: usize, const CONTIG: bool>(&self, idx: &[usize; N]) -> Vec3s<N> {
+        // SAFETY: the indices are bonds of the running task (< len), which alone writes them.
+        let get = |k: usize, l: usize| unsafe { *self.ptr[k].add(at::<CONTIG, N>(idx, l)) };
+        Vec3s {
+            x: Lanes::from_fn(|l| get(0, l)),
+            y: Lanes::from_fn(|l| get(1, l)),
+            z: Lanes::from_fn(|l| get(2, l)),
+        }
+    }
+    /// Store the first `valid` lanes at idx.
+    #[inline(always)]
+    fn store<const N: usize, const CONTIG: bool>(
+        &self,
+        idx: &[usize; N],
+        valid: usize,
+        v: &Vec3s<N>,
+    ) {
+        for l in 0..valid {
+            let k = at::<CONTIG, N>(idx, l);
+            debug_assert!(k < self.len);
+            // SAFETY: as in `lanes`.
+            unsafe {
+                *self.ptr[0].add(k) = v.x.0[l];
+                *self.ptr[1].add(k) = v.y.0[l];
+                *self.ptr[2].add(k) = v.z.0[l];
+            }
+        }
+    }
+}
+
+/// Run `task` on every task range of the schedule, phase by phase.
+fn run_phases(phases: &[Phase], task: impl Fn(Range<usize>) + Sync) {
+    for phase in phases {
+        if phase.parallel {
+            phase.tasks.par_iter().for_each(|r| task(r.clone()));
+        } else {
+            phase.tasks.iter().for_each(|r| task(r.clone()));
+        }
+    }
+}
+
+/// The bonds of the group at `b` of a task ending at `end`: b, b + 1, … (lanes past the end
+/// repeat the last bond: computed, never added or stored), their ends, and whether the
+/// group is contiguous: a full group of one image joining consecutive automata to
+/// consecutive automata that are all real or all ghosts.
+#[inline(always)]
+fn group<const N: usize, const FAST: bool>(
+    ends: &[[u32; 2]],
+    image: &[u8],
+    n_real: usize,
+    b: usize,
+    end: usize,
+) -> ([usize; N], [usize; N], [usize; N], bool) {
+    let ids: [usize; N] = std::array::from_fn(|l| (b + l).min(end - 1));
+    let i = ids.map(|x| ld(ends, x)[0] as usize);
+    let j = ids.map(|x| ld(ends, x)[1] as usize);
+    let contig = FAST
+        && b + N <= end
+        && consecutive(&i)
+        && consecutive(&j)
+        && (j[0] + N <= n_real || j[0] >= n_real)
+        && (1..N).all(|l| ld(image, ids[l]) == ld(image, ids[0]));
+    (ids, i, j, contig)
+}
+
+/// Geometry inputs shared by the bond kernels.
+#[derive(Clone, Copy)]
+struct Geometry<'a> {
+    pos: View3<'a>,
+    ends: &'a [[u32; 2]],
+    image: &'a [u8],
+    shifts: &'a [DVec3; 27],
+    r0: &'a [f64],
+    area: &'a [f64],
+    n_real: usize,
+}
+
+impl Geometry<'_> {
+    /// Pair vectors r = R_j + shift − R_i of a group.
+    #[inline(always)]
+    fn pair_vectors<const N: usize, const CONTIG: bool>(
+        &self,
+        ids: &[usize; N],
+        i: &[usize; N],
+        j: &[usize; N],
+    ) -> Vec3s<N> {
+        let shift = if CONTIG {
+            Vec3s::splat(ld(self.shifts, ld(self.image, ids[0]) as usize))
+        } else {
+            Vec3s::from_fn(|l| ld(self.shifts, ld(self.image, ids[l]) as usize))
+        };
+        self.pos.lanes::<N, CONTIG>(j) + shift - self.pos.lanes::<N, CONTIG>(i)
+    }
+}
+
+/// Add per-bond contributions to both ends of a group: all first ends in lane order, then
+/// all second ends (real ones) in lane order; a contiguous group adds whole vectors.
+#[inline(always)]
+fn scatter3<const N: usize, const CONTIG: bool>(
+    acc: &Shared<3>,
+    i: &[usize; N],
+    j: &[usize; N],
+    valid: usize,
+    n_real: usize,
+    first: &Vec3s<N>,
+    second: &Vec3s<N>,
+) {
+    if CONTIG {
+        acc.add_lanes(i[0], first);
+        if j[0] < n_real {
+            acc.add_lanes(j[0], second);
+        }
+    } else {
+        for l in 0..valid {
+            acc.add(i[l], first.lane(l));
+        }
+        for l in 0..valid {
+            if j[l] < n_real {
+                acc.add(j[l], second.lane(l));
+            }
+        }
+    }
+}
+
+/// Rotate x about unit axis n by a small angle, N lanes (the operations of
+/// `mca_elastic::rotate_about`).
+#[inline(always)]
+fn rotate_about_lanes<const N: usize>(x: Vec3s<N>, n: Vec3s<N>, angle: Lanes<N>) -> Vec3s<N> {
+    let a2 = angle * angle;
+    let sin = angle * (1.0 - a2 / 6.0);
+    let one_minus_cos = 0.5 * a2 * (1.0 - a2 / 12.0);
+    let nx = n.cross(x);
+    x + nx * sin + n.cross(nx) * one_minus_cos
+}
+
+/// Inputs of the stretch and averaged-rotation kernel (pass A).
+struct StrainInputs<'a> {
+    geo: Geometry<'a>,
+    vel: View3<'a>,
+}
+
+/// Pass A for one task: the stretch of every bond into `eps_sum` of both ends, and with
+/// `AVERAGE` r × (v_j − v_i) into `spin_sum` of both ends.
+#[multiversion(targets("x86_64+avx2"))]
+fn strain_task<const AVERAGE: bool, const FAST: bool, const N: usize>(
+    inp: &StrainInputs,
+    bonds: Range<usize>,
+    eps_sum: &Shared<1>,
+    spin_sum: &Shared<3>,
+) {
+    let g = &inp.geo;
+    let mut b = bonds.start;
+    while b < bonds.end {
+        let (ids, i, j, contig) = group::<N, FAST>(g.ends, g.image, g.n_real, b, bonds.end);
+        let valid = N.min(bonds.end - b);
+        if contig {
+            strain_group::<AVERAGE, N, true>(inp, &ids, &i, &j, valid, eps_sum, spin_sum);
+        } else {
+            strain_group::<AVERAGE, N, false>(inp, &ids, &i, &j, valid, eps_sum, spin_sum);
+        }
+        b += N;
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn strain_group<const AVERAGE: bool, const N: usize, const CONTIG: bool>(
+    inp: &StrainInputs,
+    ids: &[usize; N],
+    i: &[usize; N],
+    j: &[usize; N],
+    valid: usize,
+    eps_sum: &Shared<1>,
+    spin_sum: &Shared<3>,
+) {
+    let g = &inp.geo;
+    let n_real = g.n_real;
+    let length = g.pair_vectors::<N, CONTIG>(ids, i, j).length();
+    // q0 S ε with q0 = r0/2 and ε = (r − r0)/r0.
+    let stretch =
+        0.5 * lanes_of::<N, CONTIG>(g.area, ids) * (length - lanes_of::<N, CONTIG>(g.r0, ids));
+    if CONTIG {
+        eps_sum.add_lanes(i[0], &stretch);
+        if j[0] < n_real {
+            eps_sum.add_lanes(j[0], &stretch);
+        }
+    } else {
+        for l in 0..valid {
+            eps_sum.add(i[l], stretch.0[l]);
+        }
+        for l in 0..valid {
+            if j[l] < n_real {
+                eps_sum.add(j[l], stretch.0[l]);
+            }
+        }
+    }
+    if AVERAGE {
+        // r_ij × (v_j − v_i) is the same seen from either end.
+        let r = g.pair_vectors::<N, CONTIG>(ids, i, j);
+        let spin = r.cross(inp.vel.lanes::<N, CONTIG>(j) - inp.vel.lanes::<N, CONTIG>(i));
+        scatter3::<N, CONTIG>(spin_sum, i, j, valid, n_real, &spin, &spin);
+    }
+}
+
+/// Inputs of the bond kernel (pass B+C).
+struct BondInputs<'a> {
+    geo: Geometry<'a>,
+    p: ElasticParams,
+    vel: View3<'a>,
+    omega: View3<'a>,
+    omega_macro: View3<'a>,
+    eps_v: &'a [f64],
+    visc: &'a [[f64; 4]],
+    dt: f64,
+    g2: f64,
+    alpha2: f64,
+    micro_share: f64,
+}
+
+/// The bond state and the per-automaton sums a bond pass writes.
+struct BondOutputs<'a> {
+    tau: Shared<'a, 3>,
+    phi: Shared<'a, 3>,
+    couple: Shared<'a, 3>,
+    force: Shared<'a, 3>,
+    moment: Shared<'a, 3>,
+}
+
+/// What a bond pass does: update the bond state, and/or add the bond forces.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Work {
+    Update,
+    Forces,
+    UpdateAndForces,
+}
+const WORK_UPDATE: u8 = 0;
+const WORK_FORCES: u8 = 1;
+const WORK_BOTH: u8 = 2;
+
+/// Pass B+C for one task (see the module documentation). `VISC` adds the pair viscosity
+/// (`damping`); `FAST` allows the contiguous variant.
+#[multiversion(targets("x86_64+avx2"))]
+fn bond_task<const MODE: u8, const WORK: u8, const VISC: u8, const FAST: bool, const N: usize>(
+    inp: &BondInputs,
+    out: &BondOutputs,
+    bonds: Range<usize>,
+) {
+    let g = &inp.geo;
+    let mut b = bonds.start;
+    while b < bonds.end {
+        let (ids, i, j, contig) = group::<N, FAST>(g.ends, g.image, g.n_real, b, bonds.end);
+        let valid = N.min(bonds.end - b);
+        if contig {
+            bond_group::<MODE, WORK, VISC, N, true>(inp, out, &ids, &i, &j, valid);
+        } else {
+            bond_group::<MODE, WORK, VISC, N, false>(inp, out, &ids, &i, &j, valid);
+        }
+        b += N;
+    }
+}
+
+#[inline(always)]
+fn bond_group<
+    const MODE: u8,
+    const WORK: u8,
+    const VISC: u8,
+    const N: usize,
+    const CONTIG: bool,
+>(
+    inp: &BondInputs,
+    out: &BondOutputs,
+    ids: &[usize; N],
+    i: &[usize; N],
+    j: &[usize; N],
+    valid: usize,
+) {
+    let g = &inp.geo;
+    let own = MODE == MODE_COSSERAT || MODE == MODE_INDEPENDENT;
+    let r = g.pair_vectors::<N, CONTIG>(ids, i, j);
+    let length = r.length();
+    let n = r * length.recip();
+    let mut tau = out.tau.lanes::<N, CONTIG>(ids);
+    let mut phi = if own {
+        out.phi.lanes::<N, CONTIG>(ids)
+    } else {
+        Vec3s::zero()
+    };
+    let mut couple = if MODE == MODE_COSSERAT {
+        out.couple.lanes::<N, CONTIG>(ids)
+    } else {
+        Vec3s::zero()
+    };
+    if WORK != WORK_FORCES {
+        let dt = inp.dt;
+        let du = (inp.vel.lanes::<N, CONTIG>(j) - inp.vel.lanes::<N, CONTIG>(i)) * dt;
+        // The axis before the drift is r − Δu (no stored normal needed). The increment
+        // uses the mid-step vector r − Δu/2, which keeps it second order (an end-of-step
+        // axis leaves an O(Δt²) error per step in a rotating pair).
+        let n_old = (r - du).normalize();
+        let r_mid = r - du * 0.5;
+        let (wi, wj) = match MODE {
+            MODE_NONE => (Vec3s::zero(), Vec3s::zero()),
+            MODE_COSSERAT => (
+                inp.omega_macro.lanes::<N, CONTIG>(i),
+                inp.omega_macro.lanes::<N, CONTIG>(j),
+            ),
+            _ => (
+                inp.omega.lanes::<N, CONTIG>(i),
+                inp.omega.lanes::<N, CONTIG>(j),
+            ),
+        };
+        let mut w_sum = wi + wj;
+        // Δl = Δu⊥ − (r/2)(ω̃_i + ω̃_j)Δt × n at mid-step.
+        let inv_len_mid = r_mid.length().recip();
+        let dl = du
+            - r_mid * (r_mid.dot(du) * inv_len_mid * inv_len_mid)
+            - (w_sum * (0.5 * dt)).cross(r_mid);
+        let (micro_i, micro_j) = if own {
+            (
+                inp.omega.lanes::<N, CONTIG>(i),
+                inp.omega.lanes::<N, CONTIG>(j),
+            )
+        } else {
+            (Vec3s::zero(), Vec3s::zero())
+        };
+        // Cosserat couple slip −(r/2)((φ̇_i − Ω_i) + (φ̇_j − Ω_j))Δt × n.
+        let mut dl_couple = Vec3s::zero();
+        if MODE == MODE_COSSERAT {
+            let micro_sum = micro_i + micro_j;
+            dl_couple = -((micro_sum - w_sum) * (0.5 * dt)).cross(r_mid);
+            w_sum += (micro_sum - w_sum) * inp.micro_share;
+        }
+        // τ ⊥ n_old, so the rotation n_old → n reduces to τ − (τ·n)(n_old + n)/(1 + n_old·n).
+        let inv_c1 = (1.0 + n_old.dot(n)).recip();
+        let mut t = tau - (n_old + n) * (tau.dot(n) * inv_c1);
+        let spin = 0.5 * w_sum.dot(r_mid) * inv_len_mid * dt;
+        if MODE != MODE_NONE {
+            t = rotate_about_lanes(t, n, spin);
+        }
+        // Compliance q_ij/(2G) + q_ji/(2G) = r/(2G) at mid-step.
+        t += dl * (inp.g2 * inv_len_mid);
+        tau = t - n * t.dot(n);
+        out.tau.store::<N, CONTIG>(ids, valid, &tau);
+        if MODE == MODE_COSSERAT {
+            let mut tc = couple - (n_old + n) * (couple.dot(n) * inv_c1);
+            tc = rotate_about_lanes(tc, n, spin);
+            tc += dl_couple * (inp.alpha2 * inv_len_mid);
+            couple = tc - n * tc.dot(n);
+            out.couple.store::<N, CONTIG>(ids, valid, &couple);
+        }
+        if own {
+            // Δφ has a twist part along n_old, so it takes the full Rodrigues rotation.
+            let k = n_old.cross(n);
+            let kp = k.cross(phi);
+            let q = rotate_about_lanes(phi + kp + k.cross(kp) * inv_c1, n, spin);
+            phi = q + (micro_i - micro_j) * dt;
+            out.phi.store::<N, CONTIG>(ids, valid, &phi);
+        }
+    }
+    if WORK == WORK_UPDATE {
+        return;
+    }
+    // The force on i and the relative-rotation moment (the operations of `bond_force`).
+    let p = &inp.p;
+    let r0 = lanes_of::<N, CONTIG>(g.r0, ids);
+    let area = lanes_of::<N, CONTIG>(g.area, ids);
+    let eps = (length - r0) / r0;
+    let eps_v_sum = lanes_of::<N, CONTIG>(inp.eps_v, i) + lanes_of::<N, CONTIG>(inp.eps_v, j);
+    let sigma = 2.0 * p.shear_modulus * eps + 0.5 * p.lambda * eps_v_sum;
+    let shear = if MODE == MODE_COSSERAT {
+        tau + couple
+    } else {
+        tau
+    };
+    let mut bond = (n * sigma + shear) * area;
+    let mut kb = Vec3s::zero();
+    if own {
+        let twist = n * phi.dot(n);
+        kb = -((twist * p.c_t + (phi - twist) * p.c_b) * (area * length));
+    }
+    if VISC != crate::damping::VISC_OFF {
+        for l in 0..N {
+            let (il, jl) = (at::<CONTIG, N>(i, l), at::<CONTIG, N>(j, l));
+            let (fv, _, kv) = crate::damping::pair_viscous(
+                &ld(inp.visc, ids[l]),
+                r.lane(l),
+                inp.vel.get(jl) - inp.vel.get(il),
+                inp.omega.get(il),
+                inp.omega.get(jl),
+                VISC == crate::damping::VISC_SPIN,
+                own,
+            );
+            let (f, k) = (bond.lane(l) + fv, kb.lane(l) + kv);
+            (bond.x.0[l], bond.y.0[l], bond.z.0[l]) = (f.x, f.y, f.z);
+            (kb.x.0[l], kb.y.0[l], kb.z.0[l]) = (k.x, k.y, k.z);
+        }
+    }
+    // Newton's third law exactly: the second end takes the negated force.
+    let n_real = g.n_real;
+    scatter3::<N, CONTIG>(&out.force, i, j, valid, n_real, &bond, &-bond);
+    if own {
+        // The moment of F_b about either centre is (r/2) × F_b (q_ij = q_ji = r/2).
+        let arm = (r * 0.5).cross(bond);
+        scatter3::<N, CONTIG>(&out.moment, i, j, valid, n_real, &(arm + kb), &(arm - kb));
+    }
+}
+
+impl StepKernels {
+    /// Pass A (per bond, then per real automaton): εv_i, and in the averaged modes Ω_i,
+    /// from the current positions and velocities. Ghost values are filled by the halo step.
+    pub fn strain_and_average(sys: &mut System) {
+        Self::strain::<true>(sys)
+    }
+
+    /// Pass A without the contiguous variant (the reference of the fast path).
+    pub fn strain_and_average_general(sys: &mut System) {
+        Self::strain::<false>(sys)
+    }
+
+    fn strain<const FAST: bool>(sys: &mut System) {
+        if sys.rotation.mode.uses_average() {
+            Self::strain_mode::<true, FAST>(sys)
+        } else {
+            Self::strain_mode::<false, FAST>(sys)
+        }
+    }
+
+    fn strain_mode<const AVERAGE: bool, const FAST: bool>(sys: &mut System) {
+        sys.check_lengths();
+        let n = sys.n_real;
+        let cosserat = sys.rotation.mode == RotationMode::Cosserat;
+        let t = &sys.topology;
+        let inp = StrainInputs {
+            geo: Geometry {
+                pos: View3::of(&sys.pos),
+                ends: t.ends(),
+                image: t.image(),
+                shifts: &sys.image_shifts,
+                r0: &sys.r0,
+                area: &sys.area,
+                n_real: n,
+            },
+            vel: View3::of(&sys.vel),
+        };
+        sys.eps_v[..n].par_iter_mut().for_each(|e| *e = 0.0);
+        let spin_target = if cosserat {
+            &mut sys.omega_macro
+        } else {
+            &mut sys.omega
+        };
+        if AVERAGE {
+            par_fill(spin_target, n, DVec3::ZERO);
+        }
+        {
+            let eps_sum = Shared::scalars(&mut sys.eps_v[..n]);
+            let spin_sum = Shared::vectors(spin_target, n);
+            run_phases(t.phases(), |r| {
+                strain_task::<AVERAGE, FAST, LANES>(&inp, r, &eps_sum, &spin_sum)
+            });
+        }
+        let inv_v = &sys.inv_volume;
+        sys.eps_v[..n]
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(AUTOMATON_CHUNK)
+            .for_each(|(i, e)| *e *= inv_v[i]);
+        if AVERAGE {
+            let a_inv = &sys.a_inv;
+            let w = Shared::vectors(spin_target, n);
+            (0..n)
+                .into_par_iter()
+                .with_min_len(AUTOMATON_CHUNK)
+                .for_each(|i| {
+                    // Each i is read and written by this iteration only.
+                    let (l, m) = (w.get(i), a_inv[i]);
+                    w.set(
+                        i,
+                        DVec3::new(
+                            m[0] * l.x + m[3] * l.y + m[4] * l.z,
+                            m[3] * l.x + m[1] * l.y + m[5] * l.z,
+                            m[4] * l.x + m[5] * l.y + m[2] * l.z,
+                        ),
+                    );
+                });
+        }
+    }
+
+    /// Pass B (per bond): the objective update of τ (and Δφ, τ_c) over one step. Positions
+    /// are at the end of the drift, velocities at the half step, Ω (averaged, cosserat)
+    /// from pass A.
+    pub fn update_bonds(sys: &mut System, dt: f64) {
+        Self::bond_pass::<true>(sys, dt, Work::Update)
+    }
+
+    /// Pass C: forces and moments of the current state.
+    pub fn gather_forces(sys: &mut System) {
+        Self::bond_pass::<true>(sys, 0.0, Work::Forces)
+    }
+
+    /// Passes B and C fused: each bond is updated and its force added in one visit (the
+    /// same result as `update_bonds` followed by `gather_forces`).
+    pub fn update_bonds_and_forces(sys: &mut System, dt: f64) {
+        Self::bond_pass::<true>(sys, dt, Work::UpdateAndForces)
+    }
+
+    /// `update_bonds_and_forces` without the contiguous variant (the reference of the fast
+    /// path: the same bits).
+    pub fn update_bonds_and_forces_general(sys: &mut System, dt: f64) {
+        Self::bond_pass::<false>(sys, dt, Work::UpdateAndForces)
+    }
+
+    fn bond_pass<const FAST: bool>(sys: &mut System, dt: f64, work: Work) {
+        macro_rules! by_work {
+            ($mode:expr) => {
+                match work {
+                    Work::Update => Self::bond_pass_mode::<{ $mode }, WORK_UPDATE, FAST>(sys, dt),
+                    Work::Forces => Self::bond_pass_mode::<{ $mode }, WORK_FORCES, FAST>(sys, dt),
+                    Work::UpdateAndForces => {
+                        Self::bond_pass_mode::<{ $mode }, WORK_BOTH, FAST>(sys, dt)
+                    }
+                }
+            };
+        }
+        match mode_code(sys.rotation.mode) {
+            MODE_NONE => by_work!(MODE_NONE),
+            MODE_INDEPENDENT => by_work!(MODE_INDEPENDENT),
+            MODE_COSSERAT => by_work!(MODE_COSSERAT),
+            _ => by_work!(MODE_AVERAGED),
+        }
+    }
+
+    fn bond_pass_mode<const MODE: u8, const WORK: u8, const FAST: bool>(sys: &mut System, dt: f64) {
+        use crate::damping::{VISC_NO_SPIN, VISC_OFF, VISC_SPIN};
+        match sys.damping.visc_code(sys.rotation.mode) {
+            VISC_OFF => Self::bond_pass_visc::<MODE, WORK, VISC_OFF, FAST>(sys, dt),
+            VISC_NO_SPIN => Self::bond_pass_visc::<MODE, WORK, VISC_NO_SPIN, FAST>(sys, dt),
+            _ => Self::bond_pass_visc::<MODE, WORK, VISC_SPIN, FAST>(sys, dt),
+        }
+    }
+
+    fn bond_pass_visc<const MODE: u8, const WORK: u8, const VISC: u8, const FAST: bool>(
+        sys: &mut System,
+        dt: f64,
+    ) {
+        sys.check_lengths();
+        let n = sys.n_real;
+        let nb = sys.n_bonds();
+        let g = sys.material.shear_modulus;
+        assert!(
+            VISC == crate::damping::VISC_OFF || sys.damping.pair_coefficients().len() == nb,
+            "pair viscosity needs the coefficients of every bond"
+        );
+        let p = ElasticParams::of(sys);
+        let t = &sys.topology;
+        let inp = BondInputs {
+            geo: Geometry {
+                pos: View3::of(&sys.pos),
+                ends: t.ends(),
+                image: t.image(),
+                shifts: &sys.image_shifts,
+                r0: &sys.r0,
+                area: &sys.area,
+                n_real: n,
+            },
+            p,
+            vel: View3::of(&sys.vel),
+            omega: View3::of(&sys.omega),
+            omega_macro: View3::of(&sys.omega_macro),
+            eps_v: &sys.eps_v,
+            visc: sys.damping.pair_coefficients(),
+            dt,
+            g2: 2.0 * g,
+            // Cosserat: the symmetric part follows Ω (modulus G), the couple part φ̇ − Ω (α_c).
+            alpha2: 2.0 * sys.rotation.alpha_c,
+            // The stored τ turns with the micro spin at α_c ≥ G, with the macro spin at
+            // α_c = 0, and in between with the blend: exact in both limits (modes b and c),
+            // and objective, because a superposed rigid rotation shifts φ̇ and Ω alike.
+            micro_share: (sys.rotation.alpha_c / g).min(1.0),
+        };
+        if WORK != WORK_UPDATE {
+            par_fill(&mut sys.force, n, DVec3::ZERO);
+            par_fill(&mut sys.moment, n, DVec3::ZERO);
+        }
+        let out = BondOutputs {
+            tau: Shared::vectors(&mut sys.tau, nb),
+            phi: Shared::vectors(&mut sys.phi, nb),
+            couple: Shared::vectors(&mut sys.tau_couple, nb),
+            force: Shared::vectors(&mut sys.force, n),
+            moment: Shared::vectors(&mut sys.moment, n),
+        };
+        if WORK == WORK_UPDATE {
+            // No automaton is written: every task may run at once.
+            t.phases()
+                .par_iter()
+                .flat_map(|p| p.tasks.par_iter())
+                .for_each(|r| bond_task::<MODE, WORK, VISC, FAST, LANES>(&inp, &out, r.clone()));
+        } else {
+            run_phases(t.phases(), |r| {
+                bond_task::<MODE, WORK, VISC, FAST, LANES>(&inp, &out, r)
+            });
+        }
+    }
+}
+
+/// Set the first n elements of a `Soa3` to v, in parallel.
+fn par_fill(a: &mut Soa3, n: usize, v: DVec3) {
+    if a.is_empty() {
+        return;
+    }
+    let (x, y, z) = (&mut a.x[..n], &mut a.y[..n], &mut a.z[..n]);
+    rayon::join(
+        || x.par_chunks_mut(AUTOMATON_CHUNK).for_each(|c| c.fill(v.x)),
+        || {
+            rayon::join(
+                || y.par_chunks_mut(AUTOMATON_CHUNK).for_each(|c| c.fill(v.y)),
+                || z.par_chunks_mut(AUTOMATON_CHUNK).for_each(|c| c.fill(v.z)),
+            )
+        },
+    );
+}

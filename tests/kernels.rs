@@ -1,0 +1,116 @@
+//! The fast paths of the bond kernels against their plain variants, bit for bit: the
+//! contiguous-load variant against the general one, the fused bond pass against the
+//! separate update and force passes, and the schedule against its own invariants.
+
+mod common;
+
+use common::*;
+use glam::DVec3;
+use mdca::interaction::StepKernels;
+use mdca::lattice::{FaceTopology, Packing};
+use mdca::rotation::RotationMode;
+use mdca::system::System;
+
+const MODES: [RotationMode; 4] = [
+    RotationMode::None,
+    RotationMode::Independent,
+    RotationMode::Averaged,
+    RotationMode::Cosserat,
+];
+
+fn bits(s: &System) -> Vec<u64> {
+    let mut v = Vec::new();
+    for a in [&s.force, &s.moment, &s.tau, &s.phi, &s.tau_couple, &s.omega] {
+        for x in a.iter() {
+            v.extend(x.to_array().map(f64::to_bits));
+        }
+    }
+    v.extend(s.eps_v.iter().map(|x| x.to_bits()));
+    v
+}
+
+/// A drifted state of an agitated block, ready for a bond pass.
+fn drifted(p: Packing, m: RotationMode, faces: FaceTopology) -> (System, f64) {
+    let mut sim = agitated(p, m, 10, faces, 5.0);
+    for _ in 0..20 {
+        sim.step().unwrap();
+    }
+    let dt = sim.dt;
+    let mut sys = sim.sys.clone();
+    for i in 0..sys.n_real {
+        let v = sys.vel.get(i);
+        sys.pos.add(i, v * dt);
+    }
+    mdca::boundary::refresh_ghost_kinematics(&mut sys);
+    (sys, dt)
+}
+
+#[test]
+fn contiguous_and_fused_kernels_give_the_bits_of_the_plain_ones() {
+    for p in [Packing::Cubic, Packing::Fcc] {
+        for m in MODES {
+            for faces in [
+                FaceTopology::Periodic,
+                FaceTopology::Symmetry,
+                FaceTopology::Open,
+            ] {
+                let (sys, dt) = drifted(p, m, faces);
+                let (mut fast, mut plain, mut split) = (sys.clone(), sys.clone(), sys);
+                StepKernels::strain_and_average(&mut fast);
+                StepKernels::strain_and_average_general(&mut plain);
+                StepKernels::strain_and_average(&mut split);
+                for s in [&mut fast, &mut plain, &mut split] {
+                    mdca::boundary::refresh_ghost_strain(s);
+                }
+                StepKernels::update_bonds_and_forces(&mut fast, dt);
+                StepKernels::update_bonds_and_forces_general(&mut plain, dt);
+                StepKernels::update_bonds(&mut split, dt);
+                StepKernels::gather_forces(&mut split);
+                let f = fast.force.get(fast.n_real / 2);
+                assert!(f != DVec3::ZERO, "{p:?} {m:?} {faces:?}: no force");
+                assert!(
+                    bits(&fast) == bits(&plain),
+                    "{p:?} {m:?} {faces:?}: the contiguous variant differs"
+                );
+                assert!(
+                    bits(&fast) == bits(&split),
+                    "{p:?} {m:?} {faces:?}: the fused pass differs from update + forces"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn the_schedule_covers_every_bond_once_with_disjoint_phases() {
+    for p in [Packing::Cubic, Packing::Fcc] {
+        let (sys, _) = drifted(p, RotationMode::Independent, FaceTopology::Periodic);
+        let t = &sys.topology;
+        let mut seen = vec![0u8; t.n_bonds()];
+        let mut tasks = 0;
+        for phase in t.phases() {
+            let mut owner = vec![usize::MAX; sys.n_real];
+            for (k, r) in phase.tasks.iter().enumerate() {
+                tasks += 1;
+                for b in r.clone() {
+                    seen[b] += 1;
+                    for a in t.ends()[b] {
+                        let a = a as usize;
+                        if a < sys.n_real && phase.parallel {
+                            assert!(
+                                owner[a] == usize::MAX || owner[a] == k,
+                                "{p:?}: automaton {a} written by two tasks of one phase"
+                            );
+                            owner[a] = k;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            seen.iter().all(|&c| c == 1),
+            "{p:?}: a bond is not in exactly one task"
+        );
+        assert!(tasks > 1, "{p:?}: the test block should need several tasks");
+    }
+}
