@@ -1,157 +1,209 @@
-//! Lane-wise f64 arithmetic for the bond kernels: `Lanes<N>` holds one value of N bonds,
-//! `Vec3s<N>` one 3-vector of N bonds, structure of arrays.
+//! Four-lane f64 arithmetic for the bond kernels: a `Lane` holds one value of four bonds,
+//! `Vec3s` one 3-vector of four bonds (structure of arrays).
 //!
-//! Every operation is the same IEEE operation applied lane by lane, in the order glam's
-//! `DVec3` uses (`dot` = (x·x' + y·y') + z·z', `cross` as in glam). A kernel written with
-//! these types therefore gives bit for bit the result of the scalar `DVec3` code for any N:
-//! N = 1 is the scalar reference of the kernels, N = 4 fills one AVX register. No fused
-//! multiply-add is used (Rust never contracts a·b + c), so the AVX2 build and the portable
-//! build agree bit for bit as well.
-//!
-//! The kernels built from them are compiled twice with `multiversion` (AVX2 and the
-//! baseline target) and pick one at run time.
+//! Two backends implement `Lane`: `Avx` (one AVX register, explicit intrinsics) and
+//! `Portable` (an array, for any CPU). Every operation is the same IEEE operation applied
+//! lane by lane, in the order glam's `DVec3` uses (`dot` = (x·x' + y·y') + z·z', `cross` as
+//! in glam), and no fused multiply-add is used, so both backends, and the scalar `DVec3`
+//! code of the reference, give the same bits. The kernels run the AVX backend when the CPU
+//! has AVX2 (checked once at run time) and the portable one otherwise.
 
 use glam::DVec3;
 use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
+use std::sync::atomic::{AtomicU8, Ordering};
 
 /// Lanes of the vectorised kernels (one 256-bit register of f64).
 pub const LANES: usize = 4;
 
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Lanes<const N: usize>(pub [f64; N]);
-
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Vec3s<const N: usize> {
-    pub x: Lanes<N>,
-    pub y: Lanes<N>,
-    pub z: Lanes<N>,
-}
-
-impl<const N: usize> Lanes<N> {
+/// One f64 per lane.
+pub trait Lane:
+    Copy
+    + Send
+    + Sync
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + Add<f64, Output = Self>
+    + Sub<f64, Output = Self>
+    + Mul<f64, Output = Self>
+    + Div<f64, Output = Self>
+{
+    fn splat(v: f64) -> Self;
+    fn from_array(a: [f64; LANES]) -> Self;
+    fn to_array(self) -> [f64; LANES];
+    /// `a[0..LANES]` (a contiguous load).
+    fn load(a: &[f64]) -> Self;
+    /// Store into `a[0..LANES]`.
+    fn store(self, a: &mut [f64]);
+    fn sqrt(self) -> Self;
     #[inline(always)]
-    pub fn splat(v: f64) -> Self {
-        Lanes([v; N])
-    }
-    #[inline(always)]
-    pub fn map(self, f: impl Fn(f64) -> f64) -> Self {
-        let mut o = self.0;
-        for v in o.iter_mut() {
-            *v = f(*v);
-        }
-        Lanes(o)
-    }
-    #[inline(always)]
-    pub fn from_fn(f: impl Fn(usize) -> f64) -> Self {
-        let mut o = [0.0; N];
-        for (l, v) in o.iter_mut().enumerate() {
-            *v = f(l);
-        }
-        Lanes(o)
-    }
-    #[inline(always)]
-    pub fn sqrt(self) -> Self {
-        self.map(f64::sqrt)
+    fn from_fn(f: impl Fn(usize) -> f64) -> Self {
+        Self::from_array(std::array::from_fn(f))
     }
     /// 1/x (a true division, not an estimate).
     #[inline(always)]
-    pub fn recip(self) -> Self {
-        Lanes::splat(1.0) / self
-    }
-    /// Lane l is `a` where `mask[l]` is set, else `b` (a bitwise blend: NaNs in the lanes
-    /// not taken do not leak).
-    #[inline(always)]
-    pub fn select(mask: &Mask<N>, a: Self, b: Self) -> Self {
-        let mut r = [0.0; N];
-        for l in 0..N {
-            let m = mask.0[l];
-            r[l] = f64::from_bits((a.0[l].to_bits() & m) | (b.0[l].to_bits() & !m));
-        }
-        Lanes(r)
+    fn recip(self) -> Self {
+        Self::splat(1.0) / self
     }
     #[inline(always)]
-    pub fn min(self, o: Self) -> Self {
-        let mut r = self.0;
-        for l in 0..N {
-            r[l] = r[l].min(o.0[l]);
-        }
-        Lanes(r)
+    fn lane(self, l: usize) -> f64 {
+        self.to_array()[l]
     }
 }
 
-macro_rules! lane_binop {
+/// The portable backend: an array, lane by lane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Portable(pub [f64; LANES]);
+
+macro_rules! portable_binop {
     ($tr:ident, $f:ident, $op:tt) => {
-        impl<const N: usize> $tr for Lanes<N> {
+        impl $tr for Portable {
             type Output = Self;
             #[inline(always)]
-            #[allow(clippy::assign_op_pattern)]
             fn $f(self, o: Self) -> Self {
-                let mut r = self.0;
-                for l in 0..N {
-                    r[l] = r[l] $op o.0[l];
-                }
-                Lanes(r)
+                Portable(std::array::from_fn(|l| self.0[l] $op o.0[l]))
             }
         }
-        impl<const N: usize> $tr<f64> for Lanes<N> {
+        impl $tr<f64> for Portable {
             type Output = Self;
             #[inline(always)]
-            #[allow(clippy::assign_op_pattern)]
             fn $f(self, o: f64) -> Self {
-                let mut r = self.0;
-                for l in 0..N {
-                    r[l] = r[l] $op o;
-                }
-                Lanes(r)
-            }
-        }
-        impl<const N: usize> $tr<Lanes<N>> for f64 {
-            type Output = Lanes<N>;
-            #[inline(always)]
-            #[allow(clippy::assign_op_pattern)]
-            fn $f(self, o: Lanes<N>) -> Lanes<N> {
-                let mut r = o.0;
-                for l in 0..N {
-                    r[l] = self $op r[l];
-                }
-                Lanes(r)
+                Portable(std::array::from_fn(|l| self.0[l] $op o))
             }
         }
     };
 }
-lane_binop!(Add, add, +);
-lane_binop!(Sub, sub, -);
-lane_binop!(Mul, mul, *);
-lane_binop!(Div, div, /);
+portable_binop!(Add, add, +);
+portable_binop!(Sub, sub, -);
+portable_binop!(Mul, mul, *);
+portable_binop!(Div, div, /);
 
-impl<const N: usize> Neg for Lanes<N> {
+impl Neg for Portable {
     type Output = Self;
     #[inline(always)]
     fn neg(self) -> Self {
-        self.map(|v| -v)
+        Portable(self.0.map(|v| -v))
     }
 }
 
-/// A lane mask: all bits set (true) or clear (false) per lane.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Mask<const N: usize>(pub [u64; N]);
-
-impl<const N: usize> Mask<N> {
+impl Lane for Portable {
     #[inline(always)]
-    pub fn from_fn(f: impl Fn(usize) -> bool) -> Self {
-        Mask(std::array::from_fn(|l| if f(l) { u64::MAX } else { 0 }))
+    fn splat(v: f64) -> Self {
+        Portable([v; LANES])
+    }
+    #[inline(always)]
+    fn from_array(a: [f64; LANES]) -> Self {
+        Portable(a)
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f64; LANES] {
+        self.0
+    }
+    #[inline(always)]
+    fn load(a: &[f64]) -> Self {
+        Portable(a[..LANES].try_into().expect("four lanes"))
+    }
+    #[inline(always)]
+    fn store(self, a: &mut [f64]) {
+        a[..LANES].copy_from_slice(&self.0);
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        Portable(self.0.map(f64::sqrt))
     }
 }
 
-impl<const N: usize> Vec3s<N> {
-    /// Lane-wise `a` where `mask` is set, else `b`.
-    #[inline(always)]
-    pub fn select(mask: &Mask<N>, a: Self, b: Self) -> Self {
-        Vec3s {
-            x: Lanes::select(mask, a.x, b.x),
-            y: Lanes::select(mask, a.y, b.y),
-            z: Lanes::select(mask, a.z, b.z),
+#[cfg(target_arch = "x86_64")]
+pub use avx::Avx;
+
+#[cfg(target_arch = "x86_64")]
+mod avx {
+    use super::{LANES, Lane};
+    use std::arch::x86_64::*;
+    use std::ops::{Add, Div, Mul, Neg, Sub};
+
+    /// The AVX backend: one 256-bit register. Only used inside functions compiled with
+    /// AVX2 enabled, on a CPU that has it (`use_avx2`).
+    #[derive(Clone, Copy, Debug)]
+    pub struct Avx(__m256d);
+
+    // SAFETY (every intrinsic below): the AVX backend is only instantiated in functions
+    // with `#[target_feature(enable = "avx2")]`, which run only after `use_avx2()`.
+    macro_rules! avx_binop {
+        ($tr:ident, $f:ident, $intr:ident) => {
+            impl $tr for Avx {
+                type Output = Self;
+                #[inline(always)]
+                fn $f(self, o: Self) -> Self {
+                    Avx(unsafe { $intr(self.0, o.0) })
+                }
+            }
+            impl $tr<f64> for Avx {
+                type Output = Self;
+                #[inline(always)]
+                fn $f(self, o: f64) -> Self {
+                    Avx(unsafe { $intr(self.0, _mm256_set1_pd(o)) })
+                }
+            }
+        };
+    }
+    avx_binop!(Add, add, _mm256_add_pd);
+    avx_binop!(Sub, sub, _mm256_sub_pd);
+    avx_binop!(Mul, mul, _mm256_mul_pd);
+    avx_binop!(Div, div, _mm256_div_pd);
+
+    impl Neg for Avx {
+        type Output = Self;
+        #[inline(always)]
+        fn neg(self) -> Self {
+            // Flip the sign bit, as scalar negation does (also for zeros and NaN).
+            Avx(unsafe { _mm256_xor_pd(self.0, _mm256_set1_pd(-0.0)) })
         }
     }
+
+    impl Lane for Avx {
+        #[inline(always)]
+        fn splat(v: f64) -> Self {
+            Avx(unsafe { _mm256_set1_pd(v) })
+        }
+        #[inline(always)]
+        fn from_array(a: [f64; LANES]) -> Self {
+            Avx(unsafe { _mm256_loadu_pd(a.as_ptr()) })
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f64; LANES] {
+            let mut a = [0.0; LANES];
+            unsafe { _mm256_storeu_pd(a.as_mut_ptr(), self.0) };
+            a
+        }
+        #[inline(always)]
+        fn load(a: &[f64]) -> Self {
+            let a = &a[..LANES];
+            Avx(unsafe { _mm256_loadu_pd(a.as_ptr()) })
+        }
+        #[inline(always)]
+        fn store(self, a: &mut [f64]) {
+            let a = &mut a[..LANES];
+            unsafe { _mm256_storeu_pd(a.as_mut_ptr(), self.0) }
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            Avx(unsafe { _mm256_sqrt_pd(self.0) })
+        }
+    }
+}
+
+/// A 3-vector per lane.
+#[derive(Clone, Copy, Debug)]
+pub struct Vec3s<L> {
+    pub x: L,
+    pub y: L,
+    pub z: L,
+}
+
+impl<L: Lane> Vec3s<L> {
     #[inline(always)]
     pub fn zero() -> Self {
         Self::splat(DVec3::ZERO)
@@ -159,34 +211,27 @@ impl<const N: usize> Vec3s<N> {
     #[inline(always)]
     pub fn splat(v: DVec3) -> Self {
         Vec3s {
-            x: Lanes::splat(v.x),
-            y: Lanes::splat(v.y),
-            z: Lanes::splat(v.z),
+            x: L::splat(v.x),
+            y: L::splat(v.y),
+            z: L::splat(v.z),
         }
     }
     /// Lane l takes `f(l)`.
     #[inline(always)]
     pub fn from_fn(f: impl Fn(usize) -> DVec3) -> Self {
-        let mut o = Self::zero();
-        for l in 0..N {
-            let v = f(l);
-            o.x.0[l] = v.x;
-            o.y.0[l] = v.y;
-            o.z.0[l] = v.z;
+        let v: [DVec3; LANES] = std::array::from_fn(f);
+        Vec3s {
+            x: L::from_fn(|l| v[l].x),
+            y: L::from_fn(|l| v[l].y),
+            z: L::from_fn(|l| v[l].z),
         }
-        o
-    }
-    /// Lane l takes `src[idx[l]]`.
-    #[inline(always)]
-    pub fn gather(src: &[DVec3], idx: &[usize; N]) -> Self {
-        Self::from_fn(|l| src[idx[l]])
     }
     #[inline(always)]
     pub fn lane(&self, l: usize) -> DVec3 {
-        DVec3::new(self.x.0[l], self.y.0[l], self.z.0[l])
+        DVec3::new(self.x.lane(l), self.y.lane(l), self.z.lane(l))
     }
     #[inline(always)]
-    pub fn dot(self, o: Self) -> Lanes<N> {
+    pub fn dot(self, o: Self) -> L {
         (self.x * o.x) + (self.y * o.y) + (self.z * o.z)
     }
     #[inline(always)]
@@ -198,7 +243,7 @@ impl<const N: usize> Vec3s<N> {
         }
     }
     #[inline(always)]
-    pub fn length(self) -> Lanes<N> {
+    pub fn length(self) -> L {
         self.dot(self).sqrt()
     }
     /// glam's `normalize`: self · (1/|self|).
@@ -208,7 +253,7 @@ impl<const N: usize> Vec3s<N> {
     }
 }
 
-impl<const N: usize> Add for Vec3s<N> {
+impl<L: Lane> Add for Vec3s<L> {
     type Output = Self;
     #[inline(always)]
     fn add(self, o: Self) -> Self {
@@ -219,13 +264,13 @@ impl<const N: usize> Add for Vec3s<N> {
         }
     }
 }
-impl<const N: usize> AddAssign for Vec3s<N> {
+impl<L: Lane> AddAssign for Vec3s<L> {
     #[inline(always)]
     fn add_assign(&mut self, o: Self) {
         *self = *self + o;
     }
 }
-impl<const N: usize> Sub for Vec3s<N> {
+impl<L: Lane> Sub for Vec3s<L> {
     type Output = Self;
     #[inline(always)]
     fn sub(self, o: Self) -> Self {
@@ -236,7 +281,7 @@ impl<const N: usize> Sub for Vec3s<N> {
         }
     }
 }
-impl<const N: usize> Neg for Vec3s<N> {
+impl<L: Lane> Neg for Vec3s<L> {
     type Output = Self;
     #[inline(always)]
     fn neg(self) -> Self {
@@ -247,10 +292,10 @@ impl<const N: usize> Neg for Vec3s<N> {
         }
     }
 }
-impl<const N: usize> Mul<Lanes<N>> for Vec3s<N> {
+impl<L: Lane> Mul<L> for Vec3s<L> {
     type Output = Self;
     #[inline(always)]
-    fn mul(self, s: Lanes<N>) -> Self {
+    fn mul(self, s: L) -> Self {
         Vec3s {
             x: self.x * s,
             y: self.y * s,
@@ -258,7 +303,7 @@ impl<const N: usize> Mul<Lanes<N>> for Vec3s<N> {
         }
     }
 }
-impl<const N: usize> Mul<f64> for Vec3s<N> {
+impl<L: Lane> Mul<f64> for Vec3s<L> {
     type Output = Self;
     #[inline(always)]
     fn mul(self, s: f64) -> Self {
@@ -270,12 +315,44 @@ impl<const N: usize> Mul<f64> for Vec3s<N> {
     }
 }
 
+/// Which backend the kernels use: 0 undecided, 1 AVX, 2 portable.
+static BACKEND: AtomicU8 = AtomicU8::new(0);
+
+/// Whether the kernels run the AVX backend: the CPU has AVX2, and neither `MDCA_NO_AVX2`
+/// nor `force_portable` asked for the portable one.
+#[inline]
+pub fn use_avx2() -> bool {
+    match BACKEND.load(Ordering::Relaxed) {
+        1 => true,
+        2 => false,
+        _ => {
+            #[cfg(target_arch = "x86_64")]
+            let avx =
+                std::env::var_os("MDCA_NO_AVX2").is_none() && std::is_x86_feature_detected!("avx2");
+            #[cfg(not(target_arch = "x86_64"))]
+            let avx = false;
+            BACKEND.store(if avx { 1 } else { 2 }, Ordering::Relaxed);
+            avx
+        }
+    }
+}
+
+/// Run the kernels on the portable backend from now on (`true`), or on the best one the
+/// CPU has (`false`). Both give the same bits; tests use this to compare them.
+pub fn force_portable(portable: bool) {
+    BACKEND.store(if portable { 2 } else { 0 }, Ordering::Relaxed);
+}
+
+/// Name of the backend in use, for reports.
+pub fn backend_name() -> &'static str {
+    if use_avx2() { "avx2" } else { "portable" }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn lane_ops_match_glam_bit_for_bit() {
+    fn check<L: Lane>() {
         let a = [
             DVec3::new(0.1, -2.3, 3.7),
             DVec3::new(1e-3, 4.5, -0.25),
@@ -288,14 +365,29 @@ mod tests {
             DVec3::new(0.4, 0.6, 0.8),
             DVec3::new(1.0, -1.0, 1.0 / 7.0),
         ];
-        let va = Vec3s::<4>::from_fn(|l| a[l]);
-        let vb = Vec3s::<4>::from_fn(|l| b[l]);
+        let va = Vec3s::<L>::from_fn(|l| a[l]);
+        let vb = Vec3s::<L>::from_fn(|l| b[l]);
         for l in 0..4 {
             assert_eq!(va.cross(vb).lane(l), a[l].cross(b[l]));
-            assert_eq!(va.dot(vb).0[l], a[l].dot(b[l]));
+            assert_eq!(va.dot(vb).lane(l), a[l].dot(b[l]));
             assert_eq!(va.normalize().lane(l), a[l].normalize());
-            assert_eq!(va.length().0[l], a[l].length());
+            assert_eq!(va.length().lane(l), a[l].length());
             assert_eq!(((va - vb) * 0.5).lane(l), (a[l] - b[l]) * 0.5);
+            assert_eq!((-va).lane(l), -a[l]);
+        }
+    }
+
+    #[test]
+    fn lane_ops_match_glam_bit_for_bit() {
+        check::<Portable>();
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            #[target_feature(enable = "avx2")]
+            unsafe fn with_avx() {
+                check::<Avx>()
+            }
+            // SAFETY: the CPU has AVX2 (checked above).
+            unsafe { with_avx() }
         }
     }
 }

@@ -82,6 +82,25 @@ fn contiguous_and_fused_kernels_give_the_bits_of_the_plain_ones() {
 }
 
 #[test]
+fn the_avx_and_portable_backends_give_the_same_bits() {
+    for p in [Packing::Cubic, Packing::Fcc] {
+        for m in MODES {
+            let (sys, dt) = drifted(p, m, FaceTopology::Symmetry);
+            let run = |portable: bool| {
+                mdca::simd::force_portable(portable);
+                let mut s = sys.clone();
+                StepKernels::strain_and_average(&mut s);
+                mdca::boundary::refresh_ghost_strain(&mut s);
+                StepKernels::update_bonds_and_forces(&mut s, dt);
+                mdca::simd::force_portable(false);
+                bits(&s)
+            };
+            assert!(run(true) == run(false), "{p:?} {m:?}: the backends differ");
+        }
+    }
+}
+
+#[test]
 fn the_schedule_covers_every_bond_once_with_disjoint_phases() {
     for p in [Packing::Cubic, Packing::Fcc] {
         let (sys, _) = drifted(p, RotationMode::Independent, FaceTopology::Periodic);

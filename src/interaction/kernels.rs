@@ -19,11 +19,10 @@
 
 use super::mca_elastic::ElasticParams;
 use crate::rotation::RotationMode;
-use crate::simd::{LANES, Lanes, Vec3s};
+use crate::simd::{LANES, Lane, Portable, Vec3s};
 use crate::soa::Soa3;
 use crate::system::{Phase, System};
 use glam::DVec3;
-use multiversion::multiversion;
 use rayon::prelude::*;
 use std::marker::PhantomData;
 use std::ops::Range;
@@ -64,18 +63,22 @@ fn ld<T: Copy>(a: &[T], i: usize) -> T {
 /// Lane l's index: `idx[0] + l` for a contiguous group (so that the compiler emits vector
 /// loads and stores), else `idx[l]`.
 #[inline(always)]
-fn at<const CONTIG: bool, const N: usize>(idx: &[usize; N], l: usize) -> usize {
+fn at<const CONTIG: bool>(idx: &[usize; LANES], l: usize) -> usize {
     if CONTIG { idx[0] + l } else { idx[l] }
 }
 
 #[inline(always)]
-fn consecutive<const N: usize>(idx: &[usize; N]) -> bool {
-    (1..N).all(|l| idx[l] == idx[0] + l)
+fn consecutive(idx: &[usize; LANES]) -> bool {
+    (1..LANES).all(|l| idx[l] == idx[0] + l)
 }
 
 #[inline(always)]
-fn lanes_of<const N: usize, const CONTIG: bool>(a: &[f64], idx: &[usize; N]) -> Lanes<N> {
-    Lanes::from_fn(|l| ld(a, at::<CONTIG, N>(idx, l)))
+fn lanes_of<L: Lane, const CONTIG: bool>(a: &[f64], idx: &[usize; LANES]) -> L {
+    if CONTIG {
+        L::load(&a[idx[0]..])
+    } else {
+        L::from_fn(|l| ld(a, idx[l]))
+    }
 }
 
 /// A read-only view of a `Soa3` for lane loads.
@@ -99,11 +102,11 @@ impl<'a> View3<'a> {
         DVec3::new(ld(self.x, i), ld(self.y, i), ld(self.z, i))
     }
     #[inline(always)]
-    fn lanes<const N: usize, const CONTIG: bool>(&self, idx: &[usize; N]) -> Vec3s<N> {
+    fn lanes<L: Lane, const CONTIG: bool>(&self, idx: &[usize; LANES]) -> Vec3s<L> {
         Vec3s {
-            x: lanes_of::<N, CONTIG>(self.x, idx),
-            y: lanes_of::<N, CONTIG>(self.y, idx),
-            z: lanes_of::<N, CONTIG>(self.z, idx),
+            x: lanes_of::<L, CONTIG>(self.x, idx),
+            y: lanes_of::<L, CONTIG>(self.y, idx),
+            z: lanes_of::<L, CONTIG>(self.z, idx),
         }
     }
 }
@@ -139,14 +142,13 @@ impl<'a> Shared<'a, 1> {
         // touches element i during this phase (see the type's documentation).
         unsafe { *self.ptr[0].add(i) += v }
     }
-    /// `self[i0 + l] += v[l]` for the N lanes.
+    /// `self[i0 + l] += v[l]` for the lanes.
     #[inline(always)]
-    fn add_lanes<const N: usize>(&self, i0: usize, v: &Lanes<N>) {
-        debug_assert!(i0 + N <= self.len);
-        for l in 0..N {
-            // SAFETY: as in `add`.
-            unsafe { *self.ptr[0].add(i0 + l) += v.0[l] }
-        }
+    fn add_lanes<L: Lane>(&self, i0: usize, v: L) {
+        assert!(i0 + LANES <= self.len);
+        // SAFETY: in range (asserted); as in `add` no other thread touches these elements.
+        let a = unsafe { std::slice::from_raw_parts_mut(self.ptr[0].add(i0), LANES) };
+        (L::load(a) + v).store(a);
     }
 }
 
@@ -181,15 +183,12 @@ impl<'a> Shared<'a, 3> {
         }
     }
     #[inline(always)]
-    fn add_lanes<const N: usize>(&self, i0: usize, v: &Vec3s<N>) {
-        debug_assert!(i0 + N <= self.len);
-        for l in 0..N {
-            // SAFETY: as in `add`.
-            unsafe {
-                *self.ptr[0].add(i0 + l) += v.x.0[l];
-                *self.ptr[1].add(i0 + l) += v.y.0[l];
-                *self.ptr[2].add(i0 + l) += v.z.0[l];
-            }
+    fn add_lanes<L: Lane>(&self, i0: usize, v: &Vec3s<L>) {
+        assert!(i0 + LANES <= self.len);
+        for (k, c) in [v.x, v.y, v.z].into_iter().enumerate() {
+            // SAFETY: in range (asserted); as in `add` no other thread touches these.
+            let a = unsafe { std::slice::from_raw_parts_mut(self.ptr[k].add(i0), LANES) };
+            (L::load(a) + c).store(a);
         }
     }
     /// Element i, which only the calling iteration touches.
@@ -217,31 +216,44 @@ impl<'a> Shared<'a, 3> {
     }
     /// Lane loads (bond state of the running task's own bonds).
     #[inline(always)]
-    fn lanes<const N: usize, const CONTIG: bool>(&self, idx: &[usize; N]) -> Vec3s<N> {
-        // SAFETY: the indices are bonds of the running task (< len), which alone writes them.
-        let get = |k: usize, l: usize| unsafe { *self.ptr[k].add(at::<CONTIG, N>(idx, l)) };
+    fn lanes<L: Lane, const CONTIG: bool>(&self, idx: &[usize; LANES]) -> Vec3s<L> {
+        let get = |k: usize| {
+            if CONTIG {
+                assert!(idx[0] + LANES <= self.len);
+                // SAFETY: in range (asserted); bonds of the running task, which alone
+                // writes them.
+                L::load(unsafe { std::slice::from_raw_parts(self.ptr[k].add(idx[0]), LANES) })
+            } else {
+                // SAFETY: the indices are bonds of the running task (< len).
+                L::from_fn(|l| unsafe { *self.ptr[k].add(idx[l]) })
+            }
+        };
         Vec3s {
-            x: Lanes::from_fn(|l| get(0, l)),
-            y: Lanes::from_fn(|l| get(1, l)),
-            z: Lanes::from_fn(|l| get(2, l)),
+            x: get(0),
+            y: get(1),
+            z: get(2),
         }
     }
-    /// Store the first `valid` lanes at idx.
+    /// Store the first `valid` lanes at idx (bonds of the running task).
     #[inline(always)]
-    fn store<const N: usize, const CONTIG: bool>(
-        &self,
-        idx: &[usize; N],
-        valid: usize,
-        v: &Vec3s<N>,
-    ) {
+    fn store<L: Lane, const CONTIG: bool>(&self, idx: &[usize; LANES], valid: usize, v: &Vec3s<L>) {
+        if CONTIG {
+            assert!(idx[0] + LANES <= self.len);
+            for (k, c) in [v.x, v.y, v.z].into_iter().enumerate() {
+                // SAFETY: in range (asserted); as in `lanes`.
+                c.store(unsafe { std::slice::from_raw_parts_mut(self.ptr[k].add(idx[0]), LANES) });
+            }
+            return;
+        }
+        let (x, y, z) = (v.x.to_array(), v.y.to_array(), v.z.to_array());
         for l in 0..valid {
-            let k = at::<CONTIG, N>(idx, l);
+            let k = idx[l];
             debug_assert!(k < self.len);
             // SAFETY: as in `lanes`.
             unsafe {
-                *self.ptr[0].add(k) = v.x.0[l];
-                *self.ptr[1].add(k) = v.y.0[l];
-                *self.ptr[2].add(k) = v.z.0[l];
+                *self.ptr[0].add(k) = x[l];
+                *self.ptr[1].add(k) = y[l];
+                *self.ptr[2].add(k) = z[l];
             }
         }
     }
@@ -263,22 +275,22 @@ fn run_phases(phases: &[Phase], task: impl Fn(Range<usize>) + Sync) {
 /// group is contiguous: a full group of one image joining consecutive automata to
 /// consecutive automata that are all real or all ghosts.
 #[inline(always)]
-fn group<const N: usize, const FAST: bool>(
+fn group<const FAST: bool>(
     ends: &[[u32; 2]],
     image: &[u8],
     n_real: usize,
     b: usize,
     end: usize,
-) -> ([usize; N], [usize; N], [usize; N], bool) {
-    let ids: [usize; N] = std::array::from_fn(|l| (b + l).min(end - 1));
+) -> ([usize; LANES], [usize; LANES], [usize; LANES], bool) {
+    let ids: [usize; LANES] = std::array::from_fn(|l| (b + l).min(end - 1));
     let i = ids.map(|x| ld(ends, x)[0] as usize);
     let j = ids.map(|x| ld(ends, x)[1] as usize);
     let contig = FAST
-        && b + N <= end
+        && b + LANES <= end
         && consecutive(&i)
         && consecutive(&j)
-        && (j[0] + N <= n_real || j[0] >= n_real)
-        && (1..N).all(|l| ld(image, ids[l]) == ld(image, ids[0]));
+        && (j[0] + LANES <= n_real || j[0] >= n_real)
+        && (1..LANES).all(|l| ld(image, ids[l]) == ld(image, ids[0]));
     (ids, i, j, contig)
 }
 
@@ -297,32 +309,32 @@ struct Geometry<'a> {
 impl Geometry<'_> {
     /// Pair vectors r = R_j + shift − R_i of a group.
     #[inline(always)]
-    fn pair_vectors<const N: usize, const CONTIG: bool>(
+    fn pair_vectors<L: Lane, const CONTIG: bool>(
         &self,
-        ids: &[usize; N],
-        i: &[usize; N],
-        j: &[usize; N],
-    ) -> Vec3s<N> {
+        ids: &[usize; LANES],
+        i: &[usize; LANES],
+        j: &[usize; LANES],
+    ) -> Vec3s<L> {
         let shift = if CONTIG {
             Vec3s::splat(ld(self.shifts, ld(self.image, ids[0]) as usize))
         } else {
             Vec3s::from_fn(|l| ld(self.shifts, ld(self.image, ids[l]) as usize))
         };
-        self.pos.lanes::<N, CONTIG>(j) + shift - self.pos.lanes::<N, CONTIG>(i)
+        self.pos.lanes::<L, CONTIG>(j) + shift - self.pos.lanes::<L, CONTIG>(i)
     }
 }
 
 /// Add per-bond contributions to both ends of a group: all first ends in lane order, then
 /// all second ends (real ones) in lane order; a contiguous group adds whole vectors.
 #[inline(always)]
-fn scatter3<const N: usize, const CONTIG: bool>(
+fn scatter3<L: Lane, const CONTIG: bool>(
     acc: &Shared<3>,
-    i: &[usize; N],
-    j: &[usize; N],
+    i: &[usize; LANES],
+    j: &[usize; LANES],
     valid: usize,
     n_real: usize,
-    first: &Vec3s<N>,
-    second: &Vec3s<N>,
+    first: &Vec3s<L>,
+    second: &Vec3s<L>,
 ) {
     if CONTIG {
         acc.add_lanes(i[0], first);
@@ -341,13 +353,13 @@ fn scatter3<const N: usize, const CONTIG: bool>(
     }
 }
 
-/// Rotate x about unit axis n by a small angle, N lanes (the operations of
+/// Rotate x about unit axis n by a small angle (the operations of
 /// `mca_elastic::rotate_about`).
 #[inline(always)]
-fn rotate_about_lanes<const N: usize>(x: Vec3s<N>, n: Vec3s<N>, angle: Lanes<N>) -> Vec3s<N> {
+fn rotate_about_lanes<L: Lane>(x: Vec3s<L>, n: Vec3s<L>, angle: L) -> Vec3s<L> {
     let a2 = angle * angle;
-    let sin = angle * (1.0 - a2 / 6.0);
-    let one_minus_cos = 0.5 * a2 * (1.0 - a2 / 12.0);
+    let sin = angle * (L::splat(1.0) - a2 / 6.0);
+    let one_minus_cos = (a2 * 0.5) * (L::splat(1.0) - a2 / 12.0);
     let nx = n.cross(x);
     x + nx * sin + n.cross(nx) * one_minus_cos
 }
@@ -360,8 +372,31 @@ struct StrainInputs<'a> {
 
 /// Pass A for one task: the stretch of every bond into `eps_sum` of both ends, and with
 /// `AVERAGE` r × (v_j − v_i) into `spin_sum` of both ends.
-#[multiversion(targets("x86_64+avx2"))]
-fn strain_task<const AVERAGE: bool, const FAST: bool, const N: usize>(
+fn strain_task<const AVERAGE: bool, const FAST: bool>(
+    inp: &StrainInputs,
+    bonds: Range<usize>,
+    eps_sum: &Shared<1>,
+    spin_sum: &Shared<3>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::use_avx2() {
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2<const AVERAGE: bool, const FAST: bool>(
+            inp: &StrainInputs,
+            bonds: Range<usize>,
+            eps_sum: &Shared<1>,
+            spin_sum: &Shared<3>,
+        ) {
+            strain_body::<AVERAGE, FAST, crate::simd::Avx>(inp, bonds, eps_sum, spin_sum)
+        }
+        // SAFETY: the CPU has AVX2 (`use_avx2`).
+        return unsafe { avx2::<AVERAGE, FAST>(inp, bonds, eps_sum, spin_sum) };
+    }
+    strain_body::<AVERAGE, FAST, Portable>(inp, bonds, eps_sum, spin_sum)
+}
+
+#[inline(always)]
+fn strain_body<const AVERAGE: bool, const FAST: bool, L: Lane>(
     inp: &StrainInputs,
     bonds: Range<usize>,
     eps_sum: &Shared<1>,
@@ -370,54 +405,55 @@ fn strain_task<const AVERAGE: bool, const FAST: bool, const N: usize>(
     let g = &inp.geo;
     let mut b = bonds.start;
     while b < bonds.end {
-        let (ids, i, j, contig) = group::<N, FAST>(g.ends, g.image, g.n_real, b, bonds.end);
-        let valid = N.min(bonds.end - b);
+        let (ids, i, j, contig) = group::<FAST>(g.ends, g.image, g.n_real, b, bonds.end);
+        let valid = LANES.min(bonds.end - b);
         if contig {
-            strain_group::<AVERAGE, N, true>(inp, &ids, &i, &j, valid, eps_sum, spin_sum);
+            strain_group::<AVERAGE, L, true>(inp, &ids, &i, &j, valid, eps_sum, spin_sum);
         } else {
-            strain_group::<AVERAGE, N, false>(inp, &ids, &i, &j, valid, eps_sum, spin_sum);
+            strain_group::<AVERAGE, L, false>(inp, &ids, &i, &j, valid, eps_sum, spin_sum);
         }
-        b += N;
+        b += LANES;
     }
 }
 
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn strain_group<const AVERAGE: bool, const N: usize, const CONTIG: bool>(
+fn strain_group<const AVERAGE: bool, L: Lane, const CONTIG: bool>(
     inp: &StrainInputs,
-    ids: &[usize; N],
-    i: &[usize; N],
-    j: &[usize; N],
+    ids: &[usize; LANES],
+    i: &[usize; LANES],
+    j: &[usize; LANES],
     valid: usize,
     eps_sum: &Shared<1>,
     spin_sum: &Shared<3>,
 ) {
     let g = &inp.geo;
     let n_real = g.n_real;
-    let length = g.pair_vectors::<N, CONTIG>(ids, i, j).length();
+    let r = g.pair_vectors::<L, CONTIG>(ids, i, j);
+    let length = r.length();
     // q0 S ε with q0 = r0/2 and ε = (r − r0)/r0.
     let stretch =
-        0.5 * lanes_of::<N, CONTIG>(g.area, ids) * (length - lanes_of::<N, CONTIG>(g.r0, ids));
+        (lanes_of::<L, CONTIG>(g.area, ids) * 0.5) * (length - lanes_of::<L, CONTIG>(g.r0, ids));
     if CONTIG {
-        eps_sum.add_lanes(i[0], &stretch);
+        eps_sum.add_lanes(i[0], stretch);
         if j[0] < n_real {
-            eps_sum.add_lanes(j[0], &stretch);
+            eps_sum.add_lanes(j[0], stretch);
         }
     } else {
+        let s = stretch.to_array();
         for l in 0..valid {
-            eps_sum.add(i[l], stretch.0[l]);
+            eps_sum.add(i[l], s[l]);
         }
         for l in 0..valid {
             if j[l] < n_real {
-                eps_sum.add(j[l], stretch.0[l]);
+                eps_sum.add(j[l], s[l]);
             }
         }
     }
     if AVERAGE {
         // r_ij × (v_j − v_i) is the same seen from either end.
-        let r = g.pair_vectors::<N, CONTIG>(ids, i, j);
-        let spin = r.cross(inp.vel.lanes::<N, CONTIG>(j) - inp.vel.lanes::<N, CONTIG>(i));
-        scatter3::<N, CONTIG>(spin_sum, i, j, valid, n_real, &spin, &spin);
+        let spin = r.cross(inp.vel.lanes::<L, CONTIG>(j) - inp.vel.lanes::<L, CONTIG>(i));
+        scatter3::<L, CONTIG>(spin_sum, i, j, valid, n_real, &spin, &spin);
     }
 }
 
@@ -458,8 +494,29 @@ const WORK_BOTH: u8 = 2;
 
 /// Pass B+C for one task (see the module documentation). `VISC` adds the pair viscosity
 /// (`damping`); `FAST` allows the contiguous variant.
-#[multiversion(targets("x86_64+avx2"))]
-fn bond_task<const MODE: u8, const WORK: u8, const VISC: u8, const FAST: bool, const N: usize>(
+fn bond_task<const MODE: u8, const WORK: u8, const VISC: u8, const FAST: bool>(
+    inp: &BondInputs,
+    out: &BondOutputs,
+    bonds: Range<usize>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::use_avx2() {
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2<const MODE: u8, const WORK: u8, const VISC: u8, const FAST: bool>(
+            inp: &BondInputs,
+            out: &BondOutputs,
+            bonds: Range<usize>,
+        ) {
+            bond_body::<MODE, WORK, VISC, FAST, crate::simd::Avx>(inp, out, bonds)
+        }
+        // SAFETY: the CPU has AVX2 (`use_avx2`).
+        return unsafe { avx2::<MODE, WORK, VISC, FAST>(inp, out, bonds) };
+    }
+    bond_body::<MODE, WORK, VISC, FAST, Portable>(inp, out, bonds)
+}
+
+#[inline(always)]
+fn bond_body<const MODE: u8, const WORK: u8, const VISC: u8, const FAST: bool, L: Lane>(
     inp: &BondInputs,
     out: &BondOutputs,
     bonds: Range<usize>,
@@ -467,51 +524,45 @@ fn bond_task<const MODE: u8, const WORK: u8, const VISC: u8, const FAST: bool, c
     let g = &inp.geo;
     let mut b = bonds.start;
     while b < bonds.end {
-        let (ids, i, j, contig) = group::<N, FAST>(g.ends, g.image, g.n_real, b, bonds.end);
-        let valid = N.min(bonds.end - b);
+        let (ids, i, j, contig) = group::<FAST>(g.ends, g.image, g.n_real, b, bonds.end);
+        let valid = LANES.min(bonds.end - b);
         if contig {
-            bond_group::<MODE, WORK, VISC, N, true>(inp, out, &ids, &i, &j, valid);
+            bond_group::<MODE, WORK, VISC, L, true>(inp, out, &ids, &i, &j, valid);
         } else {
-            bond_group::<MODE, WORK, VISC, N, false>(inp, out, &ids, &i, &j, valid);
+            bond_group::<MODE, WORK, VISC, L, false>(inp, out, &ids, &i, &j, valid);
         }
-        b += N;
+        b += LANES;
     }
 }
 
 #[inline(always)]
-fn bond_group<
-    const MODE: u8,
-    const WORK: u8,
-    const VISC: u8,
-    const N: usize,
-    const CONTIG: bool,
->(
+fn bond_group<const MODE: u8, const WORK: u8, const VISC: u8, L: Lane, const CONTIG: bool>(
     inp: &BondInputs,
     out: &BondOutputs,
-    ids: &[usize; N],
-    i: &[usize; N],
-    j: &[usize; N],
+    ids: &[usize; LANES],
+    i: &[usize; LANES],
+    j: &[usize; LANES],
     valid: usize,
 ) {
     let g = &inp.geo;
     let own = MODE == MODE_COSSERAT || MODE == MODE_INDEPENDENT;
-    let r = g.pair_vectors::<N, CONTIG>(ids, i, j);
+    let r = g.pair_vectors::<L, CONTIG>(ids, i, j);
     let length = r.length();
     let n = r * length.recip();
-    let mut tau = out.tau.lanes::<N, CONTIG>(ids);
+    let mut tau = out.tau.lanes::<L, CONTIG>(ids);
     let mut phi = if own {
-        out.phi.lanes::<N, CONTIG>(ids)
+        out.phi.lanes::<L, CONTIG>(ids)
     } else {
         Vec3s::zero()
     };
     let mut couple = if MODE == MODE_COSSERAT {
-        out.couple.lanes::<N, CONTIG>(ids)
+        out.couple.lanes::<L, CONTIG>(ids)
     } else {
         Vec3s::zero()
     };
     if WORK != WORK_FORCES {
         let dt = inp.dt;
-        let du = (inp.vel.lanes::<N, CONTIG>(j) - inp.vel.lanes::<N, CONTIG>(i)) * dt;
+        let du = (inp.vel.lanes::<L, CONTIG>(j) - inp.vel.lanes::<L, CONTIG>(i)) * dt;
         // The axis before the drift is r − Δu (no stored normal needed). The increment
         // uses the mid-step vector r − Δu/2, which keeps it second order (an end-of-step
         // axis leaves an O(Δt²) error per step in a rotating pair).
@@ -520,12 +571,12 @@ fn bond_group<
         let (wi, wj) = match MODE {
             MODE_NONE => (Vec3s::zero(), Vec3s::zero()),
             MODE_COSSERAT => (
-                inp.omega_macro.lanes::<N, CONTIG>(i),
-                inp.omega_macro.lanes::<N, CONTIG>(j),
+                inp.omega_macro.lanes::<L, CONTIG>(i),
+                inp.omega_macro.lanes::<L, CONTIG>(j),
             ),
             _ => (
-                inp.omega.lanes::<N, CONTIG>(i),
-                inp.omega.lanes::<N, CONTIG>(j),
+                inp.omega.lanes::<L, CONTIG>(i),
+                inp.omega.lanes::<L, CONTIG>(j),
             ),
         };
         let mut w_sum = wi + wj;
@@ -536,8 +587,8 @@ fn bond_group<
             - (w_sum * (0.5 * dt)).cross(r_mid);
         let (micro_i, micro_j) = if own {
             (
-                inp.omega.lanes::<N, CONTIG>(i),
-                inp.omega.lanes::<N, CONTIG>(j),
+                inp.omega.lanes::<L, CONTIG>(i),
+                inp.omega.lanes::<L, CONTIG>(j),
             )
         } else {
             (Vec3s::zero(), Vec3s::zero())
@@ -550,22 +601,22 @@ fn bond_group<
             w_sum += (micro_sum - w_sum) * inp.micro_share;
         }
         // τ ⊥ n_old, so the rotation n_old → n reduces to τ − (τ·n)(n_old + n)/(1 + n_old·n).
-        let inv_c1 = (1.0 + n_old.dot(n)).recip();
+        let inv_c1 = (n_old.dot(n) + 1.0).recip();
         let mut t = tau - (n_old + n) * (tau.dot(n) * inv_c1);
-        let spin = 0.5 * w_sum.dot(r_mid) * inv_len_mid * dt;
+        let spin = w_sum.dot(r_mid) * 0.5 * inv_len_mid * dt;
         if MODE != MODE_NONE {
             t = rotate_about_lanes(t, n, spin);
         }
         // Compliance q_ij/(2G) + q_ji/(2G) = r/(2G) at mid-step.
-        t += dl * (inp.g2 * inv_len_mid);
+        t += dl * (inv_len_mid * inp.g2);
         tau = t - n * t.dot(n);
-        out.tau.store::<N, CONTIG>(ids, valid, &tau);
+        out.tau.store::<L, CONTIG>(ids, valid, &tau);
         if MODE == MODE_COSSERAT {
             let mut tc = couple - (n_old + n) * (couple.dot(n) * inv_c1);
             tc = rotate_about_lanes(tc, n, spin);
-            tc += dl_couple * (inp.alpha2 * inv_len_mid);
+            tc += dl_couple * (inv_len_mid * inp.alpha2);
             couple = tc - n * tc.dot(n);
-            out.couple.store::<N, CONTIG>(ids, valid, &couple);
+            out.couple.store::<L, CONTIG>(ids, valid, &couple);
         }
         if own {
             // Δφ has a twist part along n_old, so it takes the full Rodrigues rotation.
@@ -573,7 +624,7 @@ fn bond_group<
             let kp = k.cross(phi);
             let q = rotate_about_lanes(phi + kp + k.cross(kp) * inv_c1, n, spin);
             phi = q + (micro_i - micro_j) * dt;
-            out.phi.store::<N, CONTIG>(ids, valid, &phi);
+            out.phi.store::<L, CONTIG>(ids, valid, &phi);
         }
     }
     if WORK == WORK_UPDATE {
@@ -581,11 +632,11 @@ fn bond_group<
     }
     // The force on i and the relative-rotation moment (the operations of `bond_force`).
     let p = &inp.p;
-    let r0 = lanes_of::<N, CONTIG>(g.r0, ids);
-    let area = lanes_of::<N, CONTIG>(g.area, ids);
+    let r0 = lanes_of::<L, CONTIG>(g.r0, ids);
+    let area = lanes_of::<L, CONTIG>(g.area, ids);
     let eps = (length - r0) / r0;
-    let eps_v_sum = lanes_of::<N, CONTIG>(inp.eps_v, i) + lanes_of::<N, CONTIG>(inp.eps_v, j);
-    let sigma = 2.0 * p.shear_modulus * eps + 0.5 * p.lambda * eps_v_sum;
+    let eps_v_sum = lanes_of::<L, CONTIG>(inp.eps_v, i) + lanes_of::<L, CONTIG>(inp.eps_v, j);
+    let sigma = eps * (2.0 * p.shear_modulus) + eps_v_sum * (0.5 * p.lambda);
     let shear = if MODE == MODE_COSSERAT {
         tau + couple
     } else {
@@ -598,8 +649,9 @@ fn bond_group<
         kb = -((twist * p.c_t + (phi - twist) * p.c_b) * (area * length));
     }
     if VISC != crate::damping::VISC_OFF {
-        for l in 0..N {
-            let (il, jl) = (at::<CONTIG, N>(i, l), at::<CONTIG, N>(j, l));
+        let (mut f, mut k) = ([DVec3::ZERO; LANES], [DVec3::ZERO; LANES]);
+        for l in 0..LANES {
+            let (il, jl) = (at::<CONTIG>(i, l), at::<CONTIG>(j, l));
             let (fv, _, kv) = crate::damping::pair_viscous(
                 &ld(inp.visc, ids[l]),
                 r.lane(l),
@@ -609,18 +661,18 @@ fn bond_group<
                 VISC == crate::damping::VISC_SPIN,
                 own,
             );
-            let (f, k) = (bond.lane(l) + fv, kb.lane(l) + kv);
-            (bond.x.0[l], bond.y.0[l], bond.z.0[l]) = (f.x, f.y, f.z);
-            (kb.x.0[l], kb.y.0[l], kb.z.0[l]) = (k.x, k.y, k.z);
+            (f[l], k[l]) = (bond.lane(l) + fv, kb.lane(l) + kv);
         }
+        bond = Vec3s::from_fn(|l| f[l]);
+        kb = Vec3s::from_fn(|l| k[l]);
     }
     // Newton's third law exactly: the second end takes the negated force.
     let n_real = g.n_real;
-    scatter3::<N, CONTIG>(&out.force, i, j, valid, n_real, &bond, &-bond);
+    scatter3::<L, CONTIG>(&out.force, i, j, valid, n_real, &bond, &-bond);
     if own {
         // The moment of F_b about either centre is (r/2) × F_b (q_ij = q_ji = r/2).
         let arm = (r * 0.5).cross(bond);
-        scatter3::<N, CONTIG>(&out.moment, i, j, valid, n_real, &(arm + kb), &(arm - kb));
+        scatter3::<L, CONTIG>(&out.moment, i, j, valid, n_real, &(arm + kb), &(arm - kb));
     }
 }
 
@@ -674,7 +726,7 @@ impl StepKernels {
             let eps_sum = Shared::scalars(&mut sys.eps_v[..n]);
             let spin_sum = Shared::vectors(spin_target, n);
             run_phases(t.phases(), |r| {
-                strain_task::<AVERAGE, FAST, LANES>(&inp, r, &eps_sum, &spin_sum)
+                strain_task::<AVERAGE, FAST>(&inp, r, &eps_sum, &spin_sum)
             });
         }
         let inv_v = &sys.inv_volume;
@@ -812,10 +864,10 @@ impl StepKernels {
             t.phases()
                 .par_iter()
                 .flat_map(|p| p.tasks.par_iter())
-                .for_each(|r| bond_task::<MODE, WORK, VISC, FAST, LANES>(&inp, &out, r.clone()));
+                .for_each(|r| bond_task::<MODE, WORK, VISC, FAST>(&inp, &out, r.clone()));
         } else {
             run_phases(t.phases(), |r| {
-                bond_task::<MODE, WORK, VISC, FAST, LANES>(&inp, &out, r)
+                bond_task::<MODE, WORK, VISC, FAST>(&inp, &out, r)
             });
         }
     }
