@@ -53,4 +53,23 @@ fn main() {
         StepKernels::update_bonds_and_forces(&mut s.sys, dt)
     });
     time("whole step", &mut |s| s.step().unwrap());
+    time("energies", &mut |s| {
+        std::hint::black_box(s.energies());
+    });
+    let settings = mdca::output::OutputSettings {
+        file: "unused.h5".into(),
+        every: 1,
+        fields: vec![
+            mdca::output::Field::Position,
+            mdca::output::Field::Velocity,
+            mdca::output::Field::AngularVelocity,
+        ],
+        f64_fields: false,
+        f64_position: true,
+        compression: false,
+        mdanalysis_compat: false,
+    };
+    time("frame capture", &mut |s| {
+        std::hint::black_box(mdca::output::capture(&s.sys, &settings, 0, 0.0, 0.0));
+    });
 }

@@ -1,36 +1,45 @@
-//! Throughput benchmark (`mdca bench`): automaton-steps/s, bond-steps/s and bytes per
-//! automaton for periodic blocks, per packing, rotation mode, size and thread count.
+//! Throughput benchmark (`mdca bench`): automaton-steps/s, bond-steps/s, bytes per
+//! automaton, the bytes each step moves (from the passes' own accounting) and the share of
+//! the memory-bandwidth bound, with the bandwidth measured in the same process by a STREAM
+//! triad, for periodic blocks per packing, rotation mode, size and thread count.
 
 use crate::boundary::Constraints;
+use crate::counters::{Counters, STAGES};
 use crate::integrator::Simulation;
 use crate::lattice::{FaceTopology, Lattice, LatticeSpec, Packing};
 use crate::material;
 use crate::rotation::{Inertia, Rotation, RotationMode};
 use crate::system::System;
 use glam::DVec3;
+use rayon::prelude::*;
+use serde::Serialize;
 use std::time::Instant;
 
-#[derive(Clone, Debug)]
+/// One measured case.
+#[derive(Clone, Debug, Serialize)]
 pub struct BenchResult {
-    pub packing: Packing,
-    pub mode: RotationMode,
+    pub packing: &'static str,
+    pub mode: &'static str,
     pub automata: usize,
     pub bonds: usize,
     pub threads: usize,
     pub steps: u64,
     pub seconds: f64,
+    pub automaton_steps_per_second: f64,
+    pub bond_steps_per_second: f64,
     pub bytes_per_automaton: f64,
-    /// Per-stage times of the timed steps.
-    pub counters: crate::counters::Counters,
-}
-
-impl BenchResult {
-    pub fn automaton_steps_per_second(&self) -> f64 {
-        self.automata as f64 * self.steps as f64 / self.seconds
-    }
-    pub fn bond_steps_per_second(&self) -> f64 {
-        self.bonds as f64 * self.steps as f64 / self.seconds
-    }
+    /// Bytes the passes of one step move per automaton (`traffic`).
+    pub bytes_moved_per_automaton_step: f64,
+    /// STREAM triad bandwidth with the same thread count, measured in this process (GB/s).
+    pub triad_gb_per_second: f64,
+    /// automaton-steps/s the triad bandwidth allows for `bytes_moved_per_automaton_step`.
+    pub bandwidth_bound: f64,
+    /// automaton_steps_per_second / bandwidth_bound, in percent.
+    pub percent_of_bound: f64,
+    /// Wall time per automaton-step of each stage (ns).
+    pub stage_ns: Vec<(&'static str, f64)>,
+    /// SIMD backend of the kernels.
+    pub backend: &'static str,
 }
 
 /// A periodic block of steel with small pseudo-random velocities (a deterministic hash).
@@ -79,79 +88,194 @@ pub fn block(packing: Packing, mode: RotationMode, layers: usize) -> Simulation 
     Simulation::new(sys, Constraints::default(), Vec::new(), dt)
 }
 
-/// Time `steps` steps of a block after a short warm-up.
-pub fn run_one(
+/// Layers per axis of a periodic block with about `automata` automata.
+pub fn layers_for(packing: Packing, automata: usize) -> usize {
+    match packing {
+        // FCC occupies half the nodes of its grid.
+        Packing::Fcc => {
+            let n = (2.0 * automata as f64).cbrt().round() as usize;
+            (n + n % 2).max(4)
+        }
+        _ => (automata as f64).cbrt().round().max(3.0) as usize,
+    }
+}
+
+/// Bytes one time step moves per automaton, counting each array a pass streams once per
+/// pass (reads, and writes without write-allocate, as STREAM counts them). This is the
+/// traffic of an ideal cache; gathers of neighbours' state are assumed to hit it.
+pub fn traffic(sys: &System) -> f64 {
+    let n = sys.n_real as f64;
+    let nb = sys.n_bonds() as f64;
+    let mode = sys.rotation.mode;
+    let own = mode.has_own_dof();
+    let average = mode.uses_average();
+    let cosserat = mode == RotationMode::Cosserat;
+    let with_omega = mode != RotationMode::None;
+    let v3 = 24.0;
+    // Pass A: bond ends, image, r0, area; positions; εv zeroed, summed, scaled.
+    let mut per_bond = 25.0;
+    let mut per_automaton = v3 + 5.0 * 8.0;
+    if average {
+        // Velocities; Ω zeroed, summed, transformed with A⁻¹ (48 bytes).
+        per_automaton += v3 + 5.0 * v3 + 48.0;
+    }
+    // Passes B+C: the bond geometry again, τ (φ, τ_c) read and written; positions,
+    // velocities, rotation rates, εv; forces (and moments) zeroed and summed.
+    per_bond += 25.0 + 2.0 * v3;
+    if own {
+        per_bond += 2.0 * v3;
+    }
+    if cosserat {
+        per_bond += 2.0 * v3;
+        per_automaton += v3;
+    }
+    per_automaton += 2.0 * v3 + 8.0 + 3.0 * v3;
+    if with_omega {
+        per_automaton += v3;
+    }
+    if own {
+        per_automaton += 3.0 * v3;
+    }
+    // Integration: two kicks (force, 1/m, velocity read and written; the same for the
+    // rotation), the drift (position and θ), the guard (velocity, ω, position).
+    per_automaton += 2.0 * (2.0 * v3 + 8.0 + v3) + (2.0 * v3 + v3) + 2.0 * v3;
+    if own {
+        per_automaton += 2.0 * (2.0 * v3 + 8.0 + v3) + v3;
+    }
+    if with_omega {
+        per_automaton += 2.0 * v3 + v3;
+    }
+    per_automaton + per_bond * nb / n
+}
+
+/// STREAM triad `a = b + s·c` on arrays of `len` f64 with the current thread pool: the best
+/// of `reps` repetitions, in GB/s (24 bytes per element).
+pub fn triad(len: usize, reps: usize) -> f64 {
+    let mut a = vec![0.0f64; len];
+    let b = vec![1.0f64; len];
+    let c = vec![2.0f64; len];
+    let chunk = len.div_ceil(rayon::current_num_threads() * 8).max(4096);
+    let mut best = f64::INFINITY;
+    for _ in 0..reps {
+        let t0 = Instant::now();
+        a.par_chunks_mut(chunk)
+            .zip(b.par_chunks(chunk))
+            .zip(c.par_chunks(chunk))
+            .for_each(|((a, b), c)| {
+                for ((a, b), c) in a.iter_mut().zip(b).zip(c) {
+                    *a = b + 3.0 * c;
+                }
+            });
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    std::hint::black_box(&a);
+    24.0 * len as f64 / best / 1e9
+}
+
+/// Time steps of a block until at least `min_seconds` (and 5 steps) have passed, after a
+/// warm-up of 2 steps; `triad_gb` is the bandwidth measured with the same threads.
+pub fn run_case(
     packing: Packing,
     mode: RotationMode,
-    layers: usize,
+    automata: usize,
     threads: usize,
-    steps: u64,
+    min_seconds: f64,
+    triad_gb: f64,
 ) -> BenchResult {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .expect("thread pool");
     pool.install(|| {
-        let mut sim = block(packing, mode, layers);
+        let mut sim = block(packing, mode, layers_for(packing, automata));
         for _ in 0..2 {
             sim.step().expect("bench stays stable");
         }
-        sim.counters = Default::default();
+        sim.counters = Counters::default();
         let t0 = Instant::now();
-        for _ in 0..steps {
+        let mut steps = 0u64;
+        while steps < 5 || t0.elapsed().as_secs_f64() < min_seconds {
             sim.step().expect("bench stays stable");
+            steps += 1;
         }
         let seconds = t0.elapsed().as_secs_f64();
+        let (n, nb) = (sim.sys.n_real, sim.sys.n_bonds());
+        let rate = n as f64 * steps as f64 / seconds;
+        let moved = traffic(&sim.sys);
+        let bound = triad_gb * 1e9 / moved;
+        let per = 1e9 / (n as f64 * steps as f64);
         BenchResult {
-            packing,
-            mode,
-            automata: sim.sys.n_real,
-            bonds: sim.sys.n_bonds(),
+            packing: packing.name(),
+            mode: mode.name(),
+            automata: n,
+            bonds: nb,
             threads,
             steps,
             seconds,
+            automaton_steps_per_second: rate,
+            bond_steps_per_second: nb as f64 * steps as f64 / seconds,
             bytes_per_automaton: sim.sys.bytes_per_automaton(),
-            counters: sim.counters.clone(),
+            bytes_moved_per_automaton_step: moved,
+            triad_gb_per_second: triad_gb,
+            bandwidth_bound: bound,
+            percent_of_bound: 100.0 * rate / bound,
+            stage_ns: STAGES
+                .iter()
+                .map(|&s| (s.name(), sim.counters.get(s).as_secs_f64() * per))
+                .collect(),
+            backend: crate::simd::backend_name(),
         }
     })
 }
 
+/// The triad bandwidth with `threads` threads.
+pub fn triad_with(threads: usize, len: usize) -> f64 {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool");
+    pool.install(|| triad(len, 5))
+}
+
 pub fn header() -> String {
     format!(
-        "{:<7} {:<12} {:>9} {:>8} {:>7} {:>8} {:>14} {:>14} {:>10}",
+        "{:<7} {:<12} {:>9} {:>3} {:>6} {:>12} {:>12} {:>9} {:>9} {:>8} {:>7}",
         "packing",
         "mode",
         "automata",
-        "threads",
+        "thr",
         "steps",
-        "time(s)",
-        "automaton-st/s",
+        "aut-steps/s",
         "bond-steps/s",
-        "bytes/aut"
+        "B/aut",
+        "B/a-step",
+        "triad",
+        "%bound"
     )
 }
 
 pub fn row(r: &BenchResult) -> String {
     format!(
-        "{:<7} {:<12} {:>9} {:>8} {:>7} {:>8.3} {:>14.3e} {:>14.3e} {:>10.0}",
-        r.packing.name(),
-        r.mode.name(),
+        "{:<7} {:<12} {:>9} {:>3} {:>6} {:>12.3e} {:>12.3e} {:>9.0} {:>9.0} {:>6.1}GB {:>6.1}%",
+        r.packing,
+        r.mode,
         r.automata,
         r.threads,
         r.steps,
-        r.seconds,
-        r.automaton_steps_per_second(),
-        r.bond_steps_per_second(),
-        r.bytes_per_automaton
+        r.automaton_steps_per_second,
+        r.bond_steps_per_second,
+        r.bytes_per_automaton,
+        r.bytes_moved_per_automaton_step,
+        r.triad_gb_per_second,
+        r.percent_of_bound
     )
 }
 
-/// Thread-time per automaton-step of every stage (ns), one line.
+/// Wall time per automaton-step of every stage (ns), one line.
 pub fn stage_line(r: &BenchResult) -> String {
-    let per = 1e9 / (r.automata as f64 * r.steps as f64);
-    crate::counters::STAGES
+    r.stage_ns
         .iter()
-        .map(|&s| format!("{} {:.1}", s.name(), r.counters.get(s).as_secs_f64() * per))
+        .map(|(name, ns)| format!("{name} {ns:.1}"))
         .collect::<Vec<_>>()
         .join(" | ")
 }

@@ -53,14 +53,31 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
-    /// Measure throughput (automaton-steps/s, bond-steps/s, bytes per automaton).
+    /// Measure throughput (automaton-steps/s, bond-steps/s, bytes per automaton, bytes
+    /// moved per automaton-step and the share of the memory bound from a STREAM triad
+    /// measured in the same run) on periodic steel blocks.
     Bench {
-        /// Small sizes and few steps (a smoke run).
+        /// Small sizes and short timings (a smoke run).
         #[arg(long)]
         quick: bool,
         /// Thread counts to measure.
         #[arg(long, value_delimiter = ',', default_values_t = vec![1, 2])]
         threads: Vec<usize>,
+        /// Block sizes (automata) of the independent-rotation cases.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![10_000, 100_000, 1_000_000])]
+        sizes: Vec<usize>,
+        /// Add 10^7 automata (about 4 GB of state).
+        #[arg(long)]
+        large: bool,
+        /// Seconds to time each case (at least 5 steps).
+        #[arg(long, default_value_t = 2.0)]
+        min_time: f64,
+        /// Print each case's stage times (ns of wall time per automaton-step).
+        #[arg(long)]
+        stages: bool,
+        /// Also write the results as JSON to this file.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
 }
 
@@ -257,33 +274,85 @@ fn cmd_check(scenario: &Path, set: &[String]) -> Result<ExitCode, Failure> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn cmd_bench(quick: bool, threads: &[usize]) -> Result<ExitCode, Failure> {
-    let cases: Vec<(Packing, RotationMode, usize, u64)> = if quick {
-        vec![
-            (Packing::Cubic, RotationMode::Independent, 22, 200),
-            (Packing::Fcc, RotationMode::Independent, 22, 100),
-        ]
+struct BenchOptions {
+    quick: bool,
+    threads: Vec<usize>,
+    sizes: Vec<usize>,
+    large: bool,
+    min_time: f64,
+    stages: bool,
+    json: Option<PathBuf>,
+}
+
+fn cmd_bench(o: BenchOptions) -> Result<ExitCode, Failure> {
+    if o.threads.is_empty() || o.threads.contains(&0) || o.sizes.contains(&0) {
+        return Err(Failure::BadInput(
+            "--threads and --sizes take positive numbers".into(),
+        ));
+    }
+    if !(o.min_time.is_finite() && o.min_time >= 0.0) {
+        return Err(Failure::BadInput(format!(
+            "--min-time must be a number of seconds >= 0, got {}",
+            o.min_time
+        )));
+    }
+    let mut sizes = if o.quick {
+        vec![10_000]
     } else {
-        vec![
-            (Packing::Cubic, RotationMode::Independent, 22, 400),
-            (Packing::Cubic, RotationMode::Independent, 47, 60),
-            (Packing::Cubic, RotationMode::Independent, 100, 12),
-            (Packing::Cubic, RotationMode::None, 100, 12),
-            (Packing::Cubic, RotationMode::Averaged, 100, 12),
-            (Packing::Cubic, RotationMode::Cosserat, 100, 12),
-            (Packing::Fcc, RotationMode::Independent, 28, 200),
-            (Packing::Fcc, RotationMode::Independent, 126, 8),
-        ]
+        o.sizes.clone()
     };
+    if o.large {
+        sizes.push(10_000_000);
+    }
+    let min_time = if o.quick { 0.2 } else { o.min_time };
+    // Independent rotation at every size for both 3D packings, the other modes at the
+    // largest size up to 10^6.
+    let mut cases: Vec<(Packing, RotationMode, usize)> = Vec::new();
+    for &n in &sizes {
+        cases.push((Packing::Cubic, RotationMode::Independent, n));
+    }
+    let mid = sizes
+        .iter()
+        .copied()
+        .filter(|&n| n <= 1_000_000)
+        .max()
+        .unwrap_or(sizes[0]);
+    for m in [
+        RotationMode::None,
+        RotationMode::Averaged,
+        RotationMode::Cosserat,
+    ] {
+        cases.push((Packing::Cubic, m, mid));
+    }
+    for &n in &sizes {
+        cases.push((Packing::Fcc, RotationMode::Independent, n));
+    }
+    let triad_len = if o.quick { 1 << 22 } else { 1 << 25 };
+    let triads: Vec<(usize, f64)> = o
+        .threads
+        .iter()
+        .map(|&t| (t, bench::triad_with(t, triad_len)))
+        .collect();
+    for (t, gb) in &triads {
+        println!("STREAM triad, {t} thread(s): {gb:.1} GB/s");
+    }
+    println!("SIMD backend: {}", mdca::simd::backend_name());
     println!("{}", bench::header());
-    for (p, m, n, steps) in cases {
-        for &t in threads {
-            let r = bench::run_one(p, m, n, t, steps);
+    let mut results = Vec::new();
+    for (p, m, n) in cases {
+        for &(t, gb) in &triads {
+            let r = bench::run_case(p, m, n, t, min_time, gb);
             println!("{}", bench::row(&r));
-            if std::env::var_os("MDCA_BENCH_STAGES").is_some() {
-                println!("  ns/automaton-step: {}", bench::stage_line(&r));
+            if o.stages {
+                println!("  ns per automaton-step: {}", bench::stage_line(&r));
             }
+            results.push(r);
         }
+    }
+    if let Some(path) = &o.json {
+        let text = serde_json::to_string_pretty(&results).expect("bench results serialise");
+        std::fs::write(path, text + "\n")
+            .map_err(|e| Failure::Run(format!("{}: {e}", path.display())))?;
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -300,7 +369,23 @@ fn main() -> ExitCode {
             quiet,
         } => cmd_run(&scenario, output, threads, &set, force, quiet),
         Command::Check { scenario, set } => cmd_check(&scenario, &set),
-        Command::Bench { quick, threads } => cmd_bench(quick, &threads),
+        Command::Bench {
+            quick,
+            threads,
+            sizes,
+            large,
+            min_time,
+            stages,
+            json,
+        } => cmd_bench(BenchOptions {
+            quick,
+            threads,
+            sizes,
+            large,
+            min_time,
+            stages,
+            json,
+        }),
     };
     match result {
         Ok(code) => code,

@@ -60,6 +60,24 @@ pub fn energies(sys: &System) -> Energies {
     };
     let lambda = p.lambda;
     let vol = |i: usize| 0.5 * lambda * sys.eps_v[i] * sys.eps_v[i] / sys.inv_volume[i];
+    let n = sys.n_real;
+    // The sums over all automata in chunks of plain slices (the closures above serve the
+    // sparse symmetry-weight corrections).
+    let square_sum = |a: &crate::soa::Soa3, w: &[f64]| {
+        let (x, y, z, w) = (&a.x[..n], &a.y[..n], &a.z[..n], &w[..n]);
+        let parts: Vec<f64> = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let r = c * CHUNK..((c + 1) * CHUNK).min(n);
+                let mut s = 0.0;
+                for i in r {
+                    s += 0.5 * (x[i] * x[i] + y[i] * y[i] + z[i] * z[i]) / w[i];
+                }
+                s
+            })
+            .collect();
+        parts.iter().sum::<f64>()
+    };
     let bond = |b: usize| {
         let r = sys.pair_vector(b);
         let len = r.length();
@@ -86,14 +104,17 @@ pub fn energies(sys: &System) -> Energies {
             r / len,
         ) + couple_excess
     };
-    let n = sys.n_real;
     let aw = &sys.automaton_weights;
     Energies {
-        kinetic: deterministic_sum(n, kin) + weight_correction(aw, kin),
-        rotational: deterministic_sum(n, rot) + weight_correction(aw, rot),
+        kinetic: square_sum(&sys.vel, &sys.inv_mass) + weight_correction(aw, kin),
+        rotational: if own {
+            square_sum(&sys.omega, &sys.inv_inertia) + weight_correction(aw, rot)
+        } else {
+            0.0
+        },
         elastic: deterministic_sum(n, vol)
             + weight_correction(aw, vol)
-            + deterministic_sum(sys.n_bonds(), bond)
+            + crate::interaction::StepKernels::bond_energy(sys)
             + weight_correction(&sys.bond_weights, bond),
     }
 }

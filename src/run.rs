@@ -93,12 +93,14 @@ pub fn execute(
                            output_time: &mut Duration|
      -> Result<(), OutputError> {
         let t0 = Instant::now();
-        let f = output::capture(
+        let spare = writer.recycled_frame();
+        let f = output::capture_into(
             &sim.sys,
             &setup.output,
             sim.step,
             sim.time,
             sim.external_work,
+            spare,
         );
         writer.write(f)?;
         *output_time += t0.elapsed();

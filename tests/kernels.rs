@@ -101,6 +101,44 @@ fn the_avx_and_portable_backends_give_the_same_bits() {
 }
 
 #[test]
+fn the_vectorised_bond_energy_is_the_sum_of_the_bond_energies() {
+    use mdca::interaction::ElasticParams;
+    use mdca::interaction::mca_elastic::bond_energy;
+    for p in [Packing::Cubic, Packing::Fcc] {
+        for m in MODES {
+            let (mut sys, dt) = drifted(p, m, FaceTopology::Symmetry);
+            StepKernels::strain_and_average(&mut sys);
+            mdca::boundary::refresh_ghost_strain(&mut sys);
+            StepKernels::update_bonds_and_forces(&mut sys, dt);
+            let q = ElasticParams::of(&sys);
+            let alpha = sys.rotation.alpha_c;
+            let reference: f64 = (0..sys.n_bonds())
+                .map(|b| {
+                    let r = sys.pair_vector(b);
+                    let phi = m.has_own_dof().then(|| sys.phi.get(b));
+                    let excess = match sys.tau_couple.try_get(b) {
+                        Some(c) if alpha > 0.0 => {
+                            sys.area[b]
+                                * sys.r0[b]
+                                * c.length_squared()
+                                * (0.25 / alpha - 0.25 / q.shear_modulus)
+                        }
+                        _ => 0.0,
+                    };
+                    let (len, r0, s) = (r.length(), sys.r0[b], sys.area[b]);
+                    bond_energy(&q, len, r0, s, sys.shear_stress(b), phi, r / len) + excess
+                })
+                .sum();
+            let fast = StepKernels::bond_energy(&sys);
+            assert!(
+                reference > 0.0 && (fast - reference).abs() < 1e-12 * reference,
+                "{p:?} {m:?}: {fast:e} against {reference:e}"
+            );
+        }
+    }
+}
+
+#[test]
 fn the_schedule_covers_every_bond_once_with_disjoint_phases() {
     for p in [Packing::Cubic, Packing::Fcc] {
         let (sys, _) = drifted(p, RotationMode::Independent, FaceTopology::Periodic);

@@ -676,6 +676,69 @@ fn bond_group<const MODE: u8, const WORK: u8, const VISC: u8, L: Lane, const CON
     }
 }
 
+/// Inputs of the bond-energy kernel.
+struct EnergyInputs<'a> {
+    geo: Geometry<'a>,
+    p: ElasticParams,
+    tau: View3<'a>,
+    couple: View3<'a>,
+    phi: View3<'a>,
+    /// S r0 |τ_c|² times this is the couple part's excess energy (cosserat, α_c > 0).
+    couple_excess: f64,
+}
+
+/// Elastic energy of the bonds of one range, summed lane-wise (see `bond_energy`).
+fn energy_task<const MODE: u8>(inp: &EnergyInputs, bonds: Range<usize>) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::use_avx2() {
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2<const MODE: u8>(inp: &EnergyInputs, bonds: Range<usize>) -> f64 {
+            energy_body::<MODE, crate::simd::Avx>(inp, bonds)
+        }
+        // SAFETY: the CPU has AVX2 (`use_avx2`).
+        return unsafe { avx2::<MODE>(inp, bonds) };
+    }
+    energy_body::<MODE, Portable>(inp, bonds)
+}
+
+#[inline(always)]
+fn energy_body<const MODE: u8, L: Lane>(inp: &EnergyInputs, bonds: Range<usize>) -> f64 {
+    let g = &inp.geo;
+    let p = &inp.p;
+    let own = MODE == MODE_COSSERAT || MODE == MODE_INDEPENDENT;
+    let mut sum = L::splat(0.0);
+    let mut b = bonds.start;
+    while b < bonds.end {
+        let (ids, i, j, _) = group::<false>(g.ends, g.image, g.n_real, b, bonds.end);
+        let valid = LANES.min(bonds.end - b);
+        let r = g.pair_vectors::<L, false>(&ids, &i, &j);
+        let length = r.length();
+        let r0 = lanes_of::<L, false>(g.r0, &ids);
+        let sr0 = lanes_of::<L, false>(g.area, &ids) * r0;
+        let eps = (length - r0) / r0;
+        let mut tau = inp.tau.lanes::<L, false>(&ids);
+        let mut e = sr0 * eps * eps * p.shear_modulus;
+        if MODE == MODE_COSSERAT {
+            let c = inp.couple.lanes::<L, false>(&ids);
+            e = e + sr0 * c.dot(c) * inp.couple_excess;
+            tau += c;
+        }
+        e = e + sr0 * tau.dot(tau) / (4.0 * p.shear_modulus);
+        if own {
+            let n = r * length.recip();
+            let phi = inp.phi.lanes::<L, false>(&ids);
+            let t = phi.dot(n);
+            let bend = phi - n * t;
+            e = e + sr0 * 0.5 * (t * t * p.c_t + bend.dot(bend) * p.c_b);
+        }
+        // Lanes past the end repeat the last bond: drop them.
+        let mask = e.to_array();
+        sum = sum + L::from_fn(|l| if l < valid { mask[l] } else { 0.0 });
+        b += LANES;
+    }
+    sum.to_array().iter().sum()
+}
+
 impl StepKernels {
     /// Pass A (per bond, then per real automaton): εv_i, and in the averaged modes Ω_i,
     /// from the current positions and velocities. Ghost values are filled by the halo step.
@@ -872,6 +935,54 @@ impl StepKernels {
         }
     }
 }
+
+impl StepKernels {
+    /// Elastic energy stored in the bonds (normal, shear, relative rotation and the couple
+    /// part's excess compliance in cosserat mode), unweighted: partial sums of fixed bond
+    /// ranges added in order, so the result does not depend on the thread count.
+    pub fn bond_energy(sys: &System) -> f64 {
+        sys.check_lengths();
+        let t = &sys.topology;
+        let alpha = sys.rotation.alpha_c;
+        let inp = EnergyInputs {
+            geo: Geometry {
+                pos: View3::of(&sys.pos),
+                ends: t.ends(),
+                image: t.image(),
+                shifts: &sys.image_shifts,
+                r0: &sys.r0,
+                area: &sys.area,
+                n_real: sys.n_real,
+            },
+            p: ElasticParams::of(sys),
+            tau: View3::of(&sys.tau),
+            couple: View3::of(&sys.tau_couple),
+            phi: View3::of(&sys.phi),
+            couple_excess: if alpha > 0.0 {
+                0.25 / alpha - 0.25 / sys.material.shear_modulus
+            } else {
+                0.0
+            },
+        };
+        let nb = sys.n_bonds();
+        let run = |f: fn(&EnergyInputs, Range<usize>) -> f64| -> f64 {
+            let parts: Vec<f64> = (0..nb.div_ceil(ENERGY_CHUNK))
+                .into_par_iter()
+                .map(|k| f(&inp, k * ENERGY_CHUNK..((k + 1) * ENERGY_CHUNK).min(nb)))
+                .collect();
+            parts.iter().sum()
+        };
+        match mode_code(sys.rotation.mode) {
+            MODE_NONE => run(energy_task::<MODE_NONE>),
+            MODE_INDEPENDENT => run(energy_task::<MODE_INDEPENDENT>),
+            MODE_COSSERAT => run(energy_task::<MODE_COSSERAT>),
+            _ => run(energy_task::<MODE_AVERAGED>),
+        }
+    }
+}
+
+/// Bonds per partial sum of the bond energy.
+const ENERGY_CHUNK: usize = 8192;
 
 /// Set the first n elements of a `Soa3` to v, in parallel.
 fn par_fill(a: &mut Soa3, n: usize, v: DVec3) {

@@ -69,6 +69,7 @@ pub struct H5mdWriter {
     path: PathBuf,
     /// Written blocks come back empty for reuse.
     returned: Receiver<Block>,
+    returned_frames: Receiver<Frame>,
 }
 
 fn vlu(s: &str) -> VarLenUnicode {
@@ -574,10 +575,15 @@ fn run(
     mut state: State,
     path: PathBuf,
     returned: SyncSender<Block>,
+    returned_frames: SyncSender<Frame>,
 ) -> Result<(), OutputError> {
     for msg in rx {
         match msg {
-            Msg::Frame(f) => state.append(&f).map_err(|e| err(&path, e))?,
+            Msg::Frame(f) => {
+                state.append(&f).map_err(|e| err(&path, e))?;
+                // Its buffers go back to the solver (fresh pages would cost page faults).
+                let _ = returned_frames.try_send(f);
+            }
             Msg::Block(b) => {
                 state.append_block(&b).map_err(|e| err(&path, e))?;
                 // Back to the solver for reuse; dropped if it has enough.
@@ -602,16 +608,18 @@ impl H5mdWriter {
         drop(meta);
         let (tx, rx) = sync_channel::<Msg>(2);
         let (ret_tx, ret_rx) = sync_channel::<Block>(64);
+        let (frame_tx, frame_rx) = sync_channel::<Frame>(2);
         let p = path.clone();
         let handle = std::thread::Builder::new()
             .name("h5md-writer".into())
-            .spawn(move || run(rx, state, p, ret_tx))
+            .spawn(move || run(rx, state, p, ret_tx, frame_tx))
             .map_err(|e| err(&path, e))?;
         Ok(H5mdWriter {
             tx: Some(tx),
             handle: Some(handle),
             path,
             returned: ret_rx,
+            returned_frames: frame_rx,
         })
     }
 
@@ -622,6 +630,11 @@ impl H5mdWriter {
             return Err(self.join_error());
         }
         Ok(())
+    }
+
+    /// A written frame returned for the reuse of its buffers, if any.
+    pub fn recycled_frame(&self) -> Option<Frame> {
+        self.returned_frames.try_recv().ok()
     }
 
     /// A written block returned for reuse, if any.

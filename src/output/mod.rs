@@ -124,22 +124,85 @@ fn flatten(
     }
 }
 
+/// The first n vectors of `a` (minus those of `b`, if given) as rows of 3 values, in the
+/// buffer of `spare` when it fits.
+fn interleave(
+    n: usize,
+    wide: bool,
+    a: &crate::soa::Soa3,
+    b: Option<&crate::soa::Soa3>,
+    spare: Option<FieldData>,
+) -> FieldData {
+    const ROWS: usize = 4096;
+    let comps = |k: usize| -> (&[f64], Option<&[f64]>) {
+        (&a.component(k)[..n], b.map(|b| &b.component(k)[..n]))
+    };
+    let (cx, cy, cz) = (comps(0), comps(1), comps(2));
+    let value = |c: &(&[f64], Option<&[f64]>), i: usize| match c.1 {
+        Some(b) => c.0[i] - b[i],
+        None => c.0[i],
+    };
+    macro_rules! fill {
+        ($t:ty, $spare:expr) => {{
+            let mut v = match $spare {
+                Some(v) if v.len() == 3 * n => v,
+                _ => vec![0.0 as $t; 3 * n],
+            };
+            v.par_chunks_mut(3 * ROWS).enumerate().for_each(|(k, out)| {
+                let first = k * ROWS;
+                for (r, row) in out.chunks_exact_mut(3).enumerate() {
+                    let i = first + r;
+                    row[0] = value(&cx, i) as $t;
+                    row[1] = value(&cy, i) as $t;
+                    row[2] = value(&cz, i) as $t;
+                }
+            });
+            v
+        }};
+    }
+    if wide {
+        let spare = match spare {
+            Some(FieldData::F64(v)) => Some(v),
+            _ => None,
+        };
+        FieldData::F64(fill!(f64, spare))
+    } else {
+        let spare = match spare {
+            Some(FieldData::F32(v)) => Some(v),
+            _ => None,
+        };
+        FieldData::F32(fill!(f32, spare))
+    }
+}
+
 /// Capture a frame of the real automata.
 pub fn capture(sys: &System, settings: &OutputSettings, step: u64, time: f64, work: f64) -> Frame {
+    capture_into(sys, settings, step, time, work, None)
+}
+
+/// Capture a frame, reusing the buffers of a written one.
+pub fn capture_into(
+    sys: &System,
+    settings: &OutputSettings,
+    step: u64,
+    time: f64,
+    work: f64,
+    spare: Option<Frame>,
+) -> Frame {
     let n = sys.n_real;
+    let mut spare = spare.map(|f| f.fields.into_iter()).into_iter().flatten();
     let fields = settings
         .fields
         .iter()
         .map(|&f| {
+            let spare = spare.next();
             let wide = settings.is_f64(f);
             match f {
-                Field::Position => flatten(n, 3, wide, |i, k| sys.pos.get(i)[k]),
-                Field::Velocity => flatten(n, 3, wide, |i, k| sys.vel.get(i)[k]),
-                Field::AngularVelocity => flatten(n, 3, wide, |i, k| sys.omega.get(i)[k]),
-                Field::Rotation => flatten(n, 3, wide, |i, k| sys.theta.get(i)[k]),
-                Field::Displacement => {
-                    flatten(n, 3, wide, |i, k| sys.pos.get(i)[k] - sys.pos0.get(i)[k])
-                }
+                Field::Position => interleave(n, wide, &sys.pos, None, spare),
+                Field::Velocity => interleave(n, wide, &sys.vel, None, spare),
+                Field::AngularVelocity => interleave(n, wide, &sys.omega, None, spare),
+                Field::Rotation => interleave(n, wide, &sys.theta, None, spare),
+                Field::Displacement => interleave(n, wide, &sys.pos, Some(&sys.pos0), spare),
                 Field::Stress => {
                     let s: Vec<[f64; 6]> = (0..n)
                         .into_par_iter()
