@@ -75,6 +75,8 @@ pub fn block(packing: Packing, mode: RotationMode, layers: usize) -> Simulation 
         },
     };
     let mut sys = System::from_lattice(&lat, steel, rotation);
+    // As in a run whose output does not ask for the rotation θ.
+    sys.theta = crate::soa::Soa3::default();
     for i in 0..sys.n_real {
         let h = |k: u64| {
             let x = (i as u64)
@@ -142,7 +144,7 @@ pub fn traffic(sys: &System) -> f64 {
     if own {
         per_automaton += 2.0 * (2.0 * v3 + 8.0 + v3) + v3;
     }
-    if with_omega {
+    if with_omega && !sys.theta.is_empty() {
         per_automaton += 2.0 * v3 + v3;
     }
     per_automaton + per_bond * nb / n

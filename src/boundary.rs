@@ -88,6 +88,20 @@ impl Constraints {
         }
     }
 
+    /// Every automaton a constraint touches (with repetitions), in a fixed order.
+    pub fn automata(&self) -> impl Iterator<Item = usize> + '_ {
+        self.on_plane
+            .iter()
+            .map(|&(i, _)| i)
+            .chain(self.fixed.iter().copied())
+            .chain(
+                self.prescribed
+                    .iter()
+                    .flat_map(|p| p.automata.iter().copied()),
+            )
+            .map(|i| i as usize)
+    }
+
     /// Whether angular velocities are prescribed somewhere (needs an own rotational DOF).
     pub fn prescribes_rotation(&self) -> bool {
         self.prescribed.iter().any(|p| p.angular)

@@ -224,6 +224,11 @@ fn local(f: DVec3, v: DVec3, alpha: f64) -> DVec3 {
     DVec3::new(d(f.x, v.x), d(f.y, v.y), d(f.z, v.z))
 }
 
+/// Whether the damping acts in the kicks (local and global damping).
+pub fn kicks(d: &Damping) -> bool {
+    matches!(d, Damping::Local { .. } | Damping::Global { .. })
+}
+
 /// A damped half kick `v += h F_damped/m` (and ω), for local and global damping.
 /// Returns false (and does nothing) when the damping does not act in the kicks.
 pub fn kick(sys: &mut System, h: f64) -> bool {

@@ -118,6 +118,9 @@ pub struct Simulation {
     // Previous full-step internal force and velocity of prescribed automata, for their work.
     prescribed_prev: Vec<Vec<(DVec3, DVec3)>>,
     prescribed_vhalf: Vec<Vec<DVec3>>,
+    /// Positions and rotations of the constrained automata before the fused kick and drift
+    /// (preallocated; see `kick_and_drift`).
+    constrained_before: Vec<(DVec3, DVec3)>,
 }
 
 impl Simulation {
@@ -156,6 +159,7 @@ impl Simulation {
             prescribed_weights,
             prescribed_prev,
             prescribed_vhalf,
+            constrained_before: Vec::new(),
         };
         sim.constraints.apply(&mut sim.sys, 0.0);
         boundary::refresh_ghost_kinematics(&mut sim.sys);
@@ -227,10 +231,79 @@ impl Simulation {
         }
     }
 
+    /// Half kick, constraints at t + Δt/2, drift. Without damping in the kicks the kick and
+    /// the drift are one pass over the state; the constrained automata are then drifted
+    /// again from their saved positions with their constrained velocities, which gives the
+    /// bits of the three separate steps.
+    fn kick_and_drift(&mut self, t_half: f64) {
+        let dt = self.dt;
+        let h = 0.5 * dt;
+        let (sys, cons) = (&mut self.sys, &self.constraints);
+        if crate::damping::kicks(&sys.damping) {
+            self.counters.time(Stage::Integrate, || Self::kick(sys, h));
+            self.counters
+                .time(Stage::Boundary, || cons.apply(sys, t_half));
+            self.counters
+                .time(Stage::Integrate, || Self::drift(sys, dt));
+            return;
+        }
+        let rotates =
+            sys.rotation.mode != crate::rotation::RotationMode::None && !sys.theta.is_empty();
+        let saved = &mut self.constrained_before;
+        self.counters.time(Stage::Boundary, || {
+            saved.clear();
+            for i in cons.automata() {
+                let th = if rotates {
+                    sys.theta.get(i)
+                } else {
+                    DVec3::ZERO
+                };
+                saved.push((sys.pos.get(i), th));
+            }
+        });
+        self.counters.time(Stage::Integrate, || {
+            let n = sys.n_real;
+            crate::soa::par_kick_drift(
+                &mut sys.vel,
+                &mut sys.pos,
+                &sys.force,
+                &sys.inv_mass,
+                h,
+                dt,
+                n,
+            );
+            let own = sys.rotation.mode.has_own_dof();
+            if own && rotates {
+                crate::soa::par_kick_drift(
+                    &mut sys.omega,
+                    &mut sys.theta,
+                    &sys.moment,
+                    &sys.inv_inertia,
+                    h,
+                    dt,
+                    n,
+                );
+            } else if own {
+                crate::soa::par_add_scaled(&mut sys.omega, n, &sys.moment, &sys.inv_inertia, h);
+            } else if rotates {
+                crate::soa::par_add_uniform(&mut sys.theta, n, &sys.omega, dt);
+            }
+        });
+        self.counters.time(Stage::Boundary, || {
+            cons.apply(sys, t_half);
+            for (i, &(x, th)) in cons.automata().zip(saved.iter()) {
+                sys.pos.set(i, x + sys.vel.get(i) * dt);
+                if rotates {
+                    sys.theta.set(i, th + sys.omega.get(i) * dt);
+                }
+            }
+        });
+    }
+
     fn drift(sys: &mut System, dt: f64) {
         let n = sys.n_real;
         crate::soa::par_add_uniform(&mut sys.pos, n, &sys.vel, dt);
-        if sys.rotation.mode != crate::rotation::RotationMode::None {
+        if sys.rotation.mode != crate::rotation::RotationMode::None && !sys.theta.is_empty() {
             crate::soa::par_add_uniform(&mut sys.theta, n, &sys.omega, dt);
         }
     }
@@ -240,14 +313,8 @@ impl Simulation {
         let dt = self.dt;
         let t_half = self.time + 0.5 * dt;
         let t_new = self.time + dt;
+        self.kick_and_drift(t_half);
         let sys = &mut self.sys;
-        let cons = &self.constraints;
-        self.counters
-            .time(Stage::Integrate, || Self::kick(sys, 0.5 * dt));
-        self.counters
-            .time(Stage::Boundary, || cons.apply(sys, t_half));
-        self.counters
-            .time(Stage::Integrate, || Self::drift(sys, dt));
         self.counters
             .time(Stage::Boundary, || boundary::refresh_ghost_kinematics(sys));
         self.compute_strain();
@@ -344,7 +411,23 @@ impl Simulation {
             };
             !(v2 <= limit2 && w2 <= limit2 && sys.pos.get(i).is_finite())
         };
-        let any_bad = (0..sys.n_real).into_par_iter().with_min_len(4096).any(bad);
+        // The sweep over plain slices; `bad` names the first offender.
+        let n = sys.n_real;
+        let (v, w, x) = (&sys.vel, &sys.omega, &sys.pos);
+        let any_bad = (0..n.div_ceil(8192)).into_par_iter().any(|c| {
+            let r = c * 8192..((c + 1) * 8192).min(n);
+            let mut ok = true;
+            for i in r {
+                let v2 = v.x[i] * v.x[i] + v.y[i] * v.y[i] + v.z[i] * v.z[i];
+                let finite = x.x[i].is_finite() & x.y[i].is_finite() & x.z[i].is_finite();
+                ok &= (v2 <= limit2) & finite;
+                if own {
+                    let w2 = (w.x[i] * w.x[i] + w.y[i] * w.y[i] + w.z[i] * w.z[i]) * half * half;
+                    ok &= w2 <= limit2;
+                }
+            }
+            !ok
+        });
         if !any_bad {
             return Ok(());
         }

@@ -154,6 +154,28 @@ pub fn par_add_scaled(t: &mut Soa3, n: usize, s: &Soa3, w: &[f64], h: f64) {
     each(&mut t.z, &s.z);
 }
 
+/// The kick and the drift in one pass, for i < n: `v[i] += f[i]·(h·w[i])`, then
+/// `x[i] += v[i]·dt` (the operations of `par_add_scaled` and `par_add_uniform` in turn).
+pub fn par_kick_drift(v: &mut Soa3, x: &mut Soa3, f: &Soa3, w: &[f64], h: f64, dt: f64, n: usize) {
+    let w = &w[..n];
+    let each = |v: &mut [f64], x: &mut [f64], f: &[f64]| {
+        v[..n]
+            .par_chunks_mut(CHUNK)
+            .zip(x[..n].par_chunks_mut(CHUNK))
+            .zip(f[..n].par_chunks(CHUNK))
+            .zip(w.par_chunks(CHUNK))
+            .for_each(|(((v, x), f), w)| {
+                for (((v, x), f), w) in v.iter_mut().zip(x.iter_mut()).zip(f).zip(w) {
+                    *v += f * (h * w);
+                    *x += *v * dt;
+                }
+            })
+    };
+    each(&mut v.x, &mut x.x, &f.x);
+    each(&mut v.y, &mut x.y, &f.y);
+    each(&mut v.z, &mut x.z, &f.z);
+}
+
 /// `t[i] += s[i] · h` for i < n, in parallel.
 pub fn par_add_uniform(t: &mut Soa3, n: usize, s: &Soa3, h: f64) {
     let each = |t: &mut [f64], s: &[f64]| {

@@ -91,32 +91,70 @@ impl Topology {
         })
     }
 
-    /// Greedy colouring of the tasks by the blocks of automata they write.
+    /// The schedule: tasks are runs of consecutive bonds, coloured greedily by the blocks
+    /// of automata they write. A task is made of as many consecutive chunks of
+    /// `TASK_BONDS` as it takes for two colours to suffice (when the bond graph is local,
+    /// as on a lattice in grid order): then each phase walks long contiguous stretches of
+    /// memory, and an automaton's data is loaded by few tasks.
     fn schedule(n_real: usize, ends: &[[u32; 2]]) -> Vec<Phase> {
+        let chunks: Vec<std::ops::Range<usize>> = (0..ends.len())
+            .step_by(TASK_BONDS)
+            .map(|f| f..(f + TASK_BONDS).min(ends.len()))
+            .collect();
+        let touched: Vec<Vec<usize>> = chunks
+            .iter()
+            .map(|r| {
+                let mut t: Vec<usize> = ends[r.clone()]
+                    .iter()
+                    .flatten()
+                    .filter(|&&a| (a as usize) < n_real)
+                    .map(|&a| a as usize / CONFLICT_BLOCK)
+                    .collect();
+                t.sort_unstable();
+                t.dedup();
+                t
+            })
+            .collect();
         let blocks = n_real.div_ceil(CONFLICT_BLOCK);
+        let mut per_task = 1;
+        loop {
+            let phases = Self::colour(&chunks, &touched, blocks, per_task);
+            let parallel = phases.iter().filter(|p| p.parallel).count();
+            let serial = phases.iter().any(|p| !p.parallel);
+            if (parallel <= 2 && !serial) || per_task >= chunks.len() {
+                return phases;
+            }
+            per_task *= 2;
+        }
+    }
+
+    /// Greedy colouring of tasks of `per_task` consecutive chunks.
+    fn colour(
+        chunks: &[std::ops::Range<usize>],
+        touched: &[Vec<usize>],
+        blocks: usize,
+        per_task: usize,
+    ) -> Vec<Phase> {
         let mut used = vec![0u64; blocks];
         let mut phases: Vec<Phase> = Vec::new();
         let mut serial = Vec::new();
-        let mut touched = Vec::new();
-        for first in (0..ends.len()).step_by(TASK_BONDS) {
-            let range = first..(first + TASK_BONDS).min(ends.len());
-            touched.clear();
-            for e in &ends[range.clone()] {
-                for &a in e {
-                    if (a as usize) < n_real {
-                        touched.push(a as usize / CONFLICT_BLOCK);
-                    }
-                }
+        let mut blocks_of = Vec::new();
+        for first in (0..chunks.len()).step_by(per_task) {
+            let last = (first + per_task).min(chunks.len()) - 1;
+            let range = chunks[first].start..chunks[last].end;
+            blocks_of.clear();
+            for t in &touched[first..=last] {
+                blocks_of.extend_from_slice(t);
             }
-            touched.sort_unstable();
-            touched.dedup();
-            let taken = touched.iter().fold(0u64, |m, &k| m | used[k]);
+            blocks_of.sort_unstable();
+            blocks_of.dedup();
+            let taken = blocks_of.iter().fold(0u64, |m, &k| m | used[k]);
             let colour = (!taken).trailing_zeros() as usize;
             if colour >= MAX_PARALLEL_PHASES {
                 serial.push(range);
                 continue;
             }
-            for &k in &touched {
+            for &k in &blocks_of {
                 used[k] |= 1 << colour;
             }
             while phases.len() <= colour {
@@ -225,7 +263,8 @@ pub struct System {
     pub eps_v: Vec<f64>,
 
     // Per real automaton.
-    /// Accumulated rotation vector θ (small-rotation sum of ω dt).
+    /// Accumulated rotation vector θ (small-rotation sum of ω dt); output only, so empty
+    /// when no output asks for it (then not integrated).
     pub theta: Soa3,
     pub force: Soa3,
     pub moment: Soa3,
@@ -389,6 +428,7 @@ impl System {
                 && self.omega.len() == n_all
                 && self.eps_v.len() == n_all
                 && (self.omega_macro.is_empty() || self.omega_macro.len() == n_all)
+                && (self.theta.is_empty() || self.theta.len() == n)
                 && self.force.len() == n
                 && self.moment.len() == n
                 && self.inv_volume.len() == n
@@ -522,7 +562,7 @@ impl System {
         let v3 = std::mem::size_of::<DVec3>();
         let n_all = self.pos.len();
         let per_all = n_all * (3 * v3 + 8) + self.omega_macro.len() * v3;
-        let per_real = self.n_real * (4 * v3 + 3 * 8) + self.a_inv.len() * 48;
+        let per_real = self.n_real * (3 * v3 + 3 * 8) + self.theta.bytes() + self.a_inv.len() * 48;
         let nb = self.n_bonds();
         let per_bond = nb * (8 + 8 + v3)
             + (self.phi.len() + self.tau_couple.len()) * v3

@@ -806,6 +806,15 @@ impl Setup {
         let lat = Lattice::build(&self.lattice).map_err(|e| ScenarioError::at("specimen", e.0))?;
         let mut sys = System::from_lattice(&lat, self.material, self.rotation);
         sys.plane = self.plane;
+        // θ is output only: kept when a frame field or a probe asks for it.
+        let wants_rotation = self.output.fields.contains(&Field::Rotation)
+            || self
+                .probes
+                .iter()
+                .any(|p| p.fields.contains(&Field::Rotation));
+        if !wants_rotation {
+            sys.theta = crate::soa::Soa3::default();
+        }
         let stability = stability_estimate(&sys);
         let limit = stability.dt_limit();
         if self.dt > limit {
