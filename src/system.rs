@@ -93,8 +93,8 @@ impl Topology {
 
     /// The schedule: tasks are runs of consecutive bonds, coloured greedily by the blocks
     /// of automata they write. A task is made of as many consecutive chunks of
-    /// `TASK_BONDS` as it takes for two colours to suffice (when the bond graph is local,
-    /// as on a lattice in grid order): then each phase walks long contiguous stretches of
+    /// `TASK_BONDS` as it takes for three colours to suffice (when the bond graph is local,
+    /// as on a lattice in grid order; periodic wraps may need the third): then each phase walks long contiguous stretches of
     /// memory, and an automaton's data is loaded by few tasks.
     fn schedule(n_real: usize, ends: &[[u32; 2]]) -> Vec<Phase> {
         let chunks: Vec<std::ops::Range<usize>> = (0..ends.len())
@@ -121,7 +121,7 @@ impl Topology {
             let phases = Self::colour(&chunks, &touched, blocks, per_task);
             let parallel = phases.iter().filter(|p| p.parallel).count();
             let serial = phases.iter().any(|p| !p.parallel);
-            if (parallel <= 2 && !serial) || per_task >= chunks.len() {
+            if (parallel <= 3 && !serial) || per_task >= chunks.len() {
                 return phases;
             }
             per_task *= 2;
