@@ -191,29 +191,6 @@ impl<'a> Shared<'a, 3> {
             (L::load(a) + c).store(a);
         }
     }
-    /// Element i, which only the calling iteration touches.
-    #[inline(always)]
-    fn get(&self, i: usize) -> DVec3 {
-        debug_assert!(i < self.len);
-        // SAFETY: as in `add`.
-        unsafe {
-            DVec3::new(
-                *self.ptr[0].add(i),
-                *self.ptr[1].add(i),
-                *self.ptr[2].add(i),
-            )
-        }
-    }
-    #[inline(always)]
-    fn set(&self, i: usize, v: DVec3) {
-        debug_assert!(i < self.len);
-        // SAFETY: as in `add`.
-        unsafe {
-            *self.ptr[0].add(i) = v.x;
-            *self.ptr[1].add(i) = v.y;
-            *self.ptr[2].add(i) = v.z;
-        }
-    }
     /// Lane loads (bond state of the running task's own bonds).
     #[inline(always)]
     fn lanes<L: Lane, const CONTIG: bool>(&self, idx: &[usize; LANES]) -> Vec3s<L> {
@@ -799,22 +776,24 @@ impl StepKernels {
             .with_min_len(AUTOMATON_CHUNK)
             .for_each(|(i, e)| *e *= inv_v[i]);
         if AVERAGE {
-            let a_inv = &sys.a_inv;
-            let w = Shared::vectors(spin_target, n);
-            (0..n)
-                .into_par_iter()
-                .with_min_len(AUTOMATON_CHUNK)
-                .for_each(|i| {
-                    // Each i is read and written by this iteration only.
-                    let (l, m) = (w.get(i), a_inv[i]);
-                    w.set(
-                        i,
-                        DVec3::new(
-                            m[0] * l.x + m[3] * l.y + m[4] * l.z,
-                            m[3] * l.x + m[1] * l.y + m[5] * l.z,
-                            m[4] * l.x + m[5] * l.y + m[2] * l.z,
-                        ),
-                    );
+            let a_inv = &sys.a_inv[..n];
+            let (x, y, z) = (
+                &mut spin_target.x[..n],
+                &mut spin_target.y[..n],
+                &mut spin_target.z[..n],
+            );
+            x.par_chunks_mut(AUTOMATON_CHUNK)
+                .zip(y.par_chunks_mut(AUTOMATON_CHUNK))
+                .zip(z.par_chunks_mut(AUTOMATON_CHUNK))
+                .zip(a_inv.par_chunks(AUTOMATON_CHUNK))
+                .for_each(|(((x, y), z), a)| {
+                    for (((x, y), z), m) in x.iter_mut().zip(y.iter_mut()).zip(z.iter_mut()).zip(a)
+                    {
+                        let (lx, ly, lz) = (*x, *y, *z);
+                        *x = m[0] * lx + m[3] * ly + m[4] * lz;
+                        *y = m[3] * lx + m[1] * ly + m[5] * lz;
+                        *z = m[4] * lx + m[5] * ly + m[2] * lz;
+                    }
                 });
         }
     }
