@@ -338,10 +338,10 @@ fn mutate_value(doc: &mut Value, rng: &mut Rng, voc: &Vocabulary) -> bool {
                 }
                 (Value::Table(t), Seg::Key(k), _) => {
                     // Move the key one level up or into the root's first table.
-                    if let Some(x) = t.remove(k) {
-                        if let Value::Table(root) = doc {
-                            root.insert(k.clone(), x);
-                        }
+                    if let Some(x) = t.remove(k)
+                        && let Value::Table(root) = doc
+                    {
+                        root.insert(k.clone(), x);
                     }
                 }
                 _ => return false,
