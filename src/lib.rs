@@ -13,6 +13,7 @@ pub mod interaction;
 pub mod lattice;
 pub mod loading;
 pub mod material;
+pub mod messages;
 pub mod observables;
 pub mod output;
 pub mod probes;
