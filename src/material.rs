@@ -48,7 +48,8 @@ fn positive(name: &str, v: f64) -> Result<(), MaterialError> {
         Ok(())
     } else {
         Err(MaterialError(format!(
-            "{name} must be positive and finite, got {v}"
+            "{name} must be positive and finite, got {}",
+            crate::units::num(v)
         )))
     }
 }
@@ -71,7 +72,8 @@ impl Material {
         positive("Young's modulus E", e)?;
         if !(nu > -1.0 && nu < 0.5) {
             return Err(MaterialError(format!(
-                "Poisson's ratio must satisfy -1 < nu < 0.5, got {nu} (nu = 0.5 is incompressible, which an explicit solver cannot run)"
+                "Poisson's ratio must satisfy -1 < nu < 0.5, got {} (nu = 0.5 is incompressible, which an explicit solver cannot run)",
+                crate::units::num(nu)
             )));
         }
         let g = e / (2.0 * (1.0 + nu));
@@ -87,7 +89,9 @@ impl Material {
         // K > 0 requires vp² > 4/3 vs².
         if vp * vp <= 4.0 / 3.0 * vs * vs {
             return Err(MaterialError(format!(
-                "vp = {vp} m/s and vs = {vs} m/s give a non-positive bulk modulus: vp must exceed 1.1547·vs"
+                "vp = {} m/s and vs = {} m/s give a non-positive bulk modulus: vp must exceed 1.1547·vs",
+                crate::units::num(vp),
+                crate::units::num(vs)
             )));
         }
         let g = density * vs * vs;

@@ -244,6 +244,17 @@ impl Scale {
     }
 }
 
+/// A number for a message: plain where that is short, else in scientific notation, so that
+/// 1e300 never prints as 301 digits.
+pub fn num(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 || (1e-3..1e6).contains(&a) || !a.is_finite() {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
 /// Parse "number [unit expression]" into the SI value, checking the dimension.
 /// A bare number is accepted only when `expected` is dimensionless.
 pub fn parse_quantity(text: &str, expected: Dim) -> Result<f64, UnitError> {

@@ -14,7 +14,7 @@ use crate::output::{Field, OutputSettings};
 use crate::probes::{self, LayerRequest, ProbeRequest, Reaction, Sampler};
 use crate::rotation::{Inertia, Rotation, RotationMode};
 use crate::system::System;
-use crate::units::Dim;
+use crate::units::{Dim, num};
 use glam::DVec3;
 use std::path::PathBuf;
 
@@ -124,8 +124,136 @@ fn positive(key: &str, v: f64) -> Result<f64, ScenarioError> {
     if v.is_finite() && v > 0.0 {
         Ok(v)
     } else {
-        Err(ScenarioError::at(key, format!("must be positive, got {v}")))
+        Err(ScenarioError::at(
+            key,
+            format!("must be positive, got {}", num(v)),
+        ))
     }
+}
+
+/// Magnitudes of the material constants and the automaton size, in SI units. Far wider than
+/// any solid (and than nondimensional values near 1), and narrow enough that masses ρd³,
+/// moments of inertia ρd⁵ and stiffnesses stay far inside the range of f64.
+const SI_RANGE: (f64, f64) = (1e-30, 1e30);
+
+/// A positive value whose magnitude lies in `SI_RANGE`.
+fn in_range(key: &str, v: f64, unit: &str) -> Result<f64, ScenarioError> {
+    let v = positive(key, v)?;
+    if v < SI_RANGE.0 || v > SI_RANGE.1 {
+        return Err(ScenarioError::at(
+            key,
+            format!(
+                "{} {unit} is outside the range {:e}..{:e} (SI units) that mdca accepts",
+                num(v),
+                SI_RANGE.0,
+                SI_RANGE.1
+            ),
+        ));
+    }
+    Ok(v)
+}
+
+/// No wave is faster than light: a larger vp comes from a density far too small for the
+/// moduli (or moduli far too large), and would make the time step absurdly small.
+const SPEED_OF_LIGHT: f64 = 299_792_458.0;
+
+/// f64 resolves positions to 2^-52 of their magnitude. Keeping that below `RESOLUTION` · d at
+/// every corner of the box keeps each initial spacing (a difference of two positions) within
+/// about 1e-6 of d; farther out the lattice itself is wrong (a 2.5 mm lattice at 1e13 m gets
+/// spacings of 1.95 and 3.91 mm).
+const RESOLUTION: f64 = 1e-6;
+
+/// Largest layer count along one axis and largest product of the counts checked before the
+/// lattice is counted (the build supports 2^30 automata; FCC and hexagonal keep half the nodes).
+const MAX_NODES: u64 = 1 << 31;
+
+/// A unit vector along a user direction: scaled by its largest component first, so that
+/// [1e200, 1e200, 0] does not overflow to infinity (and [1e-200, 0, 0] not to zero).
+pub fn unit_vector(key: &str, v: [f64; 3]) -> Result<DVec3, ScenarioError> {
+    let d = DVec3::from_array(v);
+    let m = d.abs().max_element();
+    if !(d.is_finite() && m > 0.0) {
+        return Err(ScenarioError::at(
+            key,
+            format!(
+                "must be a non-zero vector of finite numbers, got [{}, {}, {}]",
+                num(v[0]),
+                num(v[1]),
+                num(v[2])
+            ),
+        ));
+    }
+    Ok((d / m).normalize())
+}
+
+/// The time function of a load or a prescribed face must act during the run: not start at or
+/// after its end, and last at least one time step (a pulse or ramp shorter than dt is not
+/// resolved: it falls between the steps or acts as a step).
+fn acts_in_run(
+    key: &str,
+    start_key: &str,
+    f: &TimeFunction,
+    start: f64,
+    dt: f64,
+    end: f64,
+) -> Result<(), ScenarioError> {
+    if start < 0.0 {
+        return Err(ScenarioError::at(
+            start_key,
+            format!("must be zero or positive, got {} s", num(start)),
+        ));
+    }
+    if start >= end {
+        return Err(ScenarioError::at(
+            start_key,
+            format!(
+                "the load starts at {} s, at or after the end of the run at {} s: it never acts",
+                num(start),
+                num(end)
+            ),
+        ));
+    }
+    let (what, length) = match *f {
+        TimeFunction::Constant => return Ok(()),
+        TimeFunction::SineDome { duration } | TimeFunction::Bell { duration } => {
+            ("duration", duration)
+        }
+        TimeFunction::Ramp { rise } | TimeFunction::SmoothRamp { rise } => ("rise", rise),
+    };
+    if length < dt {
+        return Err(ScenarioError::at(
+            format!("{key}.{what}"),
+            format!(
+                "{} s is shorter than the time step {} s: the function is not resolved{}",
+                num(length),
+                num(dt),
+                if what == "rise" {
+                    " (for a step, use type = \"constant\")"
+                } else {
+                    " and may act in no step at all"
+                }
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A prescribed speed must stay below vp/2: a face driven at v launches a wave of particle
+/// velocity v (strain v/vp), reflections can double it, and the run stops as a runaway at vp.
+fn below_runaway(key: &str, speed: f64, what: &str, vp: f64) -> Result<(), ScenarioError> {
+    if speed >= 0.5 * vp {
+        return Err(ScenarioError::at(
+            key,
+            format!(
+                "{what} {} m/s is not below vp/2 = {} m/s: it imposes a strain of order v/vp = {:.3} \
+                 (far beyond the elastic range), and reflections reach the runaway limit vp",
+                num(speed),
+                num(0.5 * vp),
+                speed / vp
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn function(key: &str, f: &FunctionSpec) -> Result<TimeFunction, ScenarioError> {
@@ -151,6 +279,37 @@ fn vec3<D>(q: &[Q<D>; 3]) -> DVec3 {
 }
 
 fn material(m: &MaterialSpec) -> Result<Material, ScenarioError> {
+    let mat = material_unchecked(m)?;
+    // Blame the density when it was given (a tiny density is the usual cause), else the
+    // elastic pair.
+    let key = if m.density.is_some() {
+        "material.density"
+    } else if m.young.is_some() {
+        "material.E"
+    } else if m.bulk.is_some() {
+        "material.K"
+    } else if m.vp.is_some() {
+        "material.vp"
+    } else {
+        "material.preset"
+    };
+    let (vp, vs) = (mat.vp(), mat.vs());
+    if !(vp.is_finite() && vp < SPEED_OF_LIGHT && vs > 0.0) {
+        return Err(ScenarioError::at(
+            key,
+            format!(
+                "density {} kg/m^3 with P-wave modulus {} Pa gives vp = {} m/s, faster than light: \
+                 the density is far too small for these moduli",
+                num(mat.density),
+                num(mat.p_wave_modulus()),
+                num(vp)
+            ),
+        ));
+    }
+    Ok(mat)
+}
+
+fn material_unchecked(m: &MaterialSpec) -> Result<Material, ScenarioError> {
     let base = match &m.preset {
         Some(name) => Some(material::preset(name).ok_or_else(|| {
             let names: Vec<&str> = material::PRESETS.iter().map(|p| p.0).collect();
@@ -165,7 +324,7 @@ fn material(m: &MaterialSpec) -> Result<Material, ScenarioError> {
         None => None,
     };
     let density = match (m.density, base) {
-        (Some(d), _) => positive("material.density", d.si)?,
+        (Some(d), _) => in_range("material.density", d.si, "kg/m^3")?,
         (None, Some(b)) => b.density,
         (None, None) => {
             return Err(ScenarioError::at(
@@ -213,15 +372,15 @@ fn material(m: &MaterialSpec) -> Result<Material, ScenarioError> {
     }
     let err = |key: &'static str| move |e: material::MaterialError| ScenarioError::at(key, e.0);
     // Check signs key by key, so that an error names the constant that is wrong.
-    for (key, v) in [
-        ("material.E", m.young.map(|q| q.si)),
-        ("material.K", m.bulk.map(|q| q.si)),
-        ("material.G", m.shear.map(|q| q.si)),
-        ("material.vp", m.vp.map(|q| q.si)),
-        ("material.vs", m.vs.map(|q| q.si)),
+    for (key, v, unit) in [
+        ("material.E", m.young.map(|q| q.si), "Pa"),
+        ("material.K", m.bulk.map(|q| q.si), "Pa"),
+        ("material.G", m.shear.map(|q| q.si), "Pa"),
+        ("material.vp", m.vp.map(|q| q.si), "m/s"),
+        ("material.vs", m.vs.map(|q| q.si), "m/s"),
     ] {
         if let Some(v) = v {
-            positive(key, v)?;
+            in_range(key, v, unit)?;
         }
     }
     match given.first().map(|p| p.0) {
@@ -230,7 +389,10 @@ fn material(m: &MaterialSpec) -> Result<Material, ScenarioError> {
             if !(nu > -1.0 && nu < 0.5) {
                 return Err(ScenarioError::at(
                     "material.nu",
-                    format!("Poisson's ratio must satisfy -1 < nu < 0.5, got {nu}"),
+                    format!(
+                        "Poisson's ratio must satisfy -1 < nu < 0.5, got {}",
+                        num(nu)
+                    ),
                 ));
             }
             Material::from_e_nu(density, m.young.unwrap().si, nu).map_err(err("material.E"))
@@ -306,7 +468,21 @@ fn face(key: &str, f: &Option<FaceSpec>) -> Result<FaceCondition, ScenarioError>
                 start,
                 components,
             } => FaceCondition::Velocity {
-                components: face_components(&format!("{key}.components"), components)?,
+                components: {
+                    let c = face_components(&format!("{key}.components"), components)?;
+                    for (a, name) in ["x", "y", "z"].into_iter().enumerate() {
+                        if !c[a] && velocity[a].si != 0.0 {
+                            return Err(ScenarioError::at(
+                                format!("{key}.velocity"),
+                                format!(
+                                    "the {name} component {} m/s has no effect: `components` leaves {name} free; set it to 0 or list \"{name}\"",
+                                    num(velocity[a].si)
+                                ),
+                            ));
+                        }
+                    }
+                    c
+                },
                 velocity: vec3(velocity),
                 function: match fun {
                     Some(f) => function(&format!("{key}.function"), f)?,
@@ -354,7 +530,7 @@ impl Setup {
                 ));
             }
         };
-        let d = positive("specimen.size", sp.size.si)?;
+        let d = in_range("specimen.size", sp.size.si, "m")?;
         let dims = packing.dimension();
         for (key, len) in [
             ("specimen.extent", sp.extent.as_ref().map(Vec::len)),
@@ -400,7 +576,18 @@ impl Setup {
                         return Err(ScenarioError::at(
                             format!("specimen.extent[{a}]"),
                             format!(
-                                "{l} m holds fewer than 2 layers of spacing {h:.6e} m (automaton size {d} m)"
+                                "{} m holds fewer than 2 layers of spacing {h:.6e} m (automaton size {} m)",
+                                num(l),
+                                num(d)
+                            ),
+                        ));
+                    }
+                    if k > MAX_NODES as f64 {
+                        return Err(ScenarioError::at(
+                            format!("specimen.extent[{a}]"),
+                            format!(
+                                "{} m holds more than {MAX_NODES} layers of spacing {h:.6e} m, the most this build supports",
+                                num(l)
                             ),
                         ));
                     }
@@ -409,11 +596,38 @@ impl Setup {
                 n
             }
             (None, Some(n)) => {
+                for (a, &k) in n.iter().enumerate() {
+                    if k < 1 {
+                        return Err(ScenarioError::at(
+                            format!("specimen.layers[{a}]"),
+                            "must be at least 1",
+                        ));
+                    }
+                }
                 let mut out = [1usize; 3];
                 out[..dims].copy_from_slice(n);
                 out
             }
         };
+        // The product of the counts with checked arithmetic, before anything multiplies them.
+        let size_key = if sp.extent.is_some() {
+            "specimen.extent"
+        } else {
+            "specimen.layers"
+        };
+        let nodes = layers
+            .iter()
+            .try_fold(1u64, |p, &k| p.checked_mul(k as u64))
+            .filter(|&p| p <= MAX_NODES);
+        if nodes.is_none() {
+            return Err(ScenarioError::at(
+                size_key,
+                format!(
+                    "{} x {} x {} layers is more than {MAX_NODES} lattice nodes; this build supports at most 2^30 automata",
+                    layers[0], layers[1], layers[2]
+                ),
+            ));
+        }
         let count = Lattice::count(&LatticeSpec {
             packing,
             size: d,
@@ -423,7 +637,7 @@ impl Setup {
         });
         if count > 1 << 30 {
             return Err(ScenarioError::at(
-                "specimen",
+                size_key,
                 format!("{count} automata is more than this build supports (2^30)"),
             ));
         }
@@ -434,6 +648,31 @@ impl Setup {
             }
             v
         });
+        // The far corner, with a layer of margin, must keep positions resolved to RESOLUTION·d.
+        for a in 0..dims {
+            let length = (layers[a] as f64 + 1.0) * packing.layer_spacing_along(a, d);
+            let far = origin[a].abs() + length;
+            let limit = RESOLUTION * d / f64::EPSILON;
+            if far > limit {
+                let (key, what) = if origin[a].abs() > length {
+                    (format!("specimen.origin[{a}]"), "the origin")
+                } else {
+                    (size_key.to_string(), "the extent")
+                };
+                return Err(ScenarioError::at(
+                    key,
+                    format!(
+                        "{what} puts automata {} m from 0 along {}: f64 positions there are rounded to {} m, more than {RESOLUTION:e} of the size d = {} m; \
+                         keep every coordinate within {} m (d · {RESOLUTION:e} / 2^-52), e.g. by moving the origin near 0",
+                        num(far),
+                        ["x", "y", "z"][a],
+                        num(far * f64::EPSILON),
+                        num(d),
+                        num(limit)
+                    ),
+                ));
+            }
+        }
 
         // Rotation.
         let r = &f.rotation;
@@ -445,13 +684,27 @@ impl Setup {
         };
         let g = material.shear_modulus;
         let c_t = match r.c_t {
-            Some(q) => positive("rotation.c_t", q.si)?,
+            Some(q) => in_range("rotation.c_t", q.si, "Pa")?,
             None => g,
         };
         let c_b = match r.c_b {
-            Some(q) => positive("rotation.c_b", q.si)?,
+            Some(q) => in_range("rotation.c_b", q.si, "Pa")?,
             None => g,
         };
+        // Without an own rotational degree of freedom nothing uses the moment of inertia.
+        if !mode.has_own_dof() && (r.inertia.is_some() || r.inertia_value.is_some()) {
+            return Err(ScenarioError::at(
+                if r.inertia.is_some() {
+                    "rotation.inertia"
+                } else {
+                    "rotation.inertia_value"
+                },
+                format!(
+                    "the moment of inertia acts only in modes with an own rotation (\"independent\" and \"cosserat\"), not \"{}\"; remove it",
+                    mode.name()
+                ),
+            ));
+        }
         let inertia = match (r.inertia, &r.inertia_value) {
             (Some(_), Some(_)) => {
                 return Err(ScenarioError::at(
@@ -492,7 +745,23 @@ impl Setup {
                         format!("{e} (the moment of inertia of one automaton{per})"),
                     )
                 })?;
-                Inertia::Value(positive("rotation.inertia_value", v)?)
+                let v = positive("rotation.inertia_value", v)?;
+                // J = m d²/6 for a cube: far from that, the rotational step limit or the
+                // rotation itself is meaningless.
+                let m_d2 = material.density * packing.cell_volume(d) * d * d;
+                if !(1e-12..=1e12).contains(&(v / m_d2)) {
+                    return Err(ScenarioError::at(
+                        "rotation.inertia_value",
+                        format!(
+                            "{} {unit} is {:.3e} times m d^2 = {} {unit} of one automaton; a solid automaton has about 1/6 (allowed: 1e-12..1e12 times)",
+                            num(v),
+                            v / m_d2,
+                            num(m_d2),
+                            unit = if two_d { "kg m" } else { "kg m^2" }
+                        ),
+                    ));
+                }
+                Inertia::Value(v)
             }
             (None, None) => Inertia::default_for(packing),
         };
@@ -518,7 +787,7 @@ impl Setup {
         let alpha_c = match (mode, r.alpha_c) {
             (RotationMode::Cosserat, Some(q)) => {
                 let a = q.si;
-                if !a.is_finite() || a < 0.0 {
+                if !a.is_finite() || a < 0.0 || a > SI_RANGE.1 {
                     return Err(ScenarioError::at(
                         "rotation.alpha_c",
                         format!("the couple modulus must be zero or positive, got {a:e} Pa"),
@@ -691,10 +960,75 @@ impl Setup {
         if steps_f > 1e10 {
             return Err(ScenarioError::at(
                 dt_key,
-                format!("{steps_f:.3e} steps to reach time.end; the time step is far too small"),
+                format!(
+                    "{steps_f:.3e} steps of {} s to reach time.end = {} s (vp = {} m/s, d = {} m); at most 1e10 steps are allowed",
+                    num(dt),
+                    num(end),
+                    num(material.vp()),
+                    num(d)
+                ),
             ));
         }
         let steps = steps_f.max(1.0) as u64;
+        let run_end = steps as f64 * dt;
+
+        // Loads and prescribed faces must act during the run, at speeds an elastic solid can take.
+        let vp = material.vp();
+        for l in &loads {
+            acts_in_run(
+                &format!("{}.function", l.key),
+                &format!("{}.start", l.key),
+                &l.function,
+                l.start,
+                dt,
+                run_end,
+            )?;
+            match l.kind {
+                LoadKind::Velocity => below_runaway(
+                    &format!("{}.amplitude", l.key),
+                    l.amplitude.abs(),
+                    "a prescribed speed",
+                    vp,
+                )?,
+                LoadKind::AngularVelocity => below_runaway(
+                    &format!("{}.amplitude", l.key),
+                    l.amplitude.abs() * 0.5 * d,
+                    "the rim speed |ω| d/2 of",
+                    vp,
+                )?,
+                LoadKind::Force => {}
+            }
+        }
+        for a in 0..3 {
+            for s in 0..2 {
+                if let FaceCondition::Velocity {
+                    velocity,
+                    function,
+                    start,
+                    components,
+                } = &faces[a][s]
+                {
+                    let key = format!("boundary.{}", FACE_KEYS[a][s]);
+                    acts_in_run(
+                        &format!("{key}.function"),
+                        &format!("{key}.start"),
+                        function,
+                        *start,
+                        dt,
+                        run_end,
+                    )?;
+                    let prescribed = DVec3::from_array(
+                        [0, 1, 2].map(|c| if components[c] { velocity[c] } else { 0.0 }),
+                    );
+                    below_runaway(
+                        &format!("{key}.velocity"),
+                        prescribed.length(),
+                        "the prescribed face speed",
+                        vp,
+                    )?;
+                }
+            }
+        }
 
         // Output.
         let o = &f.output;
@@ -724,6 +1058,12 @@ impl Setup {
             (None, None) => steps.div_ceil(40).max(1),
         };
         let fields: Vec<Field> = match &o.fields {
+            Some(list) if list.is_empty() => {
+                return Err(ScenarioError::at(
+                    "output.fields",
+                    "the list is empty: give at least one field (leave the key out for the default position, velocity and angular velocity)",
+                ));
+            }
             Some(list) => {
                 let mut v = Vec::new();
                 for f in list {
@@ -753,6 +1093,19 @@ impl Setup {
                 v
             }
         };
+        // Precision keys that no written field would use have no effect: refuse them.
+        if o.position_precision.is_some() && !fields.contains(&Field::Position) {
+            return Err(ScenarioError::at(
+                "output.position_precision",
+                "has no effect: `output.fields` does not write the position",
+            ));
+        }
+        if o.precision.is_some() && fields.iter().all(|&f| f == Field::Position) {
+            return Err(ScenarioError::at(
+                "output.precision",
+                "has no effect: it sets the precision of the fields other than the position, and `output.fields` writes only the position",
+            ));
+        }
         if o.file.trim().is_empty() {
             return Err(ScenarioError::at("output.file", "is empty"));
         }
@@ -1106,13 +1459,7 @@ fn load_parts(
     } else {
         Target::Automaton(automaton.unwrap())
     };
-    let dir = DVec3::from_array(*direction);
-    if !(dir.is_finite() && dir.length() > 0.0) {
-        return Err(ScenarioError::at(
-            format!("{key}.direction"),
-            "must be a non-zero vector",
-        ));
-    }
+    let dir = unit_vector(&format!("{key}.direction"), *direction)?;
     if !amplitude.is_finite() {
         return Err(ScenarioError::at(
             format!("{key}.amplitude"),
@@ -1124,7 +1471,7 @@ fn load_parts(
         kind,
         target,
         amplitude,
-        direction: dir.normalize(),
+        direction: dir,
         function: function(&format!("{key}.function"), fun)?,
         start: start.map_or(0.0, |s| s.si),
     })
@@ -1280,5 +1627,41 @@ fn load_unchecked(
                 start,
             )
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unit_vectors_do_not_overflow() {
+        let u = unit_vector("k", [1e200, 1e200, 0.0]).unwrap();
+        assert!(
+            (u - DVec3::new(1.0, 1.0, 0.0) / 2f64.sqrt()).length() < 1e-15,
+            "{u}"
+        );
+        let u = unit_vector("k", [0.0, -1e-310, 0.0]).unwrap();
+        assert_eq!(u, DVec3::new(0.0, -1.0, 0.0));
+        assert!(unit_vector("k", [0.0; 3]).is_err());
+        assert!(unit_vector("k", [f64::INFINITY, 0.0, 0.0]).is_err());
+        assert!(unit_vector("k", [f64::NAN, 1.0, 0.0]).is_err());
+    }
+
+    #[test]
+    fn a_huge_direction_is_normalised() {
+        let text =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/quick.toml"))
+                .unwrap();
+        let set = ["load[0].direction=[1e200,1e200,0]".to_string()];
+        let setup = super::super::ScenarioText::new(text, &set)
+            .unwrap()
+            .setup()
+            .unwrap();
+        let u = setup.loads[0].direction;
+        assert!(
+            (u - DVec3::new(1.0, 1.0, 0.0) / 2f64.sqrt()).length() < 1e-15,
+            "{u}"
+        );
     }
 }

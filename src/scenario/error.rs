@@ -142,6 +142,14 @@ pub fn key_at(text: &str, offset: usize) -> Option<String> {
                             return Some(found);
                         }
                     }
+                    // An entry itself (the header of a `[[load]]` or an inline table): the
+                    // array's own span is that of its first header.
+                    for (n, item) in items.iter().enumerate() {
+                        let s = item.span();
+                        if s.start <= offset && offset < s.end.max(s.start + 1) {
+                            return Some(format!("{path}[{n}]"));
+                        }
+                    }
                     if inside || k.span().contains(&offset) {
                         return Some(path);
                     }
@@ -157,6 +165,36 @@ pub fn key_at(text: &str, offset: usize) -> Option<String> {
     }
     let root = DeTable::parse(text).ok()?;
     walk(root.get_ref(), offset, "")
+}
+
+/// The first TOML date or time in a text: its dotted key path and span. Scenarios use none
+/// (times are quantities such as "8 us"), and serde would report one as a table with the
+/// private key `$__toml_private_datetime`.
+pub fn first_datetime(text: &str) -> Option<(String, Range<usize>)> {
+    use toml::de::{DeTable, DeValue};
+    fn value(v: &toml::Spanned<DeValue>, path: String) -> Option<(String, Range<usize>)> {
+        match v.get_ref() {
+            DeValue::Datetime(_) => Some((path, v.span())),
+            DeValue::Table(t) => table(t, &path),
+            DeValue::Array(items) => items
+                .iter()
+                .enumerate()
+                .find_map(|(n, item)| value(item, format!("{path}[{n}]"))),
+            _ => None,
+        }
+    }
+    fn table(t: &DeTable, prefix: &str) -> Option<(String, Range<usize>)> {
+        t.iter().find_map(|(k, v)| {
+            let path = if prefix.is_empty() {
+                k.get_ref().to_string()
+            } else {
+                format!("{prefix}.{}", k.get_ref())
+            };
+            value(v, path)
+        })
+    }
+    let root = DeTable::parse(text).ok()?;
+    table(root.get_ref(), "")
 }
 
 #[cfg(test)]

@@ -4,11 +4,13 @@
 use super::error::ScenarioError;
 use super::quantity::{Frequency, Length, Q, Time};
 use super::schema::Precision;
+use super::tagged::{self, FieldError, Tagged, Variant, given, raw_table};
 use crate::damping::{Damping, PairViscosity};
 use crate::output::{Field, OBSERVABLES};
 use crate::probes::{ProbeRequest, ProbeShape};
 use crate::rotation::RotationMode;
 use crate::system::System;
+use crate::units::num;
 use glam::DVec3;
 use serde::Deserialize;
 
@@ -44,8 +46,7 @@ pub enum AxisName {
 }
 
 /// One `[[probe]]` table.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields, tag = "type", rename_all = "snake_case")]
+#[derive(Debug)]
 pub enum ProbeSpec {
     /// Receivers at points: the nearest automaton of each.
     Points {
@@ -77,9 +78,83 @@ pub enum ProbeSpec {
     },
 }
 
+pub const PROBE: Tagged = Tagged {
+    what: "probe",
+    variants: &[
+        Variant {
+            name: "points",
+            keys: &["name", "points", "fields", "interval", "precision"],
+            required: &["name", "points", "fields"],
+        },
+        Variant {
+            name: "line",
+            keys: &["name", "from", "to", "n", "fields", "interval", "precision"],
+            required: &["name", "from", "to", "fields"],
+        },
+        Variant {
+            name: "plane",
+            keys: &["name", "axis", "at", "fields", "interval", "precision"],
+            required: &["name", "axis", "at", "fields"],
+        },
+    ],
+};
+
+raw_table!(ProbeRaw {
+    name: String,
+    points: Vec<[Q<Length>; 3]>,
+    from: [Q<Length>; 3],
+    to: [Q<Length>; 3],
+    n: usize,
+    axis: AxisName,
+    at: Q<Length>,
+    fields: Vec<ProbeField>,
+    interval: Q<Time>,
+    precision: Precision,
+});
+
+impl TryFrom<ProbeRaw> for ProbeSpec {
+    type Error = FieldError;
+    fn try_from(r: ProbeRaw) -> Result<Self, FieldError> {
+        let kind = PROBE.variant(&r.kind, &r.present())?.name;
+        let (name, fields) = (given(r.name), given(r.fields));
+        let (interval, precision) = (r.interval, r.precision);
+        Ok(match kind {
+            "points" => ProbeSpec::Points {
+                name,
+                points: given(r.points),
+                fields,
+                interval,
+                precision,
+            },
+            "line" => ProbeSpec::Line {
+                name,
+                from: given(r.from),
+                to: given(r.to),
+                n: r.n,
+                fields,
+                interval,
+                precision,
+            },
+            _ => ProbeSpec::Plane {
+                name,
+                axis: given(r.axis),
+                at: given(r.at),
+                fields,
+                interval,
+                precision,
+            },
+        })
+    }
+}
+
+impl<'de> Deserialize<'de> for ProbeSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(de: D) -> Result<Self, D::Error> {
+        tagged::deserialize_via::<D, ProbeRaw, ProbeSpec>(de)
+    }
+}
+
 /// The `[damping]` table.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields, tag = "type", rename_all = "snake_case")]
+#[derive(Debug)]
 pub enum DampingSpec {
     None,
     /// Pair viscosity with damping ratios ξ (physics.md §7.3).
@@ -99,6 +174,66 @@ pub enum DampingSpec {
     Global {
         c: Q<Frequency>,
     },
+}
+
+pub const DAMPING: Tagged = Tagged {
+    what: "damping",
+    variants: &[
+        Variant {
+            name: "none",
+            keys: &[],
+            required: &[],
+        },
+        Variant {
+            name: "pair",
+            keys: &["ratio", "normal", "tangential", "rotational"],
+            required: &[],
+        },
+        Variant {
+            name: "local",
+            keys: &["alpha"],
+            required: &["alpha"],
+        },
+        Variant {
+            name: "global",
+            keys: &["c"],
+            required: &["c"],
+        },
+    ],
+};
+
+raw_table!(DampingRaw {
+    ratio: f64,
+    normal: f64,
+    tangential: f64,
+    rotational: f64,
+    alpha: f64,
+    c: Q<Frequency>,
+});
+
+impl TryFrom<DampingRaw> for DampingSpec {
+    type Error = FieldError;
+    fn try_from(r: DampingRaw) -> Result<Self, FieldError> {
+        Ok(match DAMPING.variant(&r.kind, &r.present())?.name {
+            "none" => DampingSpec::None,
+            "pair" => DampingSpec::Pair {
+                ratio: r.ratio,
+                normal: r.normal,
+                tangential: r.tangential,
+                rotational: r.rotational,
+            },
+            "local" => DampingSpec::Local {
+                alpha: given(r.alpha),
+            },
+            _ => DampingSpec::Global { c: given(r.c) },
+        })
+    }
+}
+
+impl<'de> Deserialize<'de> for DampingSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(de: D) -> Result<Self, D::Error> {
+        tagged::deserialize_via::<D, DampingRaw, DampingSpec>(de)
+    }
 }
 
 /// Damping after validation; the per-bond coefficients are computed in `Setup::build`.
@@ -144,7 +279,7 @@ fn every_of(key: &str, interval: f64, dt: f64) -> Result<u64, ScenarioError> {
     if !(interval.is_finite() && interval > 0.0) {
         return Err(ScenarioError::at(
             key,
-            format!("must be positive, got {interval}"),
+            format!("must be positive, got {}", num(interval)),
         ));
     }
     if interval < dt * (1.0 - 1e-9) {
@@ -344,7 +479,8 @@ fn ratio(key: &str, v: f64) -> Result<f64, ScenarioError> {
         Err(ScenarioError::at(
             key,
             format!(
-                "a damping ratio must lie in [0, 1] (0.05–0.3 is typical for quasi-static tests), got {v}"
+                "a damping ratio must lie in [0, 1] (0.05–0.3 is typical for quasi-static tests), got {}",
+                num(v)
             ),
         ))
     }
@@ -401,7 +537,10 @@ pub fn damping(
             if !(alpha.is_finite() && (0.0..1.0).contains(alpha)) {
                 return Err(ScenarioError::at(
                     "damping.alpha",
-                    format!("must satisfy 0 <= alpha < 1 (0.7 is usual), got {alpha}"),
+                    format!(
+                        "must satisfy 0 <= alpha < 1 (0.7 is usual), got {}",
+                        num(*alpha)
+                    ),
                 ));
             }
             DampingRequest::Local { alpha: *alpha }
@@ -411,7 +550,7 @@ pub fn damping(
             if !(c.is_finite() && c >= 0.0) {
                 return Err(ScenarioError::at(
                     "damping.c",
-                    format!("must be non-negative, got {c}"),
+                    format!("must be non-negative, got {} 1/s", num(c)),
                 ));
             }
             if c * dt >= 1.0 {

@@ -1,7 +1,10 @@
-//! The TOML scenario schema (version 1). Every table rejects unknown keys.
+//! The TOML scenario schema (version 1). Every table rejects unknown keys; the tables chosen
+//! by a `type` key are read through scenario::tagged.
 //! docs/scenario.md is the user reference; keep the two in step.
 
 use super::quantity::{AnyQ, Density, Frequency, Length, Pressure, Q, Time, Velocity};
+use super::tagged::{self, FieldError, Tagged, Variant, given, raw_table};
+use crate::units::Dim;
 use serde::Deserialize;
 
 pub const SCENARIO_VERSION: u32 = 1;
@@ -151,8 +154,7 @@ impl<'de> Deserialize<'de> for FaceSpec {
                     .map(FaceSpec::Named)
             }
             fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<FaceSpec, A::Error> {
-                FaceTable::deserialize(serde::de::value::MapAccessDeserializer::new(map))
-                    .map(FaceSpec::Table)
+                tagged::map_via::<A, FaceRaw, FaceTable>(map).map(FaceSpec::Table)
             }
         }
         de.deserialize_any(V)
@@ -168,8 +170,8 @@ pub enum FaceName {
     Fixed,
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields, tag = "type", rename_all = "snake_case")]
+/// A face condition written as a table (`{ type = "velocity", ... }`).
+#[derive(Debug)]
 pub enum FaceTable {
     Free,
     Symmetry,
@@ -178,14 +180,67 @@ pub enum FaceTable {
     /// The face layer moves with a prescribed velocity `velocity · f(t − start)`.
     Velocity {
         velocity: [Q<Velocity>; 3],
-        #[serde(default)]
         function: Option<FunctionSpec>,
-        #[serde(default)]
         start: Option<Q<Time>>,
         /// The prescribed components, any of "x", "y", "z" (default all): a roller grip.
-        #[serde(default)]
         components: Option<Vec<String>>,
     },
+}
+
+pub const FACE: Tagged = Tagged {
+    what: "face condition",
+    variants: &[
+        Variant {
+            name: "free",
+            keys: &[],
+            required: &[],
+        },
+        Variant {
+            name: "symmetry",
+            keys: &[],
+            required: &[],
+        },
+        Variant {
+            name: "periodic",
+            keys: &[],
+            required: &[],
+        },
+        Variant {
+            name: "fixed",
+            keys: &[],
+            required: &[],
+        },
+        Variant {
+            name: "velocity",
+            keys: &["velocity", "function", "start", "components"],
+            required: &["velocity"],
+        },
+    ],
+};
+
+raw_table!(FaceRaw {
+    velocity: [Q<Velocity>; 3],
+    function: FunctionSpec,
+    start: Q<Time>,
+    components: Vec<String>,
+});
+
+impl TryFrom<FaceRaw> for FaceTable {
+    type Error = FieldError;
+    fn try_from(r: FaceRaw) -> Result<Self, FieldError> {
+        Ok(match FACE.variant(&r.kind, &r.present())?.name {
+            "free" => FaceTable::Free,
+            "symmetry" => FaceTable::Symmetry,
+            "periodic" => FaceTable::Periodic,
+            "fixed" => FaceTable::Fixed,
+            _ => FaceTable::Velocity {
+                velocity: given(r.velocity),
+                function: r.function,
+                start: r.start,
+                components: r.components,
+            },
+        })
+    }
 }
 
 #[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
@@ -212,8 +267,7 @@ impl FaceId {
     }
 }
 
-#[derive(Debug, Deserialize, Clone, Copy)]
-#[serde(deny_unknown_fields, tag = "type", rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy)]
 pub enum FunctionSpec {
     Constant,
     SineDome { duration: Q<Time> },
@@ -222,8 +276,71 @@ pub enum FunctionSpec {
     SmoothRamp { rise: Q<Time> },
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields, tag = "type", rename_all = "snake_case")]
+pub const FUNCTION: Tagged = Tagged {
+    what: "time function",
+    variants: &[
+        Variant {
+            name: "constant",
+            keys: &[],
+            required: &[],
+        },
+        Variant {
+            name: "sine_dome",
+            keys: &["duration"],
+            required: &["duration"],
+        },
+        Variant {
+            name: "bell",
+            keys: &["duration"],
+            required: &["duration"],
+        },
+        Variant {
+            name: "ramp",
+            keys: &["rise"],
+            required: &["rise"],
+        },
+        Variant {
+            name: "smooth_ramp",
+            keys: &["rise"],
+            required: &["rise"],
+        },
+    ],
+};
+
+raw_table!(FunctionRaw {
+    duration: Q<Time>,
+    rise: Q<Time>,
+});
+
+impl TryFrom<FunctionRaw> for FunctionSpec {
+    type Error = FieldError;
+    fn try_from(r: FunctionRaw) -> Result<Self, FieldError> {
+        Ok(match FUNCTION.variant(&r.kind, &r.present())?.name {
+            "constant" => FunctionSpec::Constant,
+            "sine_dome" => FunctionSpec::SineDome {
+                duration: given(r.duration),
+            },
+            "bell" => FunctionSpec::Bell {
+                duration: given(r.duration),
+            },
+            "ramp" => FunctionSpec::Ramp {
+                rise: given(r.rise),
+            },
+            _ => FunctionSpec::SmoothRamp {
+                rise: given(r.rise),
+            },
+        })
+    }
+}
+
+impl<'de> Deserialize<'de> for FunctionSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(de: D) -> Result<Self, D::Error> {
+        tagged::deserialize_via::<D, FunctionRaw, FunctionSpec>(de)
+    }
+}
+
+/// One `[[load]]` table. The three types take the same keys; the unit of `amplitude` differs.
+#[derive(Debug)]
 pub enum LoadSpec {
     /// A force: at a point it is the full-space load (shared by symmetry); on a face it is
     /// the total force on the face layer.
@@ -257,6 +374,101 @@ pub enum LoadSpec {
         function: FunctionSpec,
         start: Option<Q<Time>>,
     },
+}
+
+const LOAD_KEYS: &[&str] = &[
+    "at",
+    "face",
+    "automaton",
+    "amplitude",
+    "direction",
+    "function",
+    "start",
+];
+const LOAD_REQUIRED: &[&str] = &["amplitude", "direction", "function"];
+
+pub const LOAD: Tagged = Tagged {
+    what: "load",
+    variants: &[
+        Variant {
+            name: "force",
+            keys: LOAD_KEYS,
+            required: LOAD_REQUIRED,
+        },
+        Variant {
+            name: "velocity",
+            keys: LOAD_KEYS,
+            required: LOAD_REQUIRED,
+        },
+        Variant {
+            name: "angular_velocity",
+            keys: LOAD_KEYS,
+            required: LOAD_REQUIRED,
+        },
+    ],
+};
+
+raw_table!(LoadRaw {
+    at: [Q<Length>; 3],
+    face: FaceId,
+    automaton: u32,
+    amplitude: AnyQ,
+    direction: [f64; 3],
+    function: FunctionSpec,
+    start: Q<Time>,
+});
+
+impl TryFrom<LoadRaw> for LoadSpec {
+    type Error = FieldError;
+    fn try_from(r: LoadRaw) -> Result<Self, FieldError> {
+        let kind = LOAD.variant(&r.kind, &r.present())?.name;
+        let amplitude = given(r.amplitude);
+        let (at, face, automaton) = (r.at, r.face, r.automaton);
+        let direction = given(r.direction);
+        let function = given(r.function);
+        let start = r.start;
+        // A fixed-dimension amplitude: a string is parsed as a `Q` of that dimension would be.
+        let fixed = |dim: Dim| match &amplitude.unit {
+            None => Ok(amplitude.si),
+            Some((_, text)) => crate::units::parse_quantity(text, dim)
+                .map_err(|e| FieldError::at("amplitude", e.to_string())),
+        };
+        Ok(match kind {
+            "force" => LoadSpec::Force {
+                at,
+                face,
+                automaton,
+                amplitude,
+                direction,
+                function,
+                start,
+            },
+            "velocity" => LoadSpec::Velocity {
+                at,
+                face,
+                automaton,
+                amplitude: Q::new(fixed(Dim::VELOCITY)?),
+                direction,
+                function,
+                start,
+            },
+            _ => LoadSpec::AngularVelocity {
+                at,
+                face,
+                automaton,
+                amplitude: Q::new(fixed(Dim::FREQUENCY)?),
+                direction,
+                function,
+                start,
+            },
+        })
+    }
+}
+
+impl<'de> Deserialize<'de> for LoadSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(de: D) -> Result<Self, D::Error> {
+        tagged::deserialize_via::<D, LoadRaw, LoadSpec>(de)
+    }
 }
 
 #[derive(Debug, Deserialize)]
