@@ -51,6 +51,19 @@ impl TimeFunction {
         }
     }
 
+    /// The largest |f| over 0 ≤ t ≤ `until` (every function rises to its maximum 1 and a
+    /// pulse peaks at half its duration).
+    pub fn peak_until(&self, until: f64) -> f64 {
+        match *self {
+            TimeFunction::SineDome { duration } | TimeFunction::Bell { duration }
+                if until >= 0.5 * duration =>
+            {
+                1.0
+            }
+            _ => self.value(until.max(0.0)).abs(),
+        }
+    }
+
     /// The time after which the function no longer changes (None: never ends).
     pub fn duration(&self) -> Option<f64> {
         match *self {
@@ -102,5 +115,9 @@ mod tests {
         assert_eq!(r.value(5.0), 1.0);
         assert_eq!(TimeFunction::Ramp { rise: 4.0 }.value(1.0), 0.25);
         assert!((TimeFunction::Bell { duration: 2.0 }.value(0.5) - 0.5).abs() < 1e-15);
+        assert_eq!(TimeFunction::Ramp { rise: 4.0 }.peak_until(1.0), 0.25);
+        assert_eq!(TimeFunction::Ramp { rise: 4.0 }.peak_until(9.0), 1.0);
+        assert_eq!(d.peak_until(1.5), 1.0);
+        assert!((d.peak_until(0.5) - (std::f64::consts::PI / 4.0).sin()).abs() < 1e-15);
     }
 }

@@ -369,9 +369,10 @@ fn unstable_run_exits_1_and_keeps_frames() {
     require_h5py();
     let tmp = tempdir();
 
-    // The top face is driven ever faster (ramp to 1e5 m/s over 80 us) until it passes vp,
-    // which the runaway-speed guard reports at step 57, after 10 frames.
-    let out = tmp.path().join("ramp.h5");
+    // The top face pushes in at 2.9 km/s, just below the vp/2 that `check` accepts; the
+    // reflected and focused waves pass vp at the far corner, which the runaway-speed guard
+    // reports at step 96, after 16 frames.
+    let out = tmp.path().join("push.h5");
     let o = run(mdca()
         .arg("run")
         .arg(scenario("quick.toml"))
@@ -380,28 +381,23 @@ fn unstable_run_exits_1_and_keeps_frames() {
         .arg("--quiet")
         .args([
             "--set",
-            r#"boundary.z_max={type="velocity", velocity=["1e5 m/s", 0, 0], function={type="ramp", rise="80 us"}}"#,
+            r#"boundary.z_max={type="velocity", velocity=[0, 0, "-2.9 km/s"]}"#,
+            "--set",
+            r#"time.end="20 us""#,
         ]));
     assert_unstable(&o, &out, 2);
 
-    // A 1e15 N point force blows up in the first step. `--set` cannot reach an element of
-    // the [[load]] array, so the amplitude is changed in a copy of the scenario.
-    let quick = fs::read_to_string(scenario("quick.toml")).unwrap();
-    assert!(quick.contains("amplitude = \"10 kN\""));
-    let big = tmp.path().join("big_force.toml");
-    fs::write(
-        &big,
-        quick.replace("amplitude = \"10 kN\"", "amplitude = \"1e15 N\""),
-    )
-    .unwrap();
-    let out = tmp.path().join("force.h5");
+    // A 1e15 N point force would blow up in the first step: `check` refuses it.
     let o = run(mdca()
-        .arg("run")
-        .arg(&big)
-        .arg("-o")
-        .arg(&out)
-        .arg("--quiet"));
-    assert_unstable(&o, &out, 1);
+        .arg("check")
+        .arg(scenario("quick.toml"))
+        .args(["--set", r#"load[0].amplitude="1e15 N""#]));
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(
+        text(&o.stderr).contains("`load[0].amplitude`"),
+        "{}",
+        describe(&o)
+    );
 }
 
 #[test]

@@ -207,11 +207,7 @@ fn interrupted_run_keeps_probe_data() {
     ] {
         let out = tmp.path().join(format!("p{signal}.h5"));
         let every = format!("output.interval=\"{interval}\"");
-        let sets = [
-            r#"output.fields=["position"]"#,
-            r#"output.precision="f32""#,
-            &every,
-        ];
+        let sets = [r#"output.fields=["position"]"#, &every];
         let r = start_long_run_of("quick_probes.toml", &out, &sets);
         kill(signal, r.pid());
         let o = r.wait();

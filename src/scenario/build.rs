@@ -983,20 +983,46 @@ impl Setup {
                 dt,
                 run_end,
             )?;
+            // The largest value the time function reaches before the end of the run.
+            let peak = l.function.peak_until(run_end - l.start);
             match l.kind {
                 LoadKind::Velocity => below_runaway(
                     &format!("{}.amplitude", l.key),
-                    l.amplitude.abs(),
+                    l.amplitude.abs() * peak,
                     "a prescribed speed",
                     vp,
                 )?,
                 LoadKind::AngularVelocity => below_runaway(
                     &format!("{}.amplitude", l.key),
-                    l.amplitude.abs() * 0.5 * d,
+                    l.amplitude.abs() * peak * 0.5 * d,
                     "the rim speed |ω| d/2 of",
                     vp,
                 )?,
-                LoadKind::Force => {}
+                LoadKind::Force => {
+                    // The stress F/S on the loaded cross-section S, as a strain of the
+                    // P-wave modulus: from 0.5 on it is as absurd as a speed of vp/2.
+                    let area = match l.target {
+                        Target::Face(a, _) => (0..dims)
+                            .filter(|&b| b != a)
+                            .map(|b| layers[b] as f64 * packing.layer_spacing_along(b, d))
+                            .product(),
+                        _ => d.powi(dims as i32 - 1),
+                    };
+                    let strain = l.amplitude.abs() * peak / (material.p_wave_modulus() * area);
+                    if strain >= 0.5 {
+                        return Err(ScenarioError::at(
+                            format!("{}.amplitude", l.key),
+                            format!(
+                                "{} {} on a cross-section of {} {} is a strain of about {:.3e} of the P-wave modulus: far beyond the elastic range (refused from 0.5)",
+                                num(l.amplitude.abs() * peak),
+                                if two_d { "N/m" } else { "N" },
+                                num(area),
+                                if two_d { "m" } else { "m^2" },
+                                strain
+                            ),
+                        ));
+                    }
+                }
             }
         }
         for a in 0..3 {
@@ -1022,7 +1048,7 @@ impl Setup {
                     );
                     below_runaway(
                         &format!("{key}.velocity"),
-                        prescribed.length(),
+                        prescribed.length() * function.peak_until(run_end - start),
                         "the prescribed face speed",
                         vp,
                     )?;
@@ -1047,11 +1073,20 @@ impl Setup {
                         format!("{iv:e} s is shorter than the time step {dt:e} s"),
                     ));
                 }
-                ((iv / dt).round() as u64).max(1)
+                // An interval beyond the run gives the frames at t = 0 and at the end.
+                ((iv / dt).round() as u64).clamp(1, steps)
             }
             (None, Some(n)) => {
                 if n == 0 {
                     return Err(ScenarioError::at("output.frames", "must be at least 1"));
+                }
+                if n > steps {
+                    return Err(ScenarioError::at(
+                        "output.frames",
+                        format!(
+                            "{n} frames is more than the {steps} steps of the run (at most one frame per step)"
+                        ),
+                    ));
                 }
                 steps.div_ceil(n).max(1)
             }

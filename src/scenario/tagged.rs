@@ -359,7 +359,7 @@ file = "t.h5"
                 .replace("[[0, 0, 0]]", "[[0, 0, \"1 kg\"]]")
         );
         let e = error_of(&text);
-        assert_eq!(e.key.as_deref(), Some("probe[1].points"), "{e:?}");
+        assert_eq!(e.key.as_deref(), Some("probe[1].points[0]"), "{e:?}");
         assert!(text[e.span.unwrap().start..].starts_with("\"1 kg\""));
     }
 
