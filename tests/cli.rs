@@ -74,6 +74,12 @@ fn bad_inputs_fail_cleanly() {
         if err.contains("panicked") || err.contains("stack backtrace") {
             problems.push("stderr shows a panic".into());
         }
+        if let Some(l) = err.lines().find(|l| l.chars().count() > 400) {
+            problems.push(format!(
+                "a message line of {} characters",
+                l.chars().count()
+            ));
+        }
         let left = entries(tmp.path());
         if !left.is_empty() {
             problems.push(format!("`mdca run` created {left:?}"));

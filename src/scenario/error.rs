@@ -1,5 +1,6 @@
 //! Scenario errors that name the key, the line and what is wrong.
 
+use crate::messages;
 use std::fmt;
 use std::ops::Range;
 
@@ -36,21 +37,21 @@ impl ScenarioError {
             .as_deref()
             .map(|k| format!("`{k}`: "))
             .unwrap_or_default();
+        // Values echoed from the input may be of any length: keep every line short.
+        let what = messages::shorten(&format!("{key}{}", self.message));
         match &self.span {
             Some(span) if span.start <= text.len() => {
                 let (line, col) = line_col(text, span.start);
-                out.push_str(&format!(
-                    "{source_name}:{line}:{col}: {key}{}",
-                    self.message
-                ));
+                out.push_str(&format!("{source_name}:{line}:{col}: {what}"));
                 if let Some(l) = text.lines().nth(line - 1) {
+                    let (l, col) = messages::excerpt(l, col);
                     out.push_str(&format!(
                         "\n  {line:>4} | {l}\n       | {}^",
                         " ".repeat(col - 1)
                     ));
                 }
             }
-            _ => out.push_str(&format!("{source_name}: {key}{}", self.message)),
+            _ => out.push_str(&format!("{source_name}: {what}")),
         }
         out
     }
