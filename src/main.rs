@@ -5,15 +5,36 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use mdca::bench;
 use mdca::lattice::Packing;
+use mdca::output::target::{self, PathError, Target};
 use mdca::rotation::RotationMode;
 use mdca::run::{self, Outcome, Progress};
 use mdca::scenario::{ScenarioError, ScenarioText};
-use std::io::IsTerminal;
+use std::io::{IsTerminal, Read};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
+
+/// A line on stdout. A closed or full stdout (EPIPE, ENOSPC) is ignored: the exit code
+/// reports the run, not the terminal.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
+/// A line on stderr; write errors are ignored as for `say!`.
+macro_rules! warn {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr().lock(), $($arg)*);
+    }};
+}
+
+/// Largest scenario file read (a TOML text of this size is far beyond any real scenario).
+const MAX_SCENARIO_BYTES: u64 = 16 << 20;
 
 #[derive(Parser)]
 #[command(
@@ -86,10 +107,53 @@ enum Failure {
     Run(String),
 }
 
+/// The scenario text: a regular file or a pipe of at most MAX_SCENARIO_BYTES, in UTF-8.
+fn read_scenario(path: &Path) -> Result<String, String> {
+    let name = path.display();
+    if path.as_os_str() == "-" && !path.exists() {
+        return Err(
+            "`-`: mdca reads the scenario from a file, not from standard input (use /dev/stdin for a pipe)"
+                .into(),
+        );
+    }
+    let file =
+        std::fs::File::open(path).map_err(|e| format!("{name}: cannot read the scenario: {e}"))?;
+    let kind = file
+        .metadata()
+        .map_err(|e| format!("{name}: cannot read the scenario: {e}"))?
+        .file_type();
+    if kind.is_dir() {
+        return Err(format!("{name}: is a folder, not a scenario file"));
+    }
+    // Devices read forever (/dev/zero) or wait for a terminal; pipes end.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if kind.is_char_device() || kind.is_block_device() || kind.is_socket() {
+            return Err(format!("{name}: is a device, not a scenario file"));
+        }
+    }
+    let mut bytes = Vec::new();
+    file.take(MAX_SCENARIO_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("{name}: cannot read the scenario: {e}"))?;
+    if bytes.len() as u64 > MAX_SCENARIO_BYTES {
+        return Err(format!(
+            "{name}: the scenario is larger than {} MiB, the limit for a scenario file",
+            MAX_SCENARIO_BYTES >> 20
+        ));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        format!(
+            "{name}: the scenario is not UTF-8 text (invalid byte at offset {})",
+            e.utf8_error().valid_up_to()
+        )
+    })
+}
+
 fn load(path: &Path, set: &[String]) -> Result<(ScenarioText, mdca::scenario::Setup), Failure> {
     let name = path.display().to_string();
-    let original = std::fs::read_to_string(path)
-        .map_err(|e| Failure::BadInput(format!("{name}: cannot read the scenario: {e}")))?;
+    let original = read_scenario(path).map_err(Failure::BadInput)?;
     let text =
         ScenarioText::new(original, set).map_err(|e| Failure::BadInput(e.render(&name, "")))?;
     let setup = text
@@ -131,14 +195,14 @@ struct Log {
 impl Progress for Log {
     fn start(&mut self, total: u64, end: f64) {
         self.total = total;
-        eprintln!("mdca: running {total} steps to t = {end:.6e} s");
+        warn!("mdca: running {total} steps to t = {end:.6e} s");
     }
     fn update(&mut self, step: u64, time: f64) {
         if self.last.elapsed().as_secs_f64() >= 10.0 || step == self.total {
             let el = self.t0.elapsed().as_secs_f64();
             let rate = step as f64 / el.max(1e-9);
             let eta = (self.total - step) as f64 / rate.max(1e-9);
-            eprintln!(
+            warn!(
                 "mdca: step {step}/{} ({:.1}%), t = {time:.6e} s, {rate:.1} steps/s, ETA {eta:.0} s",
                 self.total,
                 100.0 * step as f64 / self.total.max(1) as f64
@@ -149,11 +213,29 @@ impl Progress for Log {
     fn finish(&mut self) {}
 }
 
+/// The most worker threads accepted: 4 per core, and at least 1024. More only costs
+/// memory and start-up time (100000 threads take 15 s to start and then fail).
+fn max_threads() -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    (4 * cores).max(1024)
+}
+
+fn check_threads(option: &str, t: usize) -> Result<(), Failure> {
+    if t == 0 {
+        return Err(Failure::BadInput(format!("{option} must be at least 1")));
+    }
+    let max = max_threads();
+    if t > max {
+        return Err(Failure::BadInput(format!(
+            "{option} {t} is too many: at most {max} (4 per core, at least 1024)"
+        )));
+    }
+    Ok(())
+}
+
 fn set_threads(threads: Option<usize>) -> Result<(), Failure> {
     if let Some(t) = threads {
-        if t == 0 {
-            return Err(Failure::BadInput("-j/--threads must be at least 1".into()));
-        }
+        check_threads("-j/--threads", t)?;
         rayon::ThreadPoolBuilder::new()
             .num_threads(t)
             .build_global()
@@ -172,38 +254,22 @@ fn cmd_run(
 ) -> Result<ExitCode, Failure> {
     set_threads(threads)?;
     let (text, mut setup) = load(scenario, set)?;
+    let from_option = output.is_some();
     if let Some(o) = output {
         setup.output.file = o;
     }
     let file = setup.output.file.clone();
-    let parent = file
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    if !parent.is_dir() {
-        return Err(bad(
-            &text,
-            scenario,
-            ScenarioError::at(
-                "output.file",
-                format!(
-                    "the folder `{}` of the output file does not exist",
-                    parent.display()
-                ),
-            ),
-        ));
-    }
-    if file.exists() && !force {
-        return Err(Failure::BadInput(format!(
-            "{}: the output file exists; use --force to overwrite it",
-            file.display()
-        )));
-    }
+    // Before the lattice is built: a path that cannot be written costs nothing.
+    let target = Target::prepare(&file, force).map_err(|e| match e {
+        PathError::Io(m) => Failure::Run(m),
+        PathError::Exists(m) => Failure::BadInput(m),
+        PathError::Bad(m) if from_option => Failure::BadInput(format!(
+            "-o/--output `{}`: {m}",
+            file.display().to_string().escape_debug()
+        )),
+        PathError::Bad(m) => bad(&text, scenario, ScenarioError::at("output.file", m)),
+    })?;
     let built = setup.build().map_err(|e| bad(&text, scenario, e))?;
-    if file.exists() {
-        std::fs::remove_file(&file)
-            .map_err(|e| Failure::Run(format!("{}: cannot remove: {e}", file.display())))?;
-    }
 
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -211,7 +277,7 @@ fn cmd_run(
         let _ = ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed));
     }
     if !quiet {
-        eprintln!(
+        warn!(
             "mdca: {} automata, {} bonds, {} steps of {:.4e} s, {} threads -> {}",
             built.sim.sys.n_real,
             built.sim.sys.n_bonds(),
@@ -237,17 +303,24 @@ fn cmd_run(
             last: Instant::now(),
         })
     };
-    let report = run::execute(&text, &setup, built, progress.as_mut(), &stop)
-        .map_err(|e| Failure::Run(format!("output failed: {e}")))?;
+    let report = run::execute(&text, &setup, built, target, progress.as_mut(), &stop);
+    let report = report.map_err(|e| {
+        progress.finish();
+        if e.bad_input {
+            Failure::BadInput(e.message)
+        } else {
+            Failure::Run(e.message)
+        }
+    })?;
     if !quiet {
-        println!("{}", report.performance_line());
-        println!("{}", report.counters);
-        println!("wrote {} frames to {}", report.frames, file.display());
+        say!("{}", report.performance_line());
+        say!("{}", report.counters);
+        say!("wrote {} frames to {}", report.frames, file.display());
     }
     Ok(match report.outcome {
         Outcome::Completed => ExitCode::SUCCESS,
         Outcome::Unstable(e) => {
-            eprintln!(
+            warn!(
                 "error: {e}; the {} frames written so far are kept in {}",
                 report.frames,
                 file.display()
@@ -255,7 +328,7 @@ fn cmd_run(
             ExitCode::from(1)
         }
         Outcome::Interrupted => {
-            eprintln!(
+            warn!(
                 "mdca: interrupted at step {}; the {} frames written so far are kept in {}",
                 report.steps,
                 report.frames,
@@ -268,9 +341,19 @@ fn cmd_run(
 
 fn cmd_check(scenario: &Path, set: &[String]) -> Result<ExitCode, Failure> {
     let (text, setup) = load(scenario, set)?;
+    // The folder is checked by `run` (-o may redirect the output); a name can be checked here.
+    target::check_name(&setup.output.file)
+        .map_err(|m| bad(&text, scenario, ScenarioError::at("output.file", m)))?;
     let built = setup.build().map_err(|e| bad(&text, scenario, e))?;
-    print!("{}", mdca::report::check_report(&text, &setup, &built));
-    println!("ok: the scenario is valid");
+    {
+        use std::io::Write as _;
+        let _ = write!(
+            std::io::stdout().lock(),
+            "{}",
+            mdca::report::check_report(&text, &setup, &built)
+        );
+    }
+    say!("ok: the scenario is valid");
     Ok(ExitCode::SUCCESS)
 }
 
@@ -289,6 +372,9 @@ fn cmd_bench(o: BenchOptions) -> Result<ExitCode, Failure> {
         return Err(Failure::BadInput(
             "--threads and --sizes take positive numbers".into(),
         ));
+    }
+    for &t in &o.threads {
+        check_threads("--threads", t)?;
     }
     if !(o.min_time.is_finite() && o.min_time >= 0.0) {
         return Err(Failure::BadInput(format!(
@@ -334,17 +420,17 @@ fn cmd_bench(o: BenchOptions) -> Result<ExitCode, Failure> {
         .map(|&t| (t, bench::triad_with(t, triad_len)))
         .collect();
     for (t, gb) in &triads {
-        println!("STREAM triad, {t} thread(s): {gb:.1} GB/s");
+        say!("STREAM triad, {t} thread(s): {gb:.1} GB/s");
     }
-    println!("SIMD backend: {}", mdca::simd::backend_name());
-    println!("{}", bench::header());
+    say!("SIMD backend: {}", mdca::simd::backend_name());
+    say!("{}", bench::header());
     let mut results = Vec::new();
     for (p, m, n) in cases {
         for &(t, gb) in &triads {
             let r = bench::run_case(p, m, n, t, min_time, gb);
-            println!("{}", bench::row(&r));
+            say!("{}", bench::row(&r));
             if o.stages {
-                println!("  ns per automaton-step: {}", bench::stage_line(&r));
+                say!("  ns per automaton-step: {}", bench::stage_line(&r));
             }
             results.push(r);
         }
@@ -390,11 +476,11 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(Failure::BadInput(m)) => {
-            eprintln!("error: {m}");
+            warn!("error: {m}");
             ExitCode::from(2)
         }
         Err(Failure::Run(m)) => {
-            eprintln!("error: {m}");
+            warn!("error: {m}");
             ExitCode::from(1)
         }
     }

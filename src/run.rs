@@ -3,6 +3,7 @@
 use crate::counters::{Counters, Stage};
 use crate::integrator::Instability;
 use crate::output::h5md::{H5mdWriter, OutputError};
+use crate::output::target::Target;
 use crate::output::{self};
 use crate::probes::Sampling;
 use crate::report;
@@ -63,16 +64,18 @@ impl Progress for Silent {
     fn finish(&mut self) {}
 }
 
-/// Run a built setup to the end, writing the H5MD file.
+/// Run a built setup to the end, writing the H5MD file to `target` (see
+/// output::target: the file gets its final name once the first frame is on disk).
 pub fn execute(
     text: &ScenarioText,
     setup: &Setup,
     mut built: Built,
+    target: Target,
     progress: &mut dyn Progress,
     stop: &AtomicBool,
 ) -> Result<RunReport, OutputError> {
     let meta = report::run_metadata(text, setup, &built);
-    let mut writer = H5mdWriter::create(&setup.output, meta)?;
+    let mut writer = H5mdWriter::create(target, &setup.output, meta)?;
     let every = setup.output.every;
     // Probes and loading diagrams: preallocated buffers, sent before every frame and at the end.
     let mut sampling = Sampling::new(std::mem::take(&mut built.samplers), setup.steps, every);
@@ -110,6 +113,7 @@ pub fn execute(
     sampling.sample(sim);
     flush_samples(&mut sampling, &mut writer, false)?;
     write_frame(sim, &mut writer, &mut output_time)?;
+    writer.publish()?;
     progress.start(setup.steps, setup.end_time());
     let wall0 = Instant::now();
     let mut outcome = Outcome::Completed;

@@ -1,8 +1,11 @@
 //! H5MD 1.1 writer on its own thread. hdf5-metno serialises every HDF5 call behind a
 //! global lock, so the solver hands frames over a bounded channel and keeps computing.
 //! The file is flushed after every frame: a run that is stopped or killed keeps every
-//! frame written so far. `/parameters@status` says whether the run completed.
+//! frame written so far. `/parameters@status` says whether the run completed. On a write
+//! error (a full disk) the writer gives back the reserved space, trims every series to its
+//! complete samples, records the status "failed" and stops.
 
+use super::target::{PathError, Target};
 use super::{Field, FieldData, Frame, OBSERVABLES, OutputSettings};
 use crate::probes::{AttrValue, Block, FixedData, SeriesLayout};
 use glam::DVec3;
@@ -42,24 +45,72 @@ pub struct RunMetadata {
     pub series: Vec<SeriesLayout>,
 }
 
+/// A failure of the output, in one line.
 #[derive(Debug)]
-pub struct OutputError(pub String);
+pub struct OutputError {
+    pub message: String,
+    /// The output path cannot be used (exit 2), rather than a failure while writing (exit 1).
+    pub bad_input: bool,
+}
+
+impl OutputError {
+    fn failed(message: String) -> Self {
+        OutputError {
+            message,
+            bad_input: false,
+        }
+    }
+}
+
+impl From<PathError> for OutputError {
+    fn from(e: PathError) -> Self {
+        OutputError {
+            bad_input: !matches!(e, PathError::Io(_)),
+            message: e.message().to_string(),
+        }
+    }
+}
 
 impl std::fmt::Display for OutputError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
+        f.write_str(&self.message)
     }
 }
 impl std::error::Error for OutputError {}
 
-fn err(path: &Path, e: impl std::fmt::Display) -> OutputError {
-    OutputError(format!("{}: {e}", path.display()))
+/// The cause of an HDF5 error in a few words: the system's error text when a write
+/// failed, else the first line of the HDF5 message. `true` if the disk is full.
+fn cause(e: &hdf5::Error) -> (bool, String) {
+    let text = e.to_string();
+    let errno = text
+        .split("errno = ")
+        .nth(1)
+        .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|d| d.parse::<i32>().ok());
+    let system = text
+        .split("error message = '")
+        .nth(1)
+        .and_then(|r| r.split('\'').next());
+    if let Some(n) = errno {
+        let io = std::io::Error::from_raw_os_error(n);
+        if super::target::is_no_space(&io) {
+            return (true, io.to_string());
+        }
+        return (false, system.map_or_else(|| io.to_string(), str::to_string));
+    }
+    let first = text.lines().next().unwrap_or("unknown HDF5 error");
+    (false, first.chars().take(200).collect())
 }
 
 enum Msg {
     Frame(Frame),
     Block(Block),
-    Finish { status: String, message: String },
+    /// Move the file to its final name once the first frame is on disk; the reply says done.
+    Publish(SyncSender<()>),
+    Finish {
+        status: String,
+        message: String,
+    },
 }
 
 /// Handle of the writer thread.
@@ -117,6 +168,9 @@ struct SampledSeries {
 
 struct State {
     file: File,
+    target: Target,
+    /// The step being written, for the messages.
+    at_step: u64,
     settings: OutputSettings,
     n: usize,
     frames: usize,
@@ -129,9 +183,62 @@ struct State {
     scratch: Vec<f32>,
 }
 
+/// The open file and its datasets, before they become a State.
+struct Parts {
+    file: File,
+    n: usize,
+    step: Dataset,
+    time: Dataset,
+    fields: Vec<Series>,
+    observables: Vec<Dataset>,
+    parameters: Group,
+    series: Vec<SampledSeries>,
+}
+
+impl Parts {
+    fn into_state(self, target: Target, settings: &OutputSettings) -> State {
+        State {
+            file: self.file,
+            target,
+            at_step: 0,
+            settings: settings.clone(),
+            n: self.n,
+            frames: 0,
+            step: self.step,
+            time: self.time,
+            fields: self.fields,
+            observables: self.observables,
+            parameters: self.parameters,
+            series: self.series,
+            scratch: Vec::new(),
+        }
+    }
+}
+
 impl State {
-    fn create(path: &Path, settings: &OutputSettings, meta: &RunMetadata) -> hdf5::Result<State> {
-        let file = File::create_excl(path)?;
+    fn create(
+        target: Target,
+        settings: &OutputSettings,
+        meta: &RunMetadata,
+    ) -> Result<State, (Target, hdf5::Error)> {
+        match Self::create_file(target.temp_path(), settings, meta) {
+            Ok(parts) => Ok(parts.into_state(target, settings)),
+            Err(e) => Err((target, e)),
+        }
+    }
+
+    fn create_file(
+        path: &Path,
+        settings: &OutputSettings,
+        meta: &RunMetadata,
+    ) -> hdf5::Result<Parts> {
+        // The temporary file was created exclusively by Target::prepare.
+        // No raw-data chunk cache: each chunk is written by the call that fills it, so a
+        // full disk fails that call (and trim() can drop the partial sample) rather than a
+        // later flush of several half-registered chunks.
+        let file = File::with_options()
+            .with_fapl(|p| p.chunk_cache(0, 0, 1.0))
+            .create(path)?;
         let n = meta.initial_position.len();
 
         let h5md = file.create_group("h5md")?;
@@ -350,23 +457,23 @@ impl State {
             str_attr(&derived, name, value)?;
         }
         file.flush()?;
-        Ok(State {
+        Ok(Parts {
             file,
-            settings: settings.clone(),
             n,
-            frames: 0,
             step,
             time,
             fields,
             observables,
             parameters,
             series,
-            scratch: Vec::new(),
         })
     }
 
     /// Append the samples of a block to its series and flush.
     fn append_block(&mut self, b: &Block) -> hdf5::Result<()> {
+        if let Some(&s) = b.steps.first() {
+            self.at_step = s.max(0) as u64;
+        }
         let s = &mut self.series[b.series];
         let k = b.steps.len();
         let t = s.samples;
@@ -405,11 +512,14 @@ impl State {
                 }
             }
         }
-        s.samples += k;
-        self.file.flush()
+        // Counted once on disk: after a failed flush, trim() drops the partial samples.
+        self.file.flush()?;
+        self.series[b.series].samples += k;
+        Ok(())
     }
 
     fn append(&mut self, f: &Frame) -> hdf5::Result<()> {
+        self.at_step = f.step;
         let t = self.frames;
         self.step.resize(t + 1)?;
         self.step.write_slice(&[f.step as i64], t..t + 1)?;
@@ -437,8 +547,9 @@ impl State {
             ds.resize(t + 1)?;
             ds.write_slice(&[v], t..t + 1)?;
         }
+        self.file.flush()?;
         self.frames += 1;
-        self.file.flush()
+        Ok(())
     }
 
     fn finish(&self, status: &str, message: &str) -> hdf5::Result<()> {
@@ -447,6 +558,75 @@ impl State {
             .attr("status_message")?
             .write_scalar(&vlu(message))?;
         self.file.flush()
+    }
+
+    /// Cut every time series back to its complete samples (a failed write may have
+    /// extended some of them). Each dataset is tried even if another one fails; the
+    /// first error is returned.
+    fn trim(&self) -> hdf5::Result<()> {
+        let mut first_error = None;
+        let mut cut = |ds: &Dataset, keep: usize| {
+            let mut shape = ds.shape();
+            if shape.first().is_some_and(|&len| len > keep) {
+                shape[0] = keep;
+                if let Err(e) = ds.resize(shape) {
+                    first_error.get_or_insert(e);
+                }
+            }
+        };
+        let t = self.frames;
+        cut(&self.step, t);
+        cut(&self.time, t);
+        for s in &self.fields {
+            cut(&s.value, t);
+        }
+        for ds in &self.observables {
+            cut(ds, t);
+        }
+        for s in &self.series {
+            cut(&s.step, s.samples);
+            cut(&s.time, s.samples);
+            for (ds, _, _) in &s.values {
+                cut(ds, s.samples);
+            }
+        }
+        first_error.map_or(Ok(()), Err)
+    }
+
+    /// After a write error: give the reserved space back, keep what is complete, record
+    /// the status "failed", and say in one line what happened.
+    fn fail(&mut self, e: hdf5::Error) -> OutputError {
+        let (no_space, why) = cause(&e);
+        let path = self.target.path().display().to_string();
+        let step = self.at_step;
+        let what = if no_space {
+            format!("no space left on device writing {path} at step {step}")
+        } else {
+            format!("cannot write {path} at step {step}: {why}")
+        };
+        self.target.release_reserve();
+        let status = if no_space {
+            format!("no space left on device at step {step}")
+        } else {
+            format!("write error at step {step}: {why}")
+        };
+        // A dataset that cannot be cut keeps a partial last sample; the status still says why.
+        let trimmed = self.trim();
+        let recorded = self.finish("failed", &status).and(trimmed);
+        let kept = if !self.target.is_published() {
+            format!("{path} is left as it was")
+        } else if recorded.is_ok() {
+            match self.frames {
+                1 => "the frame completed before is kept (status \"failed\")".to_string(),
+                n => format!("the {n} frames completed before are kept (status \"failed\")"),
+            }
+        } else {
+            format!(
+                "the frames flushed before are kept (the status could not be recorded: {})",
+                recorded.unwrap_err()
+            )
+        };
+        OutputError::failed(format!("{what}; {kept}"))
     }
 }
 
@@ -573,24 +753,28 @@ fn create_series(
 fn run(
     rx: Receiver<Msg>,
     mut state: State,
-    path: PathBuf,
     returned: SyncSender<Block>,
     returned_frames: SyncSender<Frame>,
 ) -> Result<(), OutputError> {
     for msg in rx {
         match msg {
             Msg::Frame(f) => {
-                state.append(&f).map_err(|e| err(&path, e))?;
+                state.append(&f).map_err(|e| state.fail(e))?;
                 // Its buffers go back to the solver (fresh pages would cost page faults).
                 let _ = returned_frames.try_send(f);
             }
             Msg::Block(b) => {
-                state.append_block(&b).map_err(|e| err(&path, e))?;
+                state.append_block(&b).map_err(|e| state.fail(e))?;
                 // Back to the solver for reuse; dropped if it has enough.
                 let _ = returned.try_send(b);
             }
+            Msg::Publish(done) => {
+                state.target.publish()?;
+                let _ = done.send(());
+            }
             Msg::Finish { status, message } => {
-                state.finish(&status, &message).map_err(|e| err(&path, e))?;
+                state.target.publish()?;
+                state.finish(&status, &message).map_err(|e| state.fail(e))?;
                 return Ok(());
             }
         }
@@ -600,20 +784,36 @@ fn run(
 }
 
 impl H5mdWriter {
-    /// Create the file (failing if it exists) and start the writer thread.
-    pub fn create(settings: &OutputSettings, meta: RunMetadata) -> Result<Self, OutputError> {
-        let path = settings.file.clone();
+    /// Create the file under the temporary name of `target` and start the writer thread.
+    pub fn create(
+        target: Target,
+        settings: &OutputSettings,
+        meta: RunMetadata,
+    ) -> Result<Self, OutputError> {
+        let path = target.path().to_path_buf();
         hdf5::silence_errors(true);
-        let state = State::create(&path, settings, &meta).map_err(|e| err(&path, e))?;
+        let state = State::create(target, settings, &meta).map_err(|(target, e)| {
+            let (no_space, why) = cause(&e);
+            drop(target);
+            OutputError::failed(if no_space {
+                format!(
+                    "no space left on device writing {p} at step 0; {p} is left as it was",
+                    p = path.display()
+                )
+            } else {
+                format!("cannot create {}: {why}", path.display())
+            })
+        })?;
         drop(meta);
         let (tx, rx) = sync_channel::<Msg>(2);
         let (ret_tx, ret_rx) = sync_channel::<Block>(64);
         let (frame_tx, frame_rx) = sync_channel::<Frame>(2);
-        let p = path.clone();
         let handle = std::thread::Builder::new()
             .name("h5md-writer".into())
-            .spawn(move || run(rx, state, p, ret_tx, frame_tx))
-            .map_err(|e| err(&path, e))?;
+            .spawn(move || run(rx, state, ret_tx, frame_tx))
+            .map_err(|e| {
+                OutputError::failed(format!("{}: cannot start the writer: {e}", path.display()))
+            })?;
         Ok(H5mdWriter {
             tx: Some(tx),
             handle: Some(handle),
@@ -655,15 +855,25 @@ impl H5mdWriter {
         Ok(())
     }
 
+    /// Wait until the first frame is on disk and the file has its final name.
+    pub fn publish(&mut self) -> Result<(), OutputError> {
+        let tx = self.tx.as_ref().expect("writer open");
+        let (done_tx, done) = sync_channel(1);
+        if tx.send(Msg::Publish(done_tx)).is_err() || done.recv().is_err() {
+            return Err(self.join_error());
+        }
+        Ok(())
+    }
+
     fn join_error(&mut self) -> OutputError {
         self.tx = None;
         match self.handle.take().map(|h| h.join()) {
             Some(Ok(Err(e))) => e,
-            Some(Err(_)) => OutputError(format!(
+            Some(Err(_)) => OutputError::failed(format!(
                 "{}: the writer thread panicked",
                 self.path.display()
             )),
-            _ => OutputError(format!(
+            _ => OutputError::failed(format!(
                 "{}: the writer thread stopped",
                 self.path.display()
             )),
@@ -680,7 +890,7 @@ impl H5mdWriter {
         }
         match self.handle.take().map(|h| h.join()) {
             Some(Ok(r)) => r,
-            Some(Err(_)) => Err(OutputError(format!(
+            Some(Err(_)) => Err(OutputError::failed(format!(
                 "{}: the writer thread panicked",
                 self.path.display()
             ))),

@@ -2,6 +2,7 @@
 //! from the state. docs/output.md describes the layout for users.
 
 pub mod h5md;
+pub mod target;
 
 use crate::observables::{self, Energies};
 use crate::system::System;
