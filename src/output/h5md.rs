@@ -233,12 +233,7 @@ impl State {
         meta: &RunMetadata,
     ) -> hdf5::Result<Parts> {
         // The temporary file was created exclusively by Target::prepare.
-        // No raw-data chunk cache: each chunk is written by the call that fills it, so a
-        // full disk fails that call (and trim() can drop the partial sample) rather than a
-        // later flush of several half-registered chunks.
-        let file = File::with_options()
-            .with_fapl(|p| p.chunk_cache(0, 0, 1.0))
-            .create(path)?;
+        let file = File::create(path)?;
         let n = meta.initial_position.len();
 
         let h5md = file.create_group("h5md")?;
@@ -321,7 +316,13 @@ impl State {
             } else {
                 g.new_dataset::<f32>()
             };
-            let mut builder = builder.shape((0.., n, c)).chunk((1, rows, c));
+            // No chunk cache for chunks of one frame: each is written by the call that
+            // fills it, so a full disk fails that call (and trim() drops the partial frame)
+            // rather than a later flush of several half-registered chunks.
+            let mut builder = builder
+                .shape((0.., n, c))
+                .chunk((1, rows, c))
+                .chunk_cache(0, 0, 1.0);
             if settings.compression {
                 builder = builder.shuffle().deflate(1);
             }
@@ -715,12 +716,17 @@ fn create_series(
         let value = match l.rows {
             Some(n) => {
                 let per = n * e.comps * bytes;
-                let chunk = if per >= 1 << 18 {
+                let one_sample = per >= 1 << 18;
+                let chunk = if one_sample {
                     (1, chunk_rows(n, e.comps, bytes), e.comps)
                 } else {
                     (((1 << 18) / per.max(1)).clamp(1, 1024), n.max(1), e.comps)
                 };
                 let mut b = builder.shape((0.., n, e.comps)).chunk(chunk);
+                if one_sample {
+                    // As for the fields: written by the call that fills the chunk.
+                    b = b.chunk_cache(0, 0, 1.0);
+                }
                 if settings.compression {
                     b = b.shuffle().deflate(1);
                 }
