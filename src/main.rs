@@ -259,6 +259,12 @@ fn cmd_run(
         setup.output.file = o;
     }
     let file = setup.output.file.clone();
+    // Installed before the temporary file exists, so that Ctrl-C during the build removes it.
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed));
+    }
     // Before the lattice is built: a path that cannot be written costs nothing.
     let target = Target::prepare(&file, force).map_err(|e| match e {
         PathError::Io(m) => Failure::Run(m),
@@ -270,11 +276,9 @@ fn cmd_run(
         PathError::Bad(m) => bad(&text, scenario, ScenarioError::at("output.file", m)),
     })?;
     let built = setup.build().map_err(|e| bad(&text, scenario, e))?;
-
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed));
+    if stop.load(Ordering::Relaxed) {
+        warn!("mdca: interrupted before the run started; nothing was written");
+        return Ok(ExitCode::from(130));
     }
     if !quiet {
         warn!(

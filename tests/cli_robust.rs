@@ -189,7 +189,10 @@ fn output_path_problems_are_found_before_the_build() {
         assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
         assert_no_panic(&o);
         let err = text(&o.stderr);
-        assert!(err.contains("`output.file`") && err.contains("NUL"), "{err}");
+        assert!(
+            err.contains("`output.file`") && err.contains("NUL"),
+            "{err}"
+        );
     }
 }
 
@@ -217,7 +220,11 @@ fn two_runs_on_one_output_one_is_refused() {
         describe(&b)
     );
     let loser = if a.status.code() == Some(2) { &a } else { &b };
-    assert!(text(&loser.stderr).contains("--force"), "{}", describe(loser));
+    assert!(
+        text(&loser.stderr).contains("--force"),
+        "{}",
+        describe(loser)
+    );
     assert_eq!(entries(tmp.path()), vec!["same.h5".to_string()]);
     let s = python(
         "import h5py, sys; print(h5py.File(sys.argv[1])['parameters'].attrs['status'])",
@@ -277,7 +284,12 @@ fn force_replaces_only_an_output_file_of_mdca() {
     std::os::unix::fs::symlink(&good, &link).unwrap();
     let before = fs::read(&good).unwrap();
     assert_refused(&forced(&link), &["symbolic link"]);
-    assert!(fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
+    assert!(
+        fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink()
+    );
 
     // A late bad input with --force keeps the previous result.
     let o = run(mdca()
@@ -287,7 +299,10 @@ fn force_replaces_only_an_output_file_of_mdca() {
         .arg(&good)
         .arg("--force"));
     assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
-    assert!(fs::read(&good).unwrap() == before, "the refused run changed the file");
+    assert!(
+        fs::read(&good).unwrap() == before,
+        "the refused run changed the file"
+    );
 
     // An output file of mdca, and an empty file, may be replaced.
     let o = forced(&good);
@@ -299,12 +314,7 @@ fn force_replaces_only_an_output_file_of_mdca() {
     assert!(fs::metadata(&empty).unwrap().len() > 0);
 
     let mut want: Vec<String> = [
-        "adir.h5",
-        "empty.h5",
-        "fifo.h5",
-        "good.h5",
-        "link.h5",
-        "notes.h5",
+        "adir.h5", "empty.h5", "fifo.h5", "good.h5", "link.h5", "notes.h5",
     ]
     .map(String::from)
     .to_vec();
@@ -392,7 +402,10 @@ fn full_disk_case(name: &str, kib: u64) {
     let err = text(&o.stderr);
     assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
     let step = err
-        .split(&format!("no space left on device writing {} at step ", out.display()))
+        .split(&format!(
+            "no space left on device writing {} at step ",
+            out.display()
+        ))
         .nth(1)
         .and_then(|r| r.split(';').next())
         .and_then(|s| s.parse::<u64>().ok())
