@@ -179,6 +179,135 @@ pub struct LatticeSpec {
     pub faces: [[FaceTopology; 2]; 3],
 }
 
+/// Most lattice nodes (layer product) a lattice may have: automaton and bond indices are
+/// 31-bit in the kernels (`system::SECOND_END`), and the dense node index is built in full.
+pub const MAX_NODES: u64 = (u32::MAX / 2) as u64;
+
+/// Sizes of a lattice computed from its spec without building it (checked arithmetic).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Counts {
+    /// Grid nodes (the product of the layer counts).
+    pub nodes: u64,
+    /// Real automata.
+    pub automata: u64,
+    /// Bonds between real automata.
+    pub real_bonds: u64,
+    /// Bonds to mirror ghosts across symmetry planes.
+    pub ghost_bonds: u64,
+    /// Ghost automata, an upper bound (exact for cubic and square: one bond per ghost).
+    pub ghosts: u64,
+}
+
+impl Counts {
+    pub fn bonds(&self) -> u64 {
+        self.real_bonds + self.ghost_bonds
+    }
+}
+
+/// Coordinates g in 0..n of one axis whose neighbour g + o exists, by parity of g:
+/// `[plain even, plain odd, mirrored even, mirrored odd]` (plain: inside or periodic wrap;
+/// mirrored: across a symmetry plane). The same rules as the bond loop of `Lattice::build`.
+fn axis_neighbours(n: u64, o: i64, faces: [FaceTopology; 2], through: bool) -> [u64; 4] {
+    let mut c = [n.div_ceil(2), n / 2, 0, 0];
+    if o == 0 {
+        return c;
+    }
+    let n_i = n as i64;
+    // Only the |o| ≤ 2 coordinates next to a face can leave the range.
+    let edge: Vec<i64> = if o < 0 {
+        (0..(-o).min(n_i)).collect()
+    } else {
+        ((n_i - o).max(0)..n_i).collect()
+    };
+    for g in edge {
+        let parity = (g % 2) as usize;
+        c[parity] -= 1;
+        let ca = g + o;
+        let side = usize::from(ca >= n_i);
+        match faces[side] {
+            FaceTopology::Open => {}
+            FaceTopology::Periodic => c[parity] += 1,
+            FaceTopology::Symmetry => {
+                let m = match (side, through) {
+                    (0, false) => -1 - ca,
+                    (0, true) => -ca,
+                    (_, false) => 2 * n_i - 1 - ca,
+                    (_, true) => 2 * (n_i - 1) - ca,
+                };
+                if (0..n_i).contains(&m) {
+                    c[2 + parity] += 1;
+                }
+            }
+        }
+    }
+    c
+}
+
+impl LatticeSpec {
+    /// The counts of the lattice this spec builds, without building it. Fails when the
+    /// layer product overflows or exceeds `MAX_NODES`.
+    pub fn counts(&self) -> Result<Counts, LatticeError> {
+        let [nx, ny, nz] = self.layers.map(|n| n as u64);
+        let nodes = nx
+            .checked_mul(ny)
+            .and_then(|v| v.checked_mul(nz))
+            .filter(|&v| v <= MAX_NODES)
+            .ok_or_else(|| {
+                LatticeError(format!(
+                    "{nx} x {ny} x {nz} layers exceed the {MAX_NODES} lattice nodes this build supports"
+                ))
+            })?;
+        let p = self.packing;
+        let automata = if p.alternating() {
+            nodes.div_ceil(2)
+        } else {
+            nodes
+        };
+        let mut directed_plain = 0u64;
+        let mut ghost_bonds = 0u64;
+        if nodes > 0 {
+            for o in p.neighbour_offsets() {
+                let axes: Vec<[u64; 4]> = (0..3)
+                    .map(|a| {
+                        axis_neighbours(
+                            self.layers[a] as u64,
+                            o[a] as i64,
+                            self.faces[a],
+                            p.mirror_through_layer(),
+                        )
+                    })
+                    .collect();
+                // Tuples (one coordinate per axis) of occupied nodes: all of them, or those
+                // with an even index sum on the alternating packings.
+                let tuples = |sets: &dyn Fn(&[u64; 4]) -> [u64; 2]| -> u64 {
+                    let mut acc = [1u64, 0u64];
+                    for c in &axes {
+                        let [e, od] = sets(c);
+                        acc = [acc[0] * e + acc[1] * od, acc[0] * od + acc[1] * e];
+                    }
+                    if p.alternating() {
+                        acc[0]
+                    } else {
+                        acc[0] + acc[1]
+                    }
+                };
+                let all = tuples(&|c| [c[0] + c[2], c[1] + c[3]]);
+                let plain = tuples(&|c| [c[0], c[1]]);
+                directed_plain += plain;
+                ghost_bonds += all - plain;
+            }
+        }
+        Ok(Counts {
+            nodes,
+            automata,
+            // Each real pair is seen from both ends.
+            real_bonds: directed_plain / 2,
+            ghost_bonds,
+            ghosts: ghost_bonds,
+        })
+    }
+}
+
 /// A ghost automaton: the mirror image of a real one across one or more symmetry planes.
 #[derive(Clone, Copy, Debug)]
 pub struct Ghost {
@@ -259,14 +388,11 @@ fn image_index(s: [i32; 3]) -> u8 {
 }
 
 impl Lattice {
-    /// Number of lattice nodes that the spec would hold (before building): used for estimates.
+    /// Number of automata that the spec would hold (before building), saturating at
+    /// `usize::MAX` when the layer product overflows; `LatticeSpec::counts` checks it.
     pub fn count(spec: &LatticeSpec) -> usize {
-        let [nx, ny, nz] = spec.layers;
-        if spec.packing.alternating() {
-            (nx * ny * nz).div_ceil(2)
-        } else {
-            nx * ny * nz
-        }
+        spec.counts()
+            .map_or(usize::MAX, |c| usize::try_from(c.automata).unwrap_or(usize::MAX))
     }
 
     pub fn build(spec: &LatticeSpec) -> Result<Lattice, LatticeError> {
@@ -355,12 +481,8 @@ impl Lattice {
         let coord = |a: usize, i: i64| spec.origin[a] + offset[a] + i as f64 * hs[a];
 
         let [nx, ny, nz] = spec.layers;
-        let n_nodes = nx * ny * nz;
-        if n_nodes > u32::MAX as usize / 2 {
-            return Err(LatticeError(format!(
-                "{n_nodes} lattice nodes exceed this build's u32 index range"
-            )));
-        }
+        // Checked: the product of the layer counts must not wrap (it sizes the index below).
+        let n_nodes = spec.counts()?.nodes as usize;
         // Dense grid → automaton index.
         let mut index = vec![u32::MAX; n_nodes];
         let node = |c: [usize; 3]| (c[2] * ny + c[1]) * nx + c[0];
@@ -558,8 +680,71 @@ impl Lattice {
             .collect()
     }
 
-    /// Index of the real automaton nearest to a point (ties broken by the lower index).
+    /// Index of the real automaton at grid node `g`, or `None` if the node is outside or
+    /// empty. O(1): automata are numbered in grid order (x fastest, then y, then z), and on
+    /// the alternating packings a row holds the nodes of one parity.
+    pub fn index_of(&self, g: [u64; 3]) -> Option<u32> {
+        let [nx, ny, nz] = self.layers.map(|n| n as u64);
+        let [i, j, k] = g;
+        if i >= nx || j >= ny || k >= nz {
+            return None;
+        }
+        let row = k * ny + j;
+        let index = if self.packing.alternating() {
+            if (i + j + k) % 2 != 0 {
+                return None;
+            }
+            // Rows before this one that start on an occupied node (j + k even) hold
+            // ceil(nx/2) automata, the others floor(nx/2).
+            let even_rows = k.div_ceil(2) * ny.div_ceil(2)
+                + (k / 2) * (ny / 2)
+                + if k % 2 == 0 { j.div_ceil(2) } else { j / 2 };
+            even_rows * nx.div_ceil(2) + (row - even_rows) * (nx / 2) + i / 2
+        } else {
+            row * nx + i
+        };
+        Some(index as u32)
+    }
+
+    /// Index of the real automaton nearest to a point (ties broken by the lower index), the
+    /// same as `nearest_brute` in O(1): per axis, the nearest automaton lies within one grid
+    /// spacing of the point's grid coordinate clamped into the box (on the alternating
+    /// packings a site farther off moves by two spacings towards it, keeping its parity, and
+    /// gets closer), so only a 4 x 4 x 4 window of nodes is searched.
     pub fn nearest(&self, point: DVec3) -> u32 {
+        // Node (0, 0, 0) is always occupied: automaton 0.
+        let first = self.positions[0];
+        let mut window = [(0u64, 0u64); 3];
+        for (a, w) in window.iter_mut().enumerate() {
+            let top = self.layers[a].saturating_sub(1) as f64;
+            let h = self.packing.layer_spacing_along(a, self.size);
+            let u = ((point[a] - first[a]) / h).clamp(0.0, top);
+            // NaN saturates to 0 here; the search below then finds nothing (NaN distances)
+            // and falls back to the reference search.
+            let f = u.floor() as u64;
+            *w = (f.saturating_sub(1), (f + 2).min(top as u64));
+        }
+        let mut best = (f64::INFINITY, u32::MAX);
+        for k in window[2].0..=window[2].1 {
+            for j in window[1].0..=window[1].1 {
+                for i in window[0].0..=window[0].1 {
+                    if let Some(idx) = self.index_of([i, j, k]) {
+                        let d2 = (self.positions[idx as usize] - point).length_squared();
+                        if d2 < best.0 || (d2 == best.0 && idx < best.1) {
+                            best = (d2, idx);
+                        }
+                    }
+                }
+            }
+        }
+        if best.1 == u32::MAX {
+            return self.nearest_brute(point);
+        }
+        best.1
+    }
+
+    /// The reference search of `nearest`: every real automaton (O(n)).
+    pub fn nearest_brute(&self, point: DVec3) -> u32 {
         let mut best = (f64::INFINITY, 0u32);
         for (i, x) in self.positions[..self.n_real].iter().enumerate() {
             let d2 = (*x - point).length_squared();
@@ -839,6 +1024,146 @@ mod tests {
         assert_eq!(g.polar(w), DVec3::new(-1.0, 2.0, 3.0));
         // Mirror x: ω_x kept, ω_y and ω_z flipped (physics.md §5.5).
         assert_eq!(g.axial(w), DVec3::new(1.0, -2.0, -3.0));
+    }
+
+    /// A small deterministic generator (no extra dependency).
+    fn lcg(state: &mut u64) -> f64 {
+        *state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*state >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn variants() -> Vec<LatticeSpec> {
+        let mut v = Vec::new();
+        for p in [Packing::Cubic, Packing::Fcc] {
+            for faces in [
+                [[Open; 2]; 3],
+                [[Symmetry, Open]; 3],
+                [[Periodic; 2], [Symmetry, Symmetry], [Open, Symmetry]],
+            ] {
+                for layers in [[4, 6, 8], [5, 2, 7], [2, 2, 2]] {
+                    let periodic_ok = (0..3).all(|a| {
+                        faces[a][0] != Periodic || (layers[a] >= 3 && layers[a] % 2 == 0)
+                    });
+                    if periodic_ok {
+                        v.push(LatticeSpec {
+                            packing: p,
+                            size: 2.5e-3,
+                            origin: DVec3::new(-0.01, 0.003, 1.0),
+                            layers,
+                            faces,
+                        });
+                    }
+                }
+            }
+        }
+        for p in [Packing::Square, Packing::Hexagonal] {
+            for faces in [
+                [[Open; 2]; 2],
+                [[Symmetry, Open]; 2],
+                [[Periodic; 2], [Symmetry, Symmetry]],
+            ] {
+                for n in [[8, 6], [5, 7], [2, 3]] {
+                    let periodic_ok = (0..2).all(|a| {
+                        faces[a][0] != Periodic || (n[a] >= 3 && n[a] % 2 == 0)
+                    });
+                    if periodic_ok {
+                        let mut s = spec_2d(p, n, faces);
+                        s.size = 2.5e-3;
+                        s.origin = DVec3::new(0.02, -0.004, 0.0);
+                        v.push(s);
+                    }
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn counts_match_the_built_lattice() {
+        for s in variants() {
+            let l = Lattice::build(&s).unwrap();
+            let c = s.counts().unwrap();
+            let n = l.n_real as u64;
+            let ghost_bonds = l.bonds.iter().filter(|b| b.j as usize >= l.n_real).count() as u64;
+            assert_eq!(c.automata, n, "{s:?}");
+            assert_eq!(c.ghost_bonds, ghost_bonds, "{s:?}");
+            assert_eq!(c.real_bonds, l.bonds.len() as u64 - ghost_bonds, "{s:?}");
+            assert!(c.ghosts >= l.ghosts.len() as u64, "{s:?}");
+            if !s.packing.alternating() {
+                assert_eq!(c.ghosts, l.ghosts.len() as u64, "{s:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn counts_refuse_overflowing_layer_products() {
+        let mut s = spec(Packing::Cubic, 4, [[Open; 2]; 3]);
+        for layers in [
+            [1 << 32, 1 << 32, 2],
+            [2097152, 2097152, 4194304],
+            [usize::MAX, 8, 8],
+            [40_000, 40_000, 40_000],
+        ] {
+            s.layers = layers;
+            assert!(s.counts().is_err(), "{layers:?}");
+            assert!(Lattice::build(&s).is_err(), "{layers:?}");
+            assert_eq!(Lattice::count(&s), usize::MAX);
+        }
+    }
+
+    #[test]
+    fn index_of_inverts_the_grid() {
+        for s in variants() {
+            let l = Lattice::build(&s).unwrap();
+            for (i, g) in l.grid.iter().enumerate() {
+                let g = g.map(u64::from);
+                assert_eq!(l.index_of(g), Some(i as u32), "{s:?} {g:?}");
+            }
+            let empty = (0..l.layers[0] as u64)
+                .flat_map(|i| (0..l.layers[1] as u64).map(move |j| [i, j, 0]))
+                .filter(|g| l.index_of(*g).is_none())
+                .count();
+            let expected = if s.packing.alternating() {
+                (l.layers[0] * l.layers[1]) / 2
+            } else {
+                0
+            };
+            assert_eq!(empty, expected, "{s:?}");
+            assert_eq!(l.index_of([l.layers[0] as u64, 0, 0]), None);
+        }
+    }
+
+    #[test]
+    fn fast_nearest_equals_the_brute_force_search() {
+        let mut state = 7u64;
+        for s in variants() {
+            let l = Lattice::build(&s).unwrap();
+            let (lo, hi) = (l.box_lo - DVec3::splat(l.size), l.box_hi + DVec3::splat(l.size));
+            for k in 0..400 {
+                let mut p = DVec3::new(
+                    lo.x + (hi.x - lo.x) * lcg(&mut state),
+                    lo.y + (hi.y - lo.y) * lcg(&mut state),
+                    lo.z + (hi.z - lo.z) * lcg(&mut state),
+                );
+                if s.packing.is_2d() {
+                    p.z = s.origin.z;
+                }
+                // Exact automaton centres and midpoints between neighbours (ties).
+                if k % 4 == 1 {
+                    p = l.positions[k % l.n_real];
+                } else if k % 4 == 2 && !l.bonds.is_empty() {
+                    let b = l.bonds[k % l.bonds.len()];
+                    if (b.j as usize) < l.n_real && b.image == NO_IMAGE {
+                        p = 0.5 * (l.positions[b.i as usize] + l.positions[b.j as usize]);
+                    }
+                }
+                assert_eq!(l.nearest(p), l.nearest_brute(p), "{s:?} at {p}");
+            }
+            let nan = DVec3::new(f64::NAN, 0.0, 0.0);
+            assert_eq!(l.nearest(nan), l.nearest_brute(nan));
+        }
     }
 
     #[test]
