@@ -202,6 +202,19 @@ impl Counts {
     pub fn bonds(&self) -> u64 {
         self.real_bonds + self.ghost_bonds
     }
+
+    /// Bytes `Lattice::build` holds for a lattice of these counts (positions, grid, the dense
+    /// node index, the bond list at its reserved capacity, the ghosts and their map), plus
+    /// the sorted copy of the bonds that `System::from_lattice` makes while it is alive.
+    pub fn lattice_bytes(&self, packing: Packing) -> u64 {
+        let (n, g) = (self.automata, self.ghosts);
+        let bond = std::mem::size_of::<BondEnds>() as u64;
+        let reserved = (n * packing.coordination() as u64 / 2 + n / 8).max(self.bonds());
+        let ghost = std::mem::size_of::<Ghost>() as u64;
+        // A hash map entry (key, value) of 12 bytes at a load of at most 7/8, power-of-two
+        // buckets plus a control byte: about 32 bytes per ghost.
+        24 * (n + g) + 12 * n + 4 * self.nodes + bond * (reserved + self.bonds()) + (ghost + 32) * g
+    }
 }
 
 /// Coordinates g in 0..n of one axis whose neighbour g + o exists, by parity of g:

@@ -171,6 +171,61 @@ pub struct Block {
     pub values: Vec<Vec<f64>>,
 }
 
+/// Most points (receivers, or points of a line with `n`) one probe may have: each costs
+/// about 100 bytes to resolve and a row in every sample.
+pub const MAX_PROBE_POINTS: usize = 10_000_000;
+
+/// Refuse probes with more points than `MAX_PROBE_POINTS`, before anything is allocated.
+pub fn check_request_counts(requests: &[ProbeRequest]) -> Result<(), ScenarioError> {
+    for r in requests {
+        let (key, n) = match &r.shape {
+            ProbeShape::Points(p) => (format!("{}.points", r.key), p.len()),
+            ProbeShape::Line { n: Some(n), .. } => (format!("{}.n", r.key), *n),
+            _ => continue,
+        };
+        if n > MAX_PROBE_POINTS {
+            return Err(ScenarioError::at(
+                key,
+                format!("{n} points is more than a probe may have ({MAX_PROBE_POINTS})"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Rows (sampled automata) of a probe, estimated before the lattice exists: exact for
+/// points, an upper bound for a plane (a full layer) and a line without `n` (the longest
+/// row of the grid, twice on the alternating packings).
+pub fn estimate_rows(req: &ProbeRequest, spec: &crate::lattice::LatticeSpec) -> u64 {
+    let nodes: u64 = spec.layers.iter().map(|&n| n as u64).product();
+    match &req.shape {
+        ProbeShape::Points(p) => p.len() as u64,
+        ProbeShape::Line { n: Some(n), .. } => *n as u64,
+        ProbeShape::Line { n: None, .. } => {
+            let longest = spec.layers.iter().copied().max().unwrap_or(1) as u64;
+            longest * if spec.packing.alternating() { 2 } else { 1 }
+        }
+        ProbeShape::Plane { axis, .. } => nodes / spec.layers[*axis].max(1) as u64,
+    }
+}
+
+/// Bytes a probe holds at most: its automata, fixed data and points (about 100 bytes a
+/// row), and three sample blocks of the `Sampling` buffers (values are captured as f64).
+pub fn estimate_request_bytes(
+    req: &ProbeRequest,
+    spec: &crate::lattice::LatticeSpec,
+    steps: u64,
+    frame_every: u64,
+) -> u64 {
+    let rows = estimate_rows(req, spec);
+    let comps: u64 = req.fields.iter().map(|f| f.components() as u64).sum();
+    let sample = 16 + rows * comps * 8;
+    let between = frame_every / req.every + 2;
+    let by_bytes = (BLOCK_BYTES as u64 / sample).max(1);
+    let capacity = between.min(sample_count(steps, req.every)).min(by_bytes).max(1);
+    100 * rows + 3 * capacity * sample
+}
+
 /// Number of samples of a series over a run of `steps` steps: step 0, every `every`, the last.
 pub fn sample_count(steps: u64, every: u64) -> u64 {
     steps / every + 1 + u64::from(!steps.is_multiple_of(every))

@@ -359,11 +359,20 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
         );
     }
     let bpa = sys.bytes_per_automaton();
+    let est = setup.memory_estimate();
     let _ = writeln!(
         r,
-        "memory: {:.0} bytes per automaton, {:.1} MB for the state",
+        "memory: {:.0} bytes per automaton, {:.1} MB for the state; about {} at the peak of the run{}",
         bpa,
-        bpa * sys.n_real as f64 / 1e6
+        bpa * sys.n_real as f64 / 1e6,
+        crate::scenario::build::gigabytes(est.peak),
+        match setup.memory_limit.resolve() {
+            Some((limit, what)) => format!(
+                " ({} {what})",
+                crate::scenario::build::gigabytes(limit)
+            ),
+            None => String::new(),
+        }
     );
     let frame = setup.output.frame_bytes(sys.n_real);
     let _ = writeln!(

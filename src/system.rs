@@ -6,7 +6,7 @@
 //! that bonds across symmetry planes read.
 
 use crate::damping::Damping;
-use crate::lattice::{Ghost, Lattice};
+use crate::lattice::{Counts, Ghost, Lattice};
 use crate::material::{Material, Plane};
 use crate::rotation::{Rotation, RotationMode};
 use crate::soa::Soa3;
@@ -573,6 +573,93 @@ impl System {
 
     pub fn mode(&self) -> RotationMode {
         self.rotation.mode
+    }
+
+    /// Bytes that the arrays of a system with these counts will hold, before building it:
+    /// the accounting of `bytes_per_automaton` (with the adjacency, which the stability
+    /// estimate always builds) plus the ghost list. `keep_theta`: an output asks for the
+    /// rotation; `pair_damping`: the pair viscosity keeps 4 coefficients per bond.
+    pub fn estimate_bytes(
+        c: &Counts,
+        mode: RotationMode,
+        keep_theta: bool,
+        pair_damping: bool,
+    ) -> u64 {
+        let v3 = 24u64;
+        let (n, nb) = (c.automata, c.bonds());
+        let n_all = n + c.ghosts;
+        let cosserat = mode == RotationMode::Cosserat;
+        let per_all = n_all * (3 * v3 + 8) + if cosserat { n_all * v3 } else { 0 };
+        let per_real = n * (3 * v3 + 3 * 8)
+            + if keep_theta { n * v3 } else { 0 }
+            + if mode.uses_average() { n * 48 } else { 0 };
+        let rotational = u64::from(mode.has_own_dof()) + u64::from(cosserat);
+        let adjacency = 4 * (n + 1 + 2 * c.real_bonds + c.ghost_bonds);
+        let per_bond = nb * (8 + 8 + v3)
+            + rotational * nb * v3
+            + nb * 9
+            + adjacency
+            + if pair_damping { nb * 32 } else { 0 };
+        let ghosts = c.ghosts * std::mem::size_of::<Ghost>() as u64;
+        per_all + per_real + per_bond + ghosts
+    }
+
+    /// The part of `estimate_bytes` that starts as zeros (velocities, rates, forces and
+    /// moments, volumetric strains, shear stresses, relative rotations): zeroed allocations
+    /// take no physical memory until the first step writes them, after the lattice is gone.
+    pub fn estimate_zero_bytes(c: &Counts, mode: RotationMode, keep_theta: bool) -> u64 {
+        let v3 = 24u64;
+        let (n, nb) = (c.automata, c.bonds());
+        let n_all = n + c.ghosts;
+        let cosserat = mode == RotationMode::Cosserat;
+        let rotational = u64::from(mode.has_own_dof()) + u64::from(cosserat);
+        n_all * (2 * v3 + 8 + if cosserat { v3 } else { 0 })
+            + n * (2 * v3 + if keep_theta { v3 } else { 0 })
+            + nb * v3 * (1 + rotational)
+    }
+}
+
+/// How much memory a build may use (`Setup::memory_limit`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum MemoryLimit {
+    /// What the machine has available now (`available_memory`); no check where unknown.
+    #[default]
+    Available,
+    /// At most this many bytes.
+    Bytes(u64),
+    /// No check (the `--ignore-memory-limit` flag).
+    Unlimited,
+}
+
+impl MemoryLimit {
+    /// The limit in bytes and what it is, or `None` for no check.
+    pub fn resolve(self) -> Option<(u64, &'static str)> {
+        match self {
+            MemoryLimit::Available => available_memory().map(|b| (b, "available")),
+            MemoryLimit::Bytes(b) => Some((b, "allowed")),
+            MemoryLimit::Unlimited => None,
+        }
+    }
+}
+
+/// Memory available to this process: `MemAvailable` of /proc/meminfo, lowered to what the
+/// cgroup (v2) still allows; `None` where neither is known.
+pub fn available_memory() -> Option<u64> {
+    let meminfo = std::fs::read_to_string("/proc/meminfo").ok().and_then(|t| {
+        t.lines()
+            .find_map(|l| l.strip_prefix("MemAvailable:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+            .map(|kb| kb.saturating_mul(1024))
+    });
+    let read = |f: &str| {
+        std::fs::read_to_string(format!("/sys/fs/cgroup/{f}"))
+            .ok()
+            .and_then(|t| t.trim().parse::<u64>().ok())
+    };
+    let cgroup = read("memory.max").map(|max| max.saturating_sub(read("memory.current").unwrap_or(0)));
+    match (meminfo, cgroup) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
     }
 }
 

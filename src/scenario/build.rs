@@ -7,13 +7,13 @@ use super::quantity::Q;
 use super::schema::*;
 use crate::boundary::{Constraints, PrescribedMotion};
 use crate::integrator::{Simulation, StabilityEstimate, stability_estimate};
-use crate::lattice::{FaceTopology, Lattice, LatticeSpec, Packing};
+use crate::lattice::{FaceTopology, Lattice, LatticeSpec, MAX_NODES, Packing};
 use crate::loading::{ForceLoad, TimeFunction};
 use crate::material::{self, Material, Plane};
 use crate::output::{Field, OutputSettings};
 use crate::probes::{self, LayerRequest, ProbeRequest, Reaction, Sampler};
 use crate::rotation::{Inertia, Rotation, RotationMode};
-use crate::system::System;
+use crate::system::{MemoryLimit, System};
 use crate::units::Dim;
 use glam::DVec3;
 use std::path::PathBuf;
@@ -101,6 +101,35 @@ pub struct Setup {
     /// Steps between samples of the loading diagrams (`output.observables_interval`).
     pub observables_every: u64,
     pub damping: DampingRequest,
+    /// The key that sets the specimen size ("specimen.layers" or "specimen.extent").
+    pub size_key: &'static str,
+    /// The memory `build` may use: the machine's available memory unless set otherwise
+    /// (`MemoryLimit::Unlimited` for --ignore-memory-limit).
+    pub memory_limit: MemoryLimit,
+}
+
+/// Most automata a specimen may have.
+pub const MAX_AUTOMATA: u64 = 1 << 30;
+/// Process memory besides the model: code, the HDF5 library, thread stacks, chunk caches.
+const BASE_BYTES: u64 = 20 << 20;
+/// Memory per `[[load]]` entry: its request, its force or motion and its note.
+const LOAD_BYTES: u64 = 512;
+
+/// The memory a setup needs (`Setup::memory_estimate`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MemoryEstimate {
+    pub automata: u64,
+    /// The state, bond and adjacency arrays.
+    pub state: u64,
+    /// The peak of the build and the run: the largest of the written state with the lattice
+    /// being built, with the run metadata, and the whole state with two frames in flight;
+    /// plus the probe buffers, the loads and the base of the process.
+    pub peak: u64,
+}
+
+/// Bytes in GB with three significant digits.
+pub fn gigabytes(b: u64) -> String {
+    format!("{:.3} GB", b as f64 / 1e9)
 }
 
 /// A built run: the simulation plus what output needs to describe it.
@@ -396,6 +425,14 @@ impl Setup {
                     let h = packing.layer_spacing_along(a, d);
                     let l = positive(&format!("specimen.extent[{a}]"), e[a].si)?;
                     let k = (l / h).round();
+                    if !(k <= MAX_NODES as f64) {
+                        return Err(ScenarioError::at(
+                            format!("specimen.extent[{a}]"),
+                            format!(
+                                "{l:e} m is {k:.3e} layers of spacing {h:.6e} m, more than the {MAX_NODES} lattice nodes this build supports"
+                            ),
+                        ));
+                    }
                     if k < 2.0 {
                         return Err(ScenarioError::at(
                             format!("specimen.extent[{a}]"),
@@ -414,17 +451,28 @@ impl Setup {
                 out
             }
         };
-        let count = Lattice::count(&LatticeSpec {
+        // Checked counts before anything is sized from them.
+        let size_key = if sp.layers.is_some() {
+            "specimen.layers"
+        } else {
+            "specimen.extent"
+        };
+        let counts = LatticeSpec {
             packing,
             size: d,
             origin: DVec3::ZERO,
             layers,
             faces: [[FaceTopology::Open; 2]; 3],
-        });
-        if count > 1 << 30 {
+        }
+        .counts()
+        .map_err(|e| ScenarioError::at(size_key, e.0))?;
+        if counts.automata > MAX_AUTOMATA {
             return Err(ScenarioError::at(
-                "specimen",
-                format!("{count} automata is more than this build supports (2^30)"),
+                size_key,
+                format!(
+                    "{} automata is more than this build supports ({MAX_AUTOMATA})",
+                    counts.automata
+                ),
             ));
         }
         let origin = sp.origin.as_ref().map_or(DVec3::ZERO, |o| {
@@ -772,6 +820,7 @@ impl Setup {
             every,
         )?;
         let probes = extensions::probes(&f.probes, dt, mode, output.mdanalysis_compat)?;
+        probes::check_request_counts(&probes)?;
         let damping = extensions::damping(&f.damping, mode, dt)?;
 
         Ok(Setup {
@@ -790,7 +839,70 @@ impl Setup {
             probes,
             observables_every,
             damping,
+            size_key,
+            memory_limit: MemoryLimit::default(),
         })
+    }
+
+    /// The memory a build and run of this setup will need, from the counts alone.
+    pub fn memory_estimate(&self) -> MemoryEstimate {
+        let c = self.lattice.counts().unwrap_or_default();
+        let keep_theta = self.wants_rotation();
+        let pair = matches!(self.damping, DampingRequest::Pair { .. });
+        let state = System::estimate_bytes(&c, self.rotation.mode, keep_theta, pair);
+        // Zeroed arrays take physical pages only when the first step writes them: while
+        // the lattice and then the run metadata exist, only the rest of the state does.
+        let written = state - System::estimate_zero_bytes(&c, self.rotation.mode, keep_theta);
+        let lattice = c.lattice_bytes(self.lattice.packing);
+        // The run's metadata (initial positions, masses, inertia, ids and bonds, with the
+        // flat copies handed to HDF5) and two frames in flight to the writer thread.
+        let metadata = 72 * c.automata + 16 * c.bonds();
+        let frames = 2 * self.output.frame_bytes(c.automata as usize) as u64;
+        let transient = (written + lattice).max(written + metadata).max(state + frames);
+        let series: u64 = self
+            .probes
+            .iter()
+            .map(|p| probes::estimate_request_bytes(p, &self.lattice, self.steps, self.output.every))
+            .sum();
+        let loads = LOAD_BYTES * self.loads.len() as u64;
+        let peak = transient + series + loads + BASE_BYTES;
+        MemoryEstimate {
+            automata: c.automata,
+            state,
+            peak,
+        }
+    }
+
+    /// Refuse a setup whose estimated peak memory exceeds `memory_limit`.
+    pub fn check_memory(&self) -> Result<MemoryEstimate, ScenarioError> {
+        let e = self.memory_estimate();
+        if let Some((limit, what)) = self.memory_limit.resolve()
+            && e.peak > limit
+        {
+            return Err(ScenarioError::at(
+                self.size_key,
+                format!(
+                    "the run needs about {} of memory ({} automata, {:.0} bytes each in the state) but {} {} ({}); \
+                     reduce the specimen, or pass --ignore-memory-limit to try anyway",
+                    gigabytes(e.peak),
+                    e.automata,
+                    e.state as f64 / e.automata.max(1) as f64,
+                    gigabytes(limit),
+                    if what == "available" { "is available" } else { "is allowed" },
+                    if what == "available" { "MemAvailable" } else { "memory_limit" },
+                ),
+            ));
+        }
+        Ok(e)
+    }
+
+    /// Whether θ is integrated: a frame field or a probe asks for the rotation.
+    fn wants_rotation(&self) -> bool {
+        self.output.fields.contains(&Field::Rotation)
+            || self
+                .probes
+                .iter()
+                .any(|p| p.fields.contains(&Field::Rotation))
     }
 
     pub fn end_time(&self) -> f64 {
@@ -803,16 +915,14 @@ impl Setup {
 
     /// Build the lattice, the system, the constraints and the loads; check the time step.
     pub fn build(&self) -> Result<Built, ScenarioError> {
-        let lat = Lattice::build(&self.lattice).map_err(|e| ScenarioError::at("specimen", e.0))?;
+        // Before anything is allocated.
+        self.check_memory()?;
+        let lat =
+            Lattice::build(&self.lattice).map_err(|e| ScenarioError::at(self.size_key, e.0))?;
         let mut sys = System::from_lattice(&lat, self.material, self.rotation);
         sys.plane = self.plane;
         // θ is output only: kept when a frame field or a probe asks for it.
-        let wants_rotation = self.output.fields.contains(&Field::Rotation)
-            || self
-                .probes
-                .iter()
-                .any(|p| p.fields.contains(&Field::Rotation));
-        if !wants_rotation {
+        if !self.wants_rotation() {
             sys.theta = crate::soa::Soa3::default();
         }
         let stability = stability_estimate(&sys);
