@@ -22,6 +22,9 @@ use std::time::Instant;
     about = "Movable cellular automaton simulator for waves, deformation and fracture in solids"
 )]
 struct Cli {
+    /// Build and run even if the estimated memory exceeds the available memory.
+    #[arg(long, global = true)]
+    ignore_memory_limit: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -81,6 +84,9 @@ enum Command {
     },
 }
 
+/// Set from --ignore-memory-limit before any scenario is loaded.
+static IGNORE_MEMORY_LIMIT: AtomicBool = AtomicBool::new(false);
+
 enum Failure {
     BadInput(String),
     Run(String),
@@ -92,9 +98,12 @@ fn load(path: &Path, set: &[String]) -> Result<(ScenarioText, mdca::scenario::Se
         .map_err(|e| Failure::BadInput(format!("{name}: cannot read the scenario: {e}")))?;
     let text =
         ScenarioText::new(original, set).map_err(|e| Failure::BadInput(e.render(&name, "")))?;
-    let setup = text
+    let mut setup = text
         .setup()
         .map_err(|e| Failure::BadInput(text.render(&e, &name)))?;
+    if IGNORE_MEMORY_LIMIT.load(Ordering::Relaxed) {
+        setup.memory_limit = mdca::system::MemoryLimit::Unlimited;
+    }
     Ok((text, setup))
 }
 
@@ -359,6 +368,7 @@ fn cmd_bench(o: BenchOptions) -> Result<ExitCode, Failure> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    IGNORE_MEMORY_LIMIT.store(cli.ignore_memory_limit, Ordering::Relaxed);
     let result = match cli.command {
         Command::Run {
             scenario,

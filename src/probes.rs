@@ -135,13 +135,58 @@ pub struct SeriesLayout {
     pub elements: Vec<ElementLayout>,
     pub fixed: Vec<(String, FixedData)>,
     pub attrs: Vec<(String, AttrValue)>,
+    /// Samples the run will take (`sample_count`), when known: sizes the chunks.
+    pub samples: Option<u64>,
 }
 
+/// File metadata of a series (its groups, attributes, fixed and step/time datasets) and of
+/// each further element (group, dataset, links), measured on runs with 1,000 probes.
+const SERIES_METADATA_BYTES: u64 = 8 << 10;
+const ELEMENT_METADATA_BYTES: u64 = 5 << 10;
+
+/// Most samples per chunk along time (step, time and small value datasets).
+pub const TIME_CHUNK: usize = 1024;
+
 impl SeriesLayout {
+    /// Samples per chunk along time: no more than the run takes, so that a short run's
+    /// chunks are not mostly empty (HDF5 writes whole chunks).
+    pub fn time_chunk(&self) -> usize {
+        self.samples
+            .map_or(TIME_CHUNK, |s| (s as usize).clamp(1, TIME_CHUNK))
+    }
     /// Values per sample of element e.
     pub fn values_per_sample(&self, e: usize) -> usize {
         self.rows.unwrap_or(1) * self.elements[e].comps
     }
+    /// Bytes this series takes in the file after `samples` samples: the chunks HDF5
+    /// allocates (whole chunks, sized as `h5md::create_series` sizes them), the fixed data
+    /// and the metadata of its groups, datasets and attributes (measured: about 8 kB per
+    /// series and 5 kB per element with the HDF5 1.8 file format).
+    pub fn file_bytes(&self, samples: u64) -> u64 {
+        let chunked = |per_sample: u64, t_chunk: u64| {
+            samples.div_ceil(t_chunk.max(1)) * t_chunk * per_sample
+        };
+        let t_chunk = self.time_chunk() as u64;
+        let mut bytes = SERIES_METADATA_BYTES + chunked(16, t_chunk);
+        for e in &self.elements {
+            let per = self.rows.unwrap_or(1) as u64 * e.comps as u64 * if e.f32 { 4 } else { 8 };
+            bytes += ELEMENT_METADATA_BYTES
+                + match self.rows {
+                    // A large probe is chunked by rows of one sample: no waste along time.
+                    Some(_) if per >= 1 << 18 => samples * per,
+                    Some(_) => chunked(per, ((1 << 18) / per.max(1)).clamp(1, t_chunk)),
+                    None => chunked(per, t_chunk),
+                };
+        }
+        for (_, d) in &self.fixed {
+            bytes += match d {
+                FixedData::Int(v) => 8 * v.len() as u64,
+                FixedData::Float { data, .. } => 8 * data.len() as u64,
+            };
+        }
+        bytes
+    }
+
     /// Bytes per sample as stored (values plus step and time).
     pub fn sample_bytes(&self) -> usize {
         16 + (0..self.elements.len())
@@ -327,6 +372,7 @@ fn probe_layout(
             .collect(),
         fixed,
         attrs,
+        samples: None,
     }
 }
 
@@ -682,6 +728,7 @@ pub fn resolve_layers(
                 elements,
                 fixed,
                 attrs,
+                samples: None,
             },
             description,
         });

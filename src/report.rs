@@ -333,7 +333,7 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
     let mut series_bytes = 0.0;
     for s in &built.samplers {
         let samples = crate::probes::sample_count(setup.steps, s.every);
-        let bytes = samples as f64 * s.layout.sample_bytes() as f64;
+        let bytes = s.layout.file_bytes(samples) as f64;
         series_bytes += bytes;
         let kind = match &s.what {
             crate::probes::What::Probe(_) => "probe",
@@ -375,12 +375,15 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
         }
     );
     let frame = setup.output.frame_bytes(sys.n_real);
+    // Written once: initial positions, masses, moments of inertia and ids (48 bytes per
+    // automaton), the bond lists (8 bytes per bond) and the parameters.
+    let metadata = 48.0 * sys.n_real as f64 + 8.0 * sys.n_bonds() as f64 + 65536.0;
     let _ = writeln!(
         r,
         "output: {} ({} MB per frame, about {:.1} MB in total{})",
         setup.output.file.display(),
         frame as f64 / 1e6,
-        (frame as f64 * frame_count(setup) as f64 + series_bytes) / 1e6,
+        (frame as f64 * frame_count(setup) as f64 + series_bytes + metadata) / 1e6,
         if setup.output.compression {
             " before compression"
         } else {

@@ -406,7 +406,10 @@ impl State {
             }
         }
         s.samples += k;
-        self.file.flush()
+        // No flush here: a flush visits every open dataset, so one per block would cost
+        // O(series²) per frame with many probes. The blocks of a frame are sent before it,
+        // and the frame's flush (or the final one) covers them.
+        Ok(())
     }
 
     fn append(&mut self, f: &Frame) -> hdf5::Result<()> {
@@ -505,15 +508,16 @@ fn create_series(
     }
     let first = l.elements.first().map_or("value", |e| e.name);
     let master = g.create_group(first)?;
+    let t_chunk = l.time_chunk();
     let step = master
         .new_dataset::<i64>()
         .shape((0..,))
-        .chunk(1024)
+        .chunk(t_chunk)
         .create("step")?;
     let time = master
         .new_dataset::<f64>()
         .shape((0..,))
-        .chunk(1024)
+        .chunk(t_chunk)
         .create("time")?;
     str_attr(&time, "unit", "s")?;
     let mut values = Vec::new();
@@ -538,7 +542,7 @@ fn create_series(
                 let chunk = if per >= 1 << 18 {
                     (1, chunk_rows(n, e.comps, bytes), e.comps)
                 } else {
-                    (((1 << 18) / per.max(1)).clamp(1, 1024), n.max(1), e.comps)
+                    (((1 << 18) / per.max(1)).clamp(1, t_chunk), n.max(1), e.comps)
                 };
                 let mut b = builder.shape((0.., n, e.comps)).chunk(chunk);
                 if settings.compression {
@@ -548,7 +552,7 @@ fn create_series(
             }
             None => builder
                 .shape((0.., e.comps))
-                .chunk((1024, e.comps))
+                .chunk((t_chunk, e.comps))
                 .create("value")?,
         };
         if e.unit == "m" {

@@ -964,6 +964,17 @@ impl Setup {
         };
         let mut notes = Vec::new();
         let mut layers = Vec::new();
+        // Each face layer is found once (a pass over all automata), not once per load.
+        let face_layers: [[Vec<u32>; 2]; 3] =
+            std::array::from_fn(|a| {
+                std::array::from_fn(|s| {
+                    if a < lat.packing.dimension() {
+                        lat.face_layer(a, s)
+                    } else {
+                        Vec::new()
+                    }
+                })
+            });
         // 2D models have no z faces.
         for a in 0..lat.packing.dimension() {
             for s in 0..2 {
@@ -976,10 +987,10 @@ impl Setup {
                 };
                 match &self.faces[a][s] {
                     FaceCondition::Free => {
-                        layers.push(diagram("free", lat.face_layer(a, s), Reaction::None));
+                        layers.push(diagram("free", face_layers[a][s].clone(), Reaction::None));
                     }
                     FaceCondition::Fixed => {
-                        let l = lat.face_layer(a, s);
+                        let l = face_layers[a][s].clone();
                         layers.push(diagram("fixed", l.clone(), Reaction::Fixed));
                         notes.push(format!(
                             "boundary.{}: fixed layer of {} automata",
@@ -994,7 +1005,7 @@ impl Setup {
                         start,
                         components,
                     } => {
-                        let l = lat.face_layer(a, s);
+                        let l = face_layers[a][s].clone();
                         layers.push(diagram(
                             "velocity",
                             l.clone(),
@@ -1035,7 +1046,7 @@ impl Setup {
         }
         let mut loads = Vec::new();
         for l in &self.loads {
-            let (automata, share) = self.resolve_target(l, &lat)?;
+            let (automata, share) = self.resolve_target(l, &lat, &face_layers)?;
             let per = match (l.kind, l.target) {
                 (LoadKind::Force, Target::Face(..)) => l.amplitude / automata.len() as f64,
                 (LoadKind::Force, _) => l.amplitude * share,
@@ -1114,6 +1125,9 @@ impl Setup {
                 self.dt,
             ));
         }
+        for s in &mut samplers {
+            s.layout.samples = Some(probes::sample_count(self.steps, s.every));
+        }
         Ok(Built {
             sim,
             stability,
@@ -1132,6 +1146,7 @@ impl Setup {
         &self,
         l: &LoadRequest,
         lat: &Lattice,
+        face_layers: &[[Vec<u32>; 2]; 3],
     ) -> Result<(Vec<u32>, f64), ScenarioError> {
         match l.target {
             Target::Automaton(i) => {
@@ -1147,7 +1162,7 @@ impl Setup {
                     ))
                 }
             }
-            Target::Face(a, s) => Ok((lat.face_layer(a, s), 1.0)),
+            Target::Face(a, s) => Ok((face_layers[a][s].clone(), 1.0)),
             Target::Point(p) => {
                 let d = lat.size;
                 let inside = (0..3).all(|a| p[a] >= lat.box_lo[a] - d && p[a] <= lat.box_hi[a] + d);
