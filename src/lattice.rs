@@ -404,8 +404,9 @@ impl Lattice {
     /// Number of automata that the spec would hold (before building), saturating at
     /// `usize::MAX` when the layer product overflows; `LatticeSpec::counts` checks it.
     pub fn count(spec: &LatticeSpec) -> usize {
-        spec.counts()
-            .map_or(usize::MAX, |c| usize::try_from(c.automata).unwrap_or(usize::MAX))
+        spec.counts().map_or(usize::MAX, |c| {
+            usize::try_from(c.automata).unwrap_or(usize::MAX)
+        })
     }
 
     pub fn build(spec: &LatticeSpec) -> Result<Lattice, LatticeError> {
@@ -1056,9 +1057,8 @@ mod tests {
                 [[Periodic; 2], [Symmetry, Symmetry], [Open, Symmetry]],
             ] {
                 for layers in [[4, 6, 8], [5, 2, 7], [2, 2, 2]] {
-                    let periodic_ok = (0..3).all(|a| {
-                        faces[a][0] != Periodic || (layers[a] >= 3 && layers[a] % 2 == 0)
-                    });
+                    let periodic_ok = (0..3)
+                        .all(|a| faces[a][0] != Periodic || (layers[a] >= 3 && layers[a] % 2 == 0));
                     if periodic_ok {
                         v.push(LatticeSpec {
                             packing: p,
@@ -1078,9 +1078,8 @@ mod tests {
                 [[Periodic; 2], [Symmetry, Symmetry]],
             ] {
                 for n in [[8, 6], [5, 7], [2, 3]] {
-                    let periodic_ok = (0..2).all(|a| {
-                        faces[a][0] != Periodic || (n[a] >= 3 && n[a] % 2 == 0)
-                    });
+                    let periodic_ok =
+                        (0..2).all(|a| faces[a][0] != Periodic || (n[a] >= 3 && n[a] % 2 == 0));
                     if periodic_ok {
                         let mut s = spec_2d(p, n, faces);
                         s.size = 2.5e-3;
@@ -1153,7 +1152,10 @@ mod tests {
         let mut state = 7u64;
         for s in variants() {
             let l = Lattice::build(&s).unwrap();
-            let (lo, hi) = (l.box_lo - DVec3::splat(l.size), l.box_hi + DVec3::splat(l.size));
+            let (lo, hi) = (
+                l.box_lo - DVec3::splat(l.size),
+                l.box_hi + DVec3::splat(l.size),
+            );
             for k in 0..400 {
                 let mut p = DVec3::new(
                     lo.x + (hi.x - lo.x) * lcg(&mut state),

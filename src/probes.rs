@@ -163,9 +163,8 @@ impl SeriesLayout {
     /// and the metadata of its groups, datasets and attributes (measured: about 8 kB per
     /// series and 5 kB per element with the HDF5 1.8 file format).
     pub fn file_bytes(&self, samples: u64) -> u64 {
-        let chunked = |per_sample: u64, t_chunk: u64| {
-            samples.div_ceil(t_chunk.max(1)) * t_chunk * per_sample
-        };
+        let chunked =
+            |per_sample: u64, t_chunk: u64| samples.div_ceil(t_chunk.max(1)) * t_chunk * per_sample;
         let t_chunk = self.time_chunk() as u64;
         let mut bytes = SERIES_METADATA_BYTES + chunked(16, t_chunk);
         for e in &self.elements {
@@ -267,7 +266,10 @@ pub fn estimate_request_bytes(
     let sample = 16 + rows * comps * 8;
     let between = frame_every / req.every + 2;
     let by_bytes = (BLOCK_BYTES as u64 / sample).max(1);
-    let capacity = between.min(sample_count(steps, req.every)).min(by_bytes).max(1);
+    let capacity = between
+        .min(sample_count(steps, req.every))
+        .min(by_bytes)
+        .max(1);
     100 * rows + 3 * capacity * sample
 }
 

@@ -367,10 +367,8 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
         bpa * sys.n_real as f64 / 1e6,
         crate::scenario::build::gigabytes(est.peak),
         match setup.memory_limit.resolve() {
-            Some((limit, what)) => format!(
-                " ({} {what})",
-                crate::scenario::build::gigabytes(limit)
-            ),
+            Some((limit, what)) =>
+                format!(" ({} {what})", crate::scenario::build::gigabytes(limit)),
             None => String::new(),
         }
     );

@@ -542,7 +542,11 @@ fn create_series(
                 let chunk = if per >= 1 << 18 {
                     (1, chunk_rows(n, e.comps, bytes), e.comps)
                 } else {
-                    (((1 << 18) / per.max(1)).clamp(1, t_chunk), n.max(1), e.comps)
+                    (
+                        ((1 << 18) / per.max(1)).clamp(1, t_chunk),
+                        n.max(1),
+                        e.comps,
+                    )
                 };
                 let mut b = builder.shape((0.., n, e.comps)).chunk(chunk);
                 if settings.compression {

@@ -425,7 +425,7 @@ impl Setup {
                     let h = packing.layer_spacing_along(a, d);
                     let l = positive(&format!("specimen.extent[{a}]"), e[a].si)?;
                     let k = (l / h).round();
-                    if !(k <= MAX_NODES as f64) {
+                    if !k.is_finite() || k > MAX_NODES as f64 {
                         return Err(ScenarioError::at(
                             format!("specimen.extent[{a}]"),
                             format!(
@@ -858,11 +858,15 @@ impl Setup {
         // flat copies handed to HDF5) and two frames in flight to the writer thread.
         let metadata = 72 * c.automata + 16 * c.bonds();
         let frames = 2 * self.output.frame_bytes(c.automata as usize) as u64;
-        let transient = (written + lattice).max(written + metadata).max(state + frames);
+        let transient = (written + lattice)
+            .max(written + metadata)
+            .max(state + frames);
         let series: u64 = self
             .probes
             .iter()
-            .map(|p| probes::estimate_request_bytes(p, &self.lattice, self.steps, self.output.every))
+            .map(|p| {
+                probes::estimate_request_bytes(p, &self.lattice, self.steps, self.output.every)
+            })
             .sum();
         let loads = LOAD_BYTES * self.loads.len() as u64;
         let peak = transient + series + loads + BASE_BYTES;
@@ -888,8 +892,16 @@ impl Setup {
                     e.automata,
                     e.state as f64 / e.automata.max(1) as f64,
                     gigabytes(limit),
-                    if what == "available" { "is available" } else { "is allowed" },
-                    if what == "available" { "MemAvailable" } else { "memory_limit" },
+                    if what == "available" {
+                        "is available"
+                    } else {
+                        "is allowed"
+                    },
+                    if what == "available" {
+                        "MemAvailable"
+                    } else {
+                        "memory_limit"
+                    },
                 ),
             ));
         }
@@ -965,16 +977,15 @@ impl Setup {
         let mut notes = Vec::new();
         let mut layers = Vec::new();
         // Each face layer is found once (a pass over all automata), not once per load.
-        let face_layers: [[Vec<u32>; 2]; 3] =
-            std::array::from_fn(|a| {
-                std::array::from_fn(|s| {
-                    if a < lat.packing.dimension() {
-                        lat.face_layer(a, s)
-                    } else {
-                        Vec::new()
-                    }
-                })
-            });
+        let face_layers: [[Vec<u32>; 2]; 3] = std::array::from_fn(|a| {
+            std::array::from_fn(|s| {
+                if a < lat.packing.dimension() {
+                    lat.face_layer(a, s)
+                } else {
+                    Vec::new()
+                }
+            })
+        });
         // 2D models have no z faces.
         for a in 0..lat.packing.dimension() {
             for s in 0..2 {
