@@ -221,7 +221,6 @@ fn located_loads_and_probes_match_the_brute_force_search() {
 
 #[test]
 fn many_small_probes_write_what_check_estimates() {
-    require_h5py();
     // 1,000 single-point probes over 12 steps: 56 MB written against 2.5 MB estimated, and
     // 20 s of flushes, before the chunks fitted the run and the flush went to the frames.
     let mut scenario_text = std::fs::read_to_string(scenario("quick.toml"))
