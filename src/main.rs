@@ -43,6 +43,9 @@ const MAX_SCENARIO_BYTES: u64 = 16 << 20;
     about = "Movable cellular automaton simulator for waves, deformation and fracture in solids"
 )]
 struct Cli {
+    /// Build and run even if the estimated memory exceeds the available memory.
+    #[arg(long, global = true)]
+    ignore_memory_limit: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -102,6 +105,9 @@ enum Command {
     },
 }
 
+/// Set from --ignore-memory-limit before any scenario is loaded.
+static IGNORE_MEMORY_LIMIT: AtomicBool = AtomicBool::new(false);
+
 enum Failure {
     BadInput(String),
     Run(String),
@@ -156,9 +162,12 @@ fn load(path: &Path, set: &[String]) -> Result<(ScenarioText, mdca::scenario::Se
     let original = read_scenario(path).map_err(Failure::BadInput)?;
     let text =
         ScenarioText::new(original, set).map_err(|e| Failure::BadInput(e.render(&name, "")))?;
-    let setup = text
+    let mut setup = text
         .setup()
         .map_err(|e| Failure::BadInput(text.render(&e, &name)))?;
+    if IGNORE_MEMORY_LIMIT.load(Ordering::Relaxed) {
+        setup.memory_limit = mdca::system::MemoryLimit::Unlimited;
+    }
     Ok((text, setup))
 }
 
@@ -449,6 +458,7 @@ fn cmd_bench(o: BenchOptions) -> Result<ExitCode, Failure> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    IGNORE_MEMORY_LIMIT.store(cli.ignore_memory_limit, Ordering::Relaxed);
     let result = match cli.command {
         Command::Run {
             scenario,

@@ -135,13 +135,57 @@ pub struct SeriesLayout {
     pub elements: Vec<ElementLayout>,
     pub fixed: Vec<(String, FixedData)>,
     pub attrs: Vec<(String, AttrValue)>,
+    /// Samples the run will take (`sample_count`), when known: sizes the chunks.
+    pub samples: Option<u64>,
 }
 
+/// File metadata of a series (its groups, attributes, fixed and step/time datasets) and of
+/// each further element (group, dataset, links), measured on runs with 1,000 probes.
+const SERIES_METADATA_BYTES: u64 = 8 << 10;
+const ELEMENT_METADATA_BYTES: u64 = 5 << 10;
+
+/// Most samples per chunk along time (step, time and small value datasets).
+pub const TIME_CHUNK: usize = 1024;
+
 impl SeriesLayout {
+    /// Samples per chunk along time: no more than the run takes, so that a short run's
+    /// chunks are not mostly empty (HDF5 writes whole chunks).
+    pub fn time_chunk(&self) -> usize {
+        self.samples
+            .map_or(TIME_CHUNK, |s| (s as usize).clamp(1, TIME_CHUNK))
+    }
     /// Values per sample of element e.
     pub fn values_per_sample(&self, e: usize) -> usize {
         self.rows.unwrap_or(1) * self.elements[e].comps
     }
+    /// Bytes this series takes in the file after `samples` samples: the chunks HDF5
+    /// allocates (whole chunks, sized as `h5md::create_series` sizes them), the fixed data
+    /// and the metadata of its groups, datasets and attributes (measured: about 8 kB per
+    /// series and 5 kB per element with the HDF5 1.8 file format).
+    pub fn file_bytes(&self, samples: u64) -> u64 {
+        let chunked =
+            |per_sample: u64, t_chunk: u64| samples.div_ceil(t_chunk.max(1)) * t_chunk * per_sample;
+        let t_chunk = self.time_chunk() as u64;
+        let mut bytes = SERIES_METADATA_BYTES + chunked(16, t_chunk);
+        for e in &self.elements {
+            let per = self.rows.unwrap_or(1) as u64 * e.comps as u64 * if e.f32 { 4 } else { 8 };
+            bytes += ELEMENT_METADATA_BYTES
+                + match self.rows {
+                    // A large probe is chunked by rows of one sample: no waste along time.
+                    Some(_) if per >= 1 << 18 => samples * per,
+                    Some(_) => chunked(per, ((1 << 18) / per.max(1)).clamp(1, t_chunk)),
+                    None => chunked(per, t_chunk),
+                };
+        }
+        for (_, d) in &self.fixed {
+            bytes += match d {
+                FixedData::Int(v) => 8 * v.len() as u64,
+                FixedData::Float { data, .. } => 8 * data.len() as u64,
+            };
+        }
+        bytes
+    }
+
     /// Bytes per sample as stored (values plus step and time).
     pub fn sample_bytes(&self) -> usize {
         16 + (0..self.elements.len())
@@ -169,6 +213,64 @@ pub struct Block {
     pub times: Vec<f64>,
     /// Per element: samples × values per sample, sample-major.
     pub values: Vec<Vec<f64>>,
+}
+
+/// Most points (receivers, or points of a line with `n`) one probe may have: each costs
+/// about 100 bytes to resolve and a row in every sample.
+pub const MAX_PROBE_POINTS: usize = 10_000_000;
+
+/// Refuse probes with more points than `MAX_PROBE_POINTS`, before anything is allocated.
+pub fn check_request_counts(requests: &[ProbeRequest]) -> Result<(), ScenarioError> {
+    for r in requests {
+        let (key, n) = match &r.shape {
+            ProbeShape::Points(p) => (format!("{}.points", r.key), p.len()),
+            ProbeShape::Line { n: Some(n), .. } => (format!("{}.n", r.key), *n),
+            _ => continue,
+        };
+        if n > MAX_PROBE_POINTS {
+            return Err(ScenarioError::at(
+                key,
+                format!("{n} points is more than a probe may have ({MAX_PROBE_POINTS})"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Rows (sampled automata) of a probe, estimated before the lattice exists: exact for
+/// points, an upper bound for a plane (a full layer) and a line without `n` (the longest
+/// row of the grid, twice on the alternating packings).
+pub fn estimate_rows(req: &ProbeRequest, spec: &crate::lattice::LatticeSpec) -> u64 {
+    let nodes: u64 = spec.layers.iter().map(|&n| n as u64).product();
+    match &req.shape {
+        ProbeShape::Points(p) => p.len() as u64,
+        ProbeShape::Line { n: Some(n), .. } => *n as u64,
+        ProbeShape::Line { n: None, .. } => {
+            let longest = spec.layers.iter().copied().max().unwrap_or(1) as u64;
+            longest * if spec.packing.alternating() { 2 } else { 1 }
+        }
+        ProbeShape::Plane { axis, .. } => nodes / spec.layers[*axis].max(1) as u64,
+    }
+}
+
+/// Bytes a probe holds at most: its automata, fixed data and points (about 100 bytes a
+/// row), and three sample blocks of the `Sampling` buffers (values are captured as f64).
+pub fn estimate_request_bytes(
+    req: &ProbeRequest,
+    spec: &crate::lattice::LatticeSpec,
+    steps: u64,
+    frame_every: u64,
+) -> u64 {
+    let rows = estimate_rows(req, spec);
+    let comps: u64 = req.fields.iter().map(|f| f.components() as u64).sum();
+    let sample = 16 + rows * comps * 8;
+    let between = frame_every / req.every + 2;
+    let by_bytes = (BLOCK_BYTES as u64 / sample).max(1);
+    let capacity = between
+        .min(sample_count(steps, req.every))
+        .min(by_bytes)
+        .max(1);
+    100 * rows + 3 * capacity * sample
 }
 
 /// Number of samples of a series over a run of `steps` steps: step 0, every `every`, the last.
@@ -272,6 +374,7 @@ fn probe_layout(
             .collect(),
         fixed,
         attrs,
+        samples: None,
     }
 }
 
@@ -627,6 +730,7 @@ pub fn resolve_layers(
                 elements,
                 fixed,
                 attrs,
+                samples: None,
             },
             description,
         });

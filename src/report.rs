@@ -333,7 +333,7 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
     let mut series_bytes = 0.0;
     for s in &built.samplers {
         let samples = crate::probes::sample_count(setup.steps, s.every);
-        let bytes = samples as f64 * s.layout.sample_bytes() as f64;
+        let bytes = s.layout.file_bytes(samples) as f64;
         series_bytes += bytes;
         let kind = match &s.what {
             crate::probes::What::Probe(_) => "probe",
@@ -359,19 +359,31 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
         );
     }
     let bpa = sys.bytes_per_automaton();
+    let est = setup.memory_estimate();
     let _ = writeln!(
         r,
-        "memory: {:.0} bytes per automaton, {:.1} MB for the state",
+        "memory: {:.0} bytes per automaton, {:.1} MB for the state; about {} at the peak of the run{}",
         bpa,
-        bpa * sys.n_real as f64 / 1e6
+        bpa * sys.n_real as f64 / 1e6,
+        crate::scenario::build::gigabytes(est.peak),
+        match setup.memory_limit.resolve() {
+            Some((limit, what)) => format!(
+                " ({} available, {what})",
+                crate::scenario::build::gigabytes(limit)
+            ),
+            None => String::new(),
+        }
     );
     let frame = setup.output.frame_bytes(sys.n_real);
+    // Written once: initial positions, masses, moments of inertia and ids (48 bytes per
+    // automaton), the bond lists (8 bytes per bond) and the parameters.
+    let metadata = 48.0 * sys.n_real as f64 + 8.0 * sys.n_bonds() as f64 + 65536.0;
     let _ = writeln!(
         r,
         "output: {} ({} MB per frame, about {:.1} MB in total{})",
         setup.output.file.display(),
         frame as f64 / 1e6,
-        (frame as f64 * frame_count(setup) as f64 + series_bytes) / 1e6,
+        (frame as f64 * frame_count(setup) as f64 + series_bytes + metadata) / 1e6,
         if setup.output.compression {
             " before compression"
         } else {

@@ -291,6 +291,19 @@ fn interrupted_run_keeps_frames() {
         python(CHECK_STOPPED, &[out.to_str().unwrap(), "interrupted"])
     );
 
+    // SIGTERM (a batch system's wall-time limit) and SIGHUP: the same as SIGINT.
+    for sig in ["-TERM", "-HUP"] {
+        let out = tmp.path().join(format!("{sig}.h5"));
+        let r = start_long_run_of("quick.toml", &out, &[]);
+        kill(sig, r.pid());
+        let o = r.wait();
+        assert_eq!(o.status.code(), Some(130), "{sig}: {}", describe(&o));
+        eprintln!(
+            "{}",
+            python(CHECK_STOPPED, &[out.to_str().unwrap(), "interrupted"])
+        );
+    }
+
     // SIGKILL: no chance to clean up; the frames flushed so far must still be readable.
     let out = tmp.path().join("kill.h5");
     let r = start_long_run_of("quick.toml", &out, &[]);

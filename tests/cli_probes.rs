@@ -207,7 +207,8 @@ fn interrupted_run_keeps_probe_data() {
     ] {
         let out = tmp.path().join(format!("p{signal}.h5"));
         let every = format!("output.interval=\"{interval}\"");
-        let sets = [r#"output.fields=["position"]"#, &every];
+        // Velocity too: quick_probes sets `output.precision`, which has no effect on the position alone.
+        let sets = [r#"output.fields=["position", "velocity"]"#, &every];
         let r = start_long_run_of("quick_probes.toml", &out, &sets);
         kill(signal, r.pid());
         let o = r.wait();

@@ -159,7 +159,9 @@ struct Series {
 
 /// A probe or loading diagram: its own step/time, one value dataset per element.
 struct SampledSeries {
+    /// Samples on disk (flushed); `pending` were written after the last flush.
     samples: usize,
+    pending: usize,
     rows: Option<usize>,
     step: Dataset,
     time: Dataset,
@@ -477,7 +479,7 @@ impl State {
         }
         let s = &mut self.series[b.series];
         let k = b.steps.len();
-        let t = s.samples;
+        let t = s.samples + s.pending;
         s.step.resize(t + k)?;
         s.step.write_slice(&b.steps, t..t + k)?;
         s.time.resize(t + k)?;
@@ -513,9 +515,9 @@ impl State {
                 }
             }
         }
-        // Counted once on disk: after a failed flush, trim() drops the partial samples.
-        self.file.flush()?;
-        self.series[b.series].samples += k;
+        // Counted once on disk (the next frame's flush commits it); a per-block flush would
+        // visit every open dataset, O(series²) per frame with many probes.
+        self.series[b.series].pending += k;
         Ok(())
     }
 
@@ -550,15 +552,25 @@ impl State {
         }
         self.file.flush()?;
         self.frames += 1;
+        self.commit_pending();
         Ok(())
     }
 
-    fn finish(&self, status: &str, message: &str) -> hdf5::Result<()> {
+    fn commit_pending(&mut self) {
+        for s in &mut self.series {
+            s.samples += s.pending;
+            s.pending = 0;
+        }
+    }
+
+    fn finish(&mut self, status: &str, message: &str) -> hdf5::Result<()> {
         self.parameters.attr("status")?.write_scalar(&vlu(status))?;
         self.parameters
             .attr("status_message")?
             .write_scalar(&vlu(message))?;
-        self.file.flush()
+        self.file.flush()?;
+        self.commit_pending();
+        Ok(())
     }
 
     /// Cut every time series back to its complete samples (a failed write may have
@@ -686,15 +698,16 @@ fn create_series(
     }
     let first = l.elements.first().map_or("value", |e| e.name);
     let master = g.create_group(first)?;
+    let t_chunk = l.time_chunk();
     let step = master
         .new_dataset::<i64>()
         .shape((0..,))
-        .chunk(1024)
+        .chunk(t_chunk)
         .create("step")?;
     let time = master
         .new_dataset::<f64>()
         .shape((0..,))
-        .chunk(1024)
+        .chunk(t_chunk)
         .create("time")?;
     str_attr(&time, "unit", "s")?;
     let mut values = Vec::new();
@@ -720,7 +733,11 @@ fn create_series(
                 let chunk = if one_sample {
                     (1, chunk_rows(n, e.comps, bytes), e.comps)
                 } else {
-                    (((1 << 18) / per.max(1)).clamp(1, 1024), n.max(1), e.comps)
+                    (
+                        ((1 << 18) / per.max(1)).clamp(1, t_chunk),
+                        n.max(1),
+                        e.comps,
+                    )
                 };
                 let mut b = builder.shape((0.., n, e.comps)).chunk(chunk);
                 if one_sample {
@@ -734,7 +751,7 @@ fn create_series(
             }
             None => builder
                 .shape((0.., e.comps))
-                .chunk((1024, e.comps))
+                .chunk((t_chunk, e.comps))
                 .create("value")?,
         };
         if e.unit == "m" {
@@ -749,6 +766,7 @@ fn create_series(
     }
     Ok(SampledSeries {
         samples: 0,
+        pending: 0,
         rows: l.rows,
         step,
         time,

@@ -7,13 +7,13 @@ use super::quantity::Q;
 use super::schema::*;
 use crate::boundary::{Constraints, PrescribedMotion};
 use crate::integrator::{Simulation, StabilityEstimate, stability_estimate};
-use crate::lattice::{FaceTopology, Lattice, LatticeSpec, Packing};
+use crate::lattice::{FaceTopology, Lattice, LatticeSpec, MAX_NODES, Packing};
 use crate::loading::{ForceLoad, TimeFunction};
 use crate::material::{self, Material, Plane};
 use crate::output::{Field, OutputSettings};
 use crate::probes::{self, LayerRequest, ProbeRequest, Reaction, Sampler};
 use crate::rotation::{Inertia, Rotation, RotationMode};
-use crate::system::System;
+use crate::system::{MemoryLimit, System};
 use crate::units::{Dim, num};
 use glam::DVec3;
 use std::path::PathBuf;
@@ -101,6 +101,35 @@ pub struct Setup {
     /// Steps between samples of the loading diagrams (`output.observables_interval`).
     pub observables_every: u64,
     pub damping: DampingRequest,
+    /// The key that sets the specimen size ("specimen.layers" or "specimen.extent").
+    pub size_key: &'static str,
+    /// The memory `build` may use: the machine's available memory unless set otherwise
+    /// (`MemoryLimit::Unlimited` for --ignore-memory-limit).
+    pub memory_limit: MemoryLimit,
+}
+
+/// Most automata a specimen may have.
+pub const MAX_AUTOMATA: u64 = 1 << 30;
+/// Process memory besides the model: code, the HDF5 library, thread stacks, chunk caches.
+const BASE_BYTES: u64 = 20 << 20;
+/// Memory per `[[load]]` entry: its request, its force or motion and its note.
+const LOAD_BYTES: u64 = 512;
+
+/// The memory a setup needs (`Setup::memory_estimate`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MemoryEstimate {
+    pub automata: u64,
+    /// The state, bond and adjacency arrays.
+    pub state: u64,
+    /// The peak of the build and the run: the largest of the written state with the lattice
+    /// being built, with the run metadata, and the whole state with two frames in flight;
+    /// plus the probe buffers, the loads and the base of the process.
+    pub peak: u64,
+}
+
+/// Bytes in GB with three significant digits.
+pub fn gigabytes(b: u64) -> String {
+    format!("{:.3} GB", b as f64 / 1e9)
 }
 
 /// A built run: the simulation plus what output needs to describe it.
@@ -162,10 +191,6 @@ const SPEED_OF_LIGHT: f64 = 299_792_458.0;
 /// about 1e-6 of d; farther out the lattice itself is wrong (a 2.5 mm lattice at 1e13 m gets
 /// spacings of 1.95 and 3.91 mm).
 const RESOLUTION: f64 = 1e-6;
-
-/// Largest layer count along one axis and largest product of the counts checked before the
-/// lattice is counted (the build supports 2^30 automata; FCC and hexagonal keep half the nodes).
-const MAX_NODES: u64 = 1 << 31;
 
 /// A unit vector along a user direction: scaled by its largest component first, so that
 /// [1e200, 1e200, 0] does not overflow to infinity (and [1e-200, 0, 0] not to zero).
@@ -572,6 +597,14 @@ impl Setup {
                     let h = packing.layer_spacing_along(a, d);
                     let l = positive(&format!("specimen.extent[{a}]"), e[a].si)?;
                     let k = (l / h).round();
+                    if !k.is_finite() || k > MAX_NODES as f64 {
+                        return Err(ScenarioError::at(
+                            format!("specimen.extent[{a}]"),
+                            format!(
+                                "{l:e} m is {k:.3e} layers of spacing {h:.6e} m, more than the {MAX_NODES} lattice nodes this build supports"
+                            ),
+                        ));
+                    }
                     if k < 2.0 {
                         return Err(ScenarioError::at(
                             format!("specimen.extent[{a}]"),
@@ -579,15 +612,6 @@ impl Setup {
                                 "{} m holds fewer than 2 layers of spacing {h:.6e} m (automaton size {} m)",
                                 num(l),
                                 num(d)
-                            ),
-                        ));
-                    }
-                    if k > MAX_NODES as f64 {
-                        return Err(ScenarioError::at(
-                            format!("specimen.extent[{a}]"),
-                            format!(
-                                "{} m holds more than {MAX_NODES} layers of spacing {h:.6e} m, the most this build supports",
-                                num(l)
                             ),
                         ));
                     }
@@ -609,36 +633,28 @@ impl Setup {
                 out
             }
         };
-        // The product of the counts with checked arithmetic, before anything multiplies them.
-        let size_key = if sp.extent.is_some() {
-            "specimen.extent"
-        } else {
+        // Checked counts before anything is sized from them.
+        let size_key = if sp.layers.is_some() {
             "specimen.layers"
+        } else {
+            "specimen.extent"
         };
-        let nodes = layers
-            .iter()
-            .try_fold(1u64, |p, &k| p.checked_mul(k as u64))
-            .filter(|&p| p <= MAX_NODES);
-        if nodes.is_none() {
-            return Err(ScenarioError::at(
-                size_key,
-                format!(
-                    "{} x {} x {} layers is more than {MAX_NODES} lattice nodes; this build supports at most 2^30 automata",
-                    layers[0], layers[1], layers[2]
-                ),
-            ));
-        }
-        let count = Lattice::count(&LatticeSpec {
+        let counts = LatticeSpec {
             packing,
             size: d,
             origin: DVec3::ZERO,
             layers,
             faces: [[FaceTopology::Open; 2]; 3],
-        });
-        if count > 1 << 30 {
+        }
+        .counts()
+        .map_err(|e| ScenarioError::at(size_key, e.0))?;
+        if counts.automata > MAX_AUTOMATA {
             return Err(ScenarioError::at(
                 size_key,
-                format!("{count} automata is more than this build supports (2^30)"),
+                format!(
+                    "{} automata is more than this build supports ({MAX_AUTOMATA})",
+                    counts.automata
+                ),
             ));
         }
         let origin = sp.origin.as_ref().map_or(DVec3::ZERO, |o| {
@@ -1160,6 +1176,7 @@ impl Setup {
             every,
         )?;
         let probes = extensions::probes(&f.probes, dt, mode, output.mdanalysis_compat)?;
+        probes::check_request_counts(&probes)?;
         let damping = extensions::damping(&f.damping, mode, dt)?;
 
         Ok(Setup {
@@ -1178,7 +1195,78 @@ impl Setup {
             probes,
             observables_every,
             damping,
+            size_key,
+            memory_limit: MemoryLimit::default(),
         })
+    }
+
+    /// The memory a build and run of this setup will need, from the counts alone.
+    pub fn memory_estimate(&self) -> MemoryEstimate {
+        let c = self.lattice.counts().unwrap_or_default();
+        let keep_theta = self.wants_rotation();
+        let pair = matches!(self.damping, DampingRequest::Pair { .. });
+        let state = System::estimate_bytes(&c, self.rotation.mode, keep_theta, pair);
+        // Zeroed arrays take physical pages only when the first step writes them: while
+        // the lattice and then the run metadata exist, only the rest of the state does.
+        let written = state - System::estimate_zero_bytes(&c, self.rotation.mode, keep_theta);
+        let lattice = c.lattice_bytes(self.lattice.packing);
+        // The run's metadata (initial positions, masses, inertia, ids and bonds, with the
+        // flat copies handed to HDF5) and two frames in flight to the writer thread.
+        let metadata = 72 * c.automata + 16 * c.bonds();
+        let frames = 2 * self.output.frame_bytes(c.automata as usize) as u64;
+        let transient = (written + lattice)
+            .max(written + metadata)
+            .max(state + frames);
+        let series: u64 = self
+            .probes
+            .iter()
+            .map(|p| {
+                probes::estimate_request_bytes(p, &self.lattice, self.steps, self.output.every)
+            })
+            .sum();
+        let loads = LOAD_BYTES * self.loads.len() as u64;
+        let peak = transient + series + loads + BASE_BYTES;
+        MemoryEstimate {
+            automata: c.automata,
+            state,
+            peak,
+        }
+    }
+
+    /// Refuse a setup whose estimated peak memory exceeds `memory_limit`.
+    pub fn check_memory(&self) -> Result<MemoryEstimate, ScenarioError> {
+        let e = self.memory_estimate();
+        if let Some((limit, what)) = self.memory_limit.resolve()
+            && e.peak > limit
+        {
+            return Err(ScenarioError::at(
+                self.size_key,
+                format!(
+                    "the run needs about {} of memory ({} automata, {:.0} bytes each in the state) but {} {} ({}); \
+                     reduce the specimen, or pass --ignore-memory-limit to try anyway",
+                    gigabytes(e.peak),
+                    e.automata,
+                    e.state as f64 / e.automata.max(1) as f64,
+                    gigabytes(limit),
+                    if what == "memory_limit" {
+                        "is allowed"
+                    } else {
+                        "is available"
+                    },
+                    what,
+                ),
+            ));
+        }
+        Ok(e)
+    }
+
+    /// Whether θ is integrated: a frame field or a probe asks for the rotation.
+    fn wants_rotation(&self) -> bool {
+        self.output.fields.contains(&Field::Rotation)
+            || self
+                .probes
+                .iter()
+                .any(|p| p.fields.contains(&Field::Rotation))
     }
 
     pub fn end_time(&self) -> f64 {
@@ -1191,16 +1279,14 @@ impl Setup {
 
     /// Build the lattice, the system, the constraints and the loads; check the time step.
     pub fn build(&self) -> Result<Built, ScenarioError> {
-        let lat = Lattice::build(&self.lattice).map_err(|e| ScenarioError::at("specimen", e.0))?;
+        // Before anything is allocated.
+        self.check_memory()?;
+        let lat =
+            Lattice::build(&self.lattice).map_err(|e| ScenarioError::at(self.size_key, e.0))?;
         let mut sys = System::from_lattice(&lat, self.material, self.rotation);
         sys.plane = self.plane;
         // θ is output only: kept when a frame field or a probe asks for it.
-        let wants_rotation = self.output.fields.contains(&Field::Rotation)
-            || self
-                .probes
-                .iter()
-                .any(|p| p.fields.contains(&Field::Rotation));
-        if !wants_rotation {
+        if !self.wants_rotation() {
             sys.theta = crate::soa::Soa3::default();
         }
         let stability = stability_estimate(&sys);
@@ -1242,6 +1328,16 @@ impl Setup {
         };
         let mut notes = Vec::new();
         let mut layers = Vec::new();
+        // Each face layer is found once (a pass over all automata), not once per load.
+        let face_layers: [[Vec<u32>; 2]; 3] = std::array::from_fn(|a| {
+            std::array::from_fn(|s| {
+                if a < lat.packing.dimension() {
+                    lat.face_layer(a, s)
+                } else {
+                    Vec::new()
+                }
+            })
+        });
         // 2D models have no z faces.
         for a in 0..lat.packing.dimension() {
             for s in 0..2 {
@@ -1254,10 +1350,10 @@ impl Setup {
                 };
                 match &self.faces[a][s] {
                     FaceCondition::Free => {
-                        layers.push(diagram("free", lat.face_layer(a, s), Reaction::None));
+                        layers.push(diagram("free", face_layers[a][s].clone(), Reaction::None));
                     }
                     FaceCondition::Fixed => {
-                        let l = lat.face_layer(a, s);
+                        let l = face_layers[a][s].clone();
                         layers.push(diagram("fixed", l.clone(), Reaction::Fixed));
                         notes.push(format!(
                             "boundary.{}: fixed layer of {} automata",
@@ -1272,7 +1368,7 @@ impl Setup {
                         start,
                         components,
                     } => {
-                        let l = lat.face_layer(a, s);
+                        let l = face_layers[a][s].clone();
                         layers.push(diagram(
                             "velocity",
                             l.clone(),
@@ -1313,7 +1409,7 @@ impl Setup {
         }
         let mut loads = Vec::new();
         for l in &self.loads {
-            let (automata, share) = self.resolve_target(l, &lat)?;
+            let (automata, share) = self.resolve_target(l, &lat, &face_layers)?;
             let per = match (l.kind, l.target) {
                 (LoadKind::Force, Target::Face(..)) => l.amplitude / automata.len() as f64,
                 (LoadKind::Force, _) => l.amplitude * share,
@@ -1392,6 +1488,9 @@ impl Setup {
                 self.dt,
             ));
         }
+        for s in &mut samplers {
+            s.layout.samples = Some(probes::sample_count(self.steps, s.every));
+        }
         Ok(Built {
             sim,
             stability,
@@ -1410,6 +1509,7 @@ impl Setup {
         &self,
         l: &LoadRequest,
         lat: &Lattice,
+        face_layers: &[[Vec<u32>; 2]; 3],
     ) -> Result<(Vec<u32>, f64), ScenarioError> {
         match l.target {
             Target::Automaton(i) => {
@@ -1425,7 +1525,7 @@ impl Setup {
                     ))
                 }
             }
-            Target::Face(a, s) => Ok((lat.face_layer(a, s), 1.0)),
+            Target::Face(a, s) => Ok((face_layers[a][s].clone(), 1.0)),
             Target::Point(p) => {
                 let d = lat.size;
                 let inside = (0..3).all(|a| p[a] >= lat.box_lo[a] - d && p[a] <= lat.box_hi[a] + d);
