@@ -525,7 +525,9 @@ for path in sys.argv[1:]:
         with h5py.File(path, "r") as f:
             status = f["parameters"].attrs["status"]
             status = status.decode() if isinstance(status, bytes) else str(status)
-            steps = f["particles/automata/position/step"][()]
+            automata = f["particles/automata"]
+            series = [g for g in automata.values() if isinstance(g, h5py.Group) and "step" in g]
+            steps = series[0]["step"][()] if series else []
             if status not in ("completed", "unstable", "interrupted", "failed"):
                 bad.append(f"{path}: status {status!r}")
             if len(steps) == 0:
@@ -606,7 +608,7 @@ fn mutated_scenarios_never_crash() {
     let t1 = Instant::now();
     let mut h5 = Vec::new();
     let mut runs = 0usize;
-    let stride = (accepted.len() / 40).max(1);
+    let stride = (accepted.len() / 200).max(1);
     for case in accepted.iter().step_by(stride) {
         if t1.elapsed() >= run_budget || failures.len() >= 50 {
             break;
