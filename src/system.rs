@@ -667,7 +667,9 @@ pub fn available_memory() -> Option<(u64, &'static str)> {
             .parse::<u64>()
             .ok()?;
         let used = read("/proc/self/status").and_then(|s| kib_field(&s, "VmSize:"));
-        Some(limit.saturating_sub(used.unwrap_or(0)))
+        // Address space runs ahead of resident memory (allocator arenas, thread stacks,
+        // a vector's old and new buffers while it grows): keep a fifth in hand.
+        Some(limit.saturating_sub(used.unwrap_or(0)) / 5 * 4)
     });
     [
         (meminfo, "MemAvailable"),

@@ -263,3 +263,22 @@ fn many_small_probes_write_what_check_estimates() {
     );
     assert!(t < Duration::from_secs(15), "took {t:?}");
 }
+
+#[test]
+fn the_address_space_limit_counts_as_available_memory() {
+    // About 6 GB for 1.15e7 automata (a 2D strip 1000 times longer); `ulimit -v` 4 GB, as a
+    // batch system may set, must refuse it at check instead of an abort in the build.
+    let file = scenario("lamb_2d_hex.toml");
+    let o = std::process::Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 4194304; exec \"$0\" check \"$1\" --set 'specimen.extent=[\"0.25 m\", \"0.25 km\"]'")
+        .arg(env!("CARGO_BIN_EXE_mdca"))
+        .arg(&file)
+        .output()
+        .expect("sh");
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    for f in ["specimen.extent", "GB of memory", "(ulimit -v)"] {
+        assert!(err.contains(f), "`{f}` missing: {err}");
+    }
+}
