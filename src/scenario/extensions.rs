@@ -486,6 +486,14 @@ fn ratio(key: &str, v: f64) -> Result<f64, ScenarioError> {
     }
 }
 
+/// Damping that would do nothing is refused like any key without effect.
+fn no_damping(key: &str) -> ScenarioError {
+    ScenarioError::at(
+        key,
+        "is zero, so the damping has no effect; remove [damping] or give `type = \"none\"`",
+    )
+}
+
 /// Validate the `[damping]` table.
 pub fn damping(
     spec: &Option<DampingSpec>,
@@ -523,14 +531,26 @@ pub fn damping(
                 Some(v) => ratio(key, *v),
                 None => Ok(base),
             };
-            DampingRequest::Pair {
-                normal: pick("damping.normal", normal)?,
-                tangential: pick("damping.tangential", tangential)?,
-                rotational: if mode.has_own_dof() {
-                    pick("damping.rotational", rotational)?
+            let (normal, tangential) = (
+                pick("damping.normal", normal)?,
+                pick("damping.tangential", tangential)?,
+            );
+            let rotational = if mode.has_own_dof() {
+                pick("damping.rotational", rotational)?
+            } else {
+                0.0
+            };
+            if normal == 0.0 && tangential == 0.0 && rotational == 0.0 {
+                return Err(no_damping(if r.is_some() {
+                    "damping.ratio"
                 } else {
-                    0.0
-                },
+                    "damping.normal"
+                }));
+            }
+            DampingRequest::Pair {
+                normal,
+                tangential,
+                rotational,
             }
         }
         Some(DampingSpec::Local { alpha }) => {
@@ -542,6 +562,9 @@ pub fn damping(
                         num(*alpha)
                     ),
                 ));
+            }
+            if *alpha == 0.0 {
+                return Err(no_damping("damping.alpha"));
             }
             DampingRequest::Local { alpha: *alpha }
         }
@@ -561,6 +584,12 @@ pub fn damping(
                         c * dt
                     ),
                 ));
+            }
+            if c == 0.0 {
+                return Err(no_damping("damping.c"));
+            }
+            if c == 0.0 {
+                return Err(no_damping("damping.c"));
             }
             DampingRequest::Global { c }
         }
