@@ -73,6 +73,7 @@ pub fn block(packing: Packing, mode: RotationMode, layers: usize) -> Simulation 
         } else {
             steel.shear_modulus
         },
+        conservative: true,
     };
     let mut sys = System::from_lattice(&lat, steel, rotation);
     // As in a run whose output does not ask for the rotation θ.

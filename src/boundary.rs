@@ -120,6 +120,16 @@ pub fn refresh_ghost_kinematics(sys: &mut System) {
     }
 }
 
+/// Halo step, the Ω-reaction of the conservative averaged modes: ghosts take the
+/// W = A⁻¹M of their source (an axial vector, like Ω).
+pub fn refresh_ghost_reaction(sys: &mut System) {
+    let n = sys.n_real;
+    for (k, g) in sys.ghosts.iter().enumerate() {
+        let s = g.source as usize;
+        sys.reaction.set(n + k, g.axial(sys.reaction.get(s)));
+    }
+}
+
 /// Halo step, derived fields: ghosts take the εv (and the averaged Ω) of their source.
 pub fn refresh_ghost_strain(sys: &mut System) {
     let n = sys.n_real;

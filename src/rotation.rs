@@ -92,4 +92,30 @@ pub struct Rotation {
     /// Cosserat couple modulus α_c (Pa): the stiffness of micro- against macro-rotation.
     /// Only `cosserat` reads it; mode (b) is the case α_c = G.
     pub alpha_c: f64,
+    /// Averaged modes: the tangential forces are the gradient of the shear energy, which
+    /// includes the reaction through Ω on every neighbour that enters it (docs/physics-notes.md,
+    /// "Conservative averaged modes"). `false` is the paper's force law, which is not
+    /// conservative at free surfaces.
+    pub conservative: bool,
+}
+
+impl Rotation {
+    /// The share of the stored shear stress τ whose moment acts back through Ω on the
+    /// neighbours (the Ω-reaction): 1 in `averaged`, 1 − α_c/G in `cosserat` (the pair energy
+    /// is (S/r)[(G − α_c)|l_Ω|² + α_c|l_φ|²], see `mca_elastic`), 0 otherwise and in the
+    /// paper's law.
+    pub fn reaction_share(&self, shear_modulus: f64) -> f64 {
+        if !self.conservative {
+            return 0.0;
+        }
+        match self.mode {
+            RotationMode::Averaged => 1.0,
+            RotationMode::Cosserat => 1.0 - self.alpha_c / shear_modulus,
+            _ => 0.0,
+        }
+    }
+    /// Whether the forces include the Ω-reaction (a per-automaton sum and one more bond pass).
+    pub fn has_reaction(&self) -> bool {
+        self.conservative && self.mode.uses_average()
+    }
 }

@@ -259,6 +259,10 @@ pub struct System {
     pub omega: Soa3,
     /// Macro-rotation rate Ω of the surroundings (cosserat only; empty otherwise).
     pub omega_macro: Soa3,
+    /// The Ω-reaction of the conservative averaged modes (empty otherwise): the bond pass
+    /// sums the moment M_i of the shares of τ that enter through Ω, then it becomes
+    /// W_i = A_i⁻¹ M_i, and the ghosts take the W of their sources (the halo step).
+    pub reaction: Soa3,
     /// Volumetric strain εv (physics.md §2.4).
     pub eps_v: Vec<f64>,
 
@@ -272,8 +276,13 @@ pub struct System {
     pub inv_mass: Vec<f64>,
     pub inv_inertia: Vec<f64>,
     pub inv_volume: Vec<f64>,
-    /// Pseudo-inverse of A_i = Σ (r²𝟙 − r⊗r), symmetric (xx, yy, zz, xy, xz, yz); averaged mode only.
+    /// A_i⁻¹ with A_i = Σ (r²𝟙 − r⊗r) over the current bond vectors, symmetric (xx, yy, zz,
+    /// xy, xz, yz); averaged modes only. Pass A recomputes it every step, so that Ω and the
+    /// Ω-reaction use the same A and the angular momentum balance is exact.
     pub a_inv: Vec<[f64; 6]>,
+    /// The automata whose initial A is singular (≤ 2 neighbours, or collinear ones), with
+    /// the pseudo-inverse of that A: they keep it (a current A would be near-singular).
+    pub a_singular: Vec<(u32, [f64; 6])>,
 
     pub ghosts: Vec<Ghost>,
 
@@ -339,6 +348,11 @@ impl System {
             } else {
                 Soa3::default()
             },
+            reaction: if rotation.has_reaction() {
+                Soa3::zeros(n_all)
+            } else {
+                Soa3::default()
+            },
             eps_v: vec![0.0; n_all],
             theta: Soa3::zeros(n_real),
             force: Soa3::zeros(n_real),
@@ -348,6 +362,7 @@ impl System {
             inv_inertia: vec![1.0 / inertia; n_real],
             inv_volume: vec![1.0 / volume; n_real],
             a_inv: Vec::new(),
+            a_singular: Vec::new(),
             ghosts: lat.ghosts.clone(),
             topology,
             image_shifts: lat.image_shifts,
@@ -369,7 +384,7 @@ impl System {
             damping: Damping::None,
         };
         if rotation.mode.uses_average() {
-            sys.a_inv = sys.averaging_inverses();
+            (sys.a_inv, sys.a_singular) = sys.averaging_inverses();
         }
         sys.set_symmetry_weights(lat);
         sys
@@ -428,6 +443,7 @@ impl System {
                 && self.omega.len() == n_all
                 && self.eps_v.len() == n_all
                 && (self.omega_macro.is_empty() || self.omega_macro.len() == n_all)
+                && (self.reaction.is_empty() || self.reaction.len() == n_all)
                 && (self.theta.is_empty() || self.theta.len() == n)
                 && self.force.len() == n
                 && self.moment.len() == n
@@ -451,6 +467,10 @@ impl System {
             self.rotation.mode != RotationMode::Cosserat
                 || (self.tau_couple.len() == nb && self.omega_macro.len() == n_all),
             "cosserat mode needs the couple stresses and the macro rotations"
+        );
+        assert!(
+            !self.rotation.has_reaction() || self.reaction.len() == n_all,
+            "the conservative averaged modes need the reaction sums"
         );
         assert!(
             !self.rotation.mode.uses_average() || self.a_inv.len() == n,
@@ -481,8 +501,10 @@ impl System {
         self.topology.bonds_of(i)
     }
 
-    fn averaging_inverses(&self) -> Vec<[f64; 6]> {
-        (0..self.n_real)
+    /// A_i⁻¹ of the initial positions, and the automata whose A is singular.
+    fn averaging_inverses(&self) -> (Vec<[f64; 6]>, Vec<(u32, [f64; 6])>) {
+        let mut singular = Vec::new();
+        let inverses = (0..self.n_real)
             .map(|i| {
                 let mut a = [[0.0; 3]; 3];
                 for (b, _) in self.bonds_of(i) {
@@ -495,9 +517,14 @@ impl System {
                     }
                 }
                 let m = symmetric_pseudo_inverse(a);
-                [m[0][0], m[1][1], m[2][2], m[0][1], m[0][2], m[1][2]]
+                let packed = [m[0][0], m[1][1], m[2][2], m[0][1], m[0][2], m[1][2]];
+                if !well_conditioned([a[0][0], a[1][1], a[2][2], a[0][1], a[0][2], a[1][2]]) {
+                    singular.push((i as u32, packed));
+                }
+                packed
             })
-            .collect()
+            .collect();
+        (inverses, singular)
     }
 
     /// Weights for energies of a body cut by symmetry planes (each plane halves what lies
@@ -561,8 +588,11 @@ impl System {
     pub fn bytes_per_automaton(&self) -> f64 {
         let v3 = std::mem::size_of::<DVec3>();
         let n_all = self.pos.len();
-        let per_all = n_all * (3 * v3 + 8) + self.omega_macro.len() * v3;
-        let per_real = self.n_real * (3 * v3 + 3 * 8) + self.theta.bytes() + self.a_inv.len() * 48;
+        let per_all = n_all * (3 * v3 + 8) + (self.omega_macro.len() + self.reaction.len()) * v3;
+        let per_real = self.n_real * (3 * v3 + 3 * 8)
+            + self.theta.bytes()
+            + self.a_inv.len() * 48
+            + self.a_singular.len() * 56;
         let nb = self.n_bonds();
         let per_bond = nb * (8 + 8 + v3)
             + (self.phi.len() + self.tau_couple.len()) * v3
@@ -589,7 +619,11 @@ impl System {
         let (n, nb) = (c.automata, c.bonds());
         let n_all = n + c.ghosts;
         let cosserat = mode == RotationMode::Cosserat;
-        let per_all = n_all * (3 * v3 + 8) + if cosserat { n_all * v3 } else { 0 };
+        // Ω (cosserat) and the Ω-reaction (both averaged modes; counted also for the
+        // paper's law, which does not allocate it).
+        let per_all = n_all * (3 * v3 + 8)
+            + if cosserat { n_all * v3 } else { 0 }
+            + if mode.uses_average() { n_all * v3 } else { 0 };
         let per_real = n * (3 * v3 + 3 * 8)
             + if keep_theta { n * v3 } else { 0 }
             + if mode.uses_average() { n * 48 } else { 0 };
@@ -613,7 +647,11 @@ impl System {
         let n_all = n + c.ghosts;
         let cosserat = mode == RotationMode::Cosserat;
         let rotational = u64::from(mode.has_own_dof()) + u64::from(cosserat);
-        n_all * (2 * v3 + 8 + if cosserat { v3 } else { 0 })
+        n_all
+            * (2 * v3
+                + 8
+                + if cosserat { v3 } else { 0 }
+                + if mode.uses_average() { v3 } else { 0 })
             + n * (2 * v3 + if keep_theta { v3 } else { 0 })
             + nb * v3 * (1 + rotational)
     }
@@ -679,6 +717,36 @@ pub fn available_memory() -> Option<(u64, &'static str)> {
     .into_iter()
     .filter_map(|(b, what)| b.map(|b| (b, what)))
     .min_by_key(|&(b, _)| b)
+}
+
+/// Whether a symmetric A (xx, yy, zz, xy, xz, yz) ≥ 0 is far from singular: its
+/// determinant above 1e-6 of (tr A/3)³, i.e. no eigenvalue below about 1e-6 of the mean.
+pub fn well_conditioned(a: [f64; 6]) -> bool {
+    let t = (a[0] + a[1] + a[2]) / 3.0;
+    symmetric_det(a) > 1e-6 * t * t * t
+}
+
+fn symmetric_det(a: [f64; 6]) -> f64 {
+    let [xx, yy, zz, xy, xz, yz] = a;
+    xx * (yy * zz - yz * yz) - xy * (xy * zz - yz * xz) + xz * (xy * yz - yy * xz)
+}
+
+/// The inverse of a symmetric 3×3 matrix (xx, yy, zz, xy, xz, yz) by cofactors.
+#[inline]
+pub fn symmetric_inverse(a: [f64; 6]) -> [f64; 6] {
+    let [xx, yy, zz, xy, xz, yz] = a;
+    let c_xx = yy * zz - yz * yz;
+    let c_xy = xz * yz - xy * zz;
+    let c_xz = xy * yz - yy * xz;
+    let inv_det = 1.0 / (xx * c_xx + xy * c_xy + xz * c_xz);
+    [
+        c_xx * inv_det,
+        (xx * zz - xz * xz) * inv_det,
+        (xx * yy - xy * xy) * inv_det,
+        c_xy * inv_det,
+        c_xz * inv_det,
+        (xy * xz - xx * yz) * inv_det,
+    ]
 }
 
 /// Moore–Penrose pseudo-inverse of a symmetric 3×3 matrix by Jacobi eigen-decomposition;

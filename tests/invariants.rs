@@ -54,8 +54,10 @@ fn newtons_third_law_total_force_and_torque_vanish() {
                 f_sum.length() < 1e-13 * f_abs,
                 "{p:?} {m:?}: ΣF = {f_sum} vs Σ|F| = {f_abs}"
             );
-            if m.has_own_dof() {
-                // Σ R×F + M vanishes because q_ij + q_ji = r_ij and K_ji = −K_ij.
+            if m != RotationMode::None {
+                // Σ R×F + M vanishes because q_ij + q_ji = r_ij and K_ji = −K_ij; in the
+                // averaged modes the Ω-reaction carries the moments that Ω takes from the
+                // tangential forces (its torque about i is A_i W_i = M_i, with the same A).
                 assert!(
                     torque.length() < 1e-12 * torque_abs,
                     "{p:?}: Σ(R×F + M) = {torque} vs {torque_abs}"
@@ -88,7 +90,7 @@ fn momentum_and_angular_momentum_are_conserved() {
                 dp < 1e-12 * scale_p,
                 "{p:?} {m:?}: Δp = {dp:e} (scale {scale_p:e})"
             );
-            if m.has_own_dof() {
+            if m != RotationMode::None {
                 // Exact for velocity Verlet: kicks add Σ(R×F + M)Δt = 0, drifts add Σ v×mv Δt = 0.
                 let dl = (angular_momentum(&sim.sys) - l0).length();
                 assert!(
@@ -101,22 +103,26 @@ fn momentum_and_angular_momentum_are_conserved() {
 }
 
 #[test]
-fn averaged_mode_does_not_conserve_angular_momentum_exactly() {
-    // physics.md §3c: moments of tangential forces are discarded, so L is only approximate.
-    // This guards against a test above that could not fail.
-    let mut sim = agitated(
-        Packing::Cubic,
-        RotationMode::Averaged,
-        6,
-        FaceTopology::Open,
-        2.0,
-    );
-    let l0 = angular_momentum(&sim.sys);
-    for _ in 0..500 {
-        sim.step().unwrap();
+fn the_papers_averaged_law_does_not_conserve_angular_momentum() {
+    // physics.md §3c: the paper's law discards the moments of the tangential forces, so L
+    // is only approximate. This guards against a test above that could not fail.
+    for m in [RotationMode::Averaged, RotationMode::Cosserat] {
+        let mut sys = system(Packing::Cubic, m, [6; 3], [[FaceTopology::Open; 2]; 3]);
+        sys.rotation.conservative = false;
+        for i in 0..sys.n_real {
+            sys.vel.set(i, random_vec(i, 1) * 2.0);
+            if m.has_own_dof() {
+                sys.omega.set(i, random_vec(i, 2) * (2.0 / D));
+            }
+        }
+        let mut sim = Simulation::new(sys, Constraints::default(), Vec::new(), dt_default());
+        let l0 = angular_momentum(&sim.sys);
+        for _ in 0..500 {
+            sim.step().unwrap();
+        }
+        let dl = (angular_momentum(&sim.sys) - l0).length();
+        assert!(dl > 1e-9 * l0.length().max(1e-30), "{m:?}: ΔL = {dl:e}");
     }
-    let dl = (angular_momentum(&sim.sys) - l0).length();
-    assert!(dl > 1e-9 * l0.length().max(1e-30), "ΔL = {dl:e}");
 }
 
 #[test]
@@ -125,17 +131,11 @@ fn energy_drift_of_an_undamped_free_block() {
     // velocities excite every lattice mode, and velocity Verlet's energy at full steps
     // oscillates by ~(ω_max Δt)²/8 ≈ 3 % about the conserved shadow energy; drift is
     // therefore the change of the mean over the first and the last 1000 steps.
-    // The averaged mode is tested on a periodic block: physics.md §3c verifies it
-    // conservative there, while free surfaces make its stiffness non-symmetric (a slow
-    // instability, e-folding ~10^3 steps, is documented in docs/physics-notes.md).
+    // Free faces in every mode (the averaged modes with their conservative law; 10⁵ steps
+    // and the paper's law in tests/energy_free.rs).
     for p in PACKINGS {
         for m in MODES {
-            let faces = if m.uses_average() {
-                FaceTopology::Periodic
-            } else {
-                FaceTopology::Open
-            };
-            let mut sim = agitated(p, m, 6, faces, 1.0);
+            let mut sim = agitated(p, m, 6, FaceTopology::Open, 1.0);
             let e0 = energies(&sim.sys).total();
             let mut samples = Vec::new();
             for k in 0..10_000 {

@@ -49,6 +49,7 @@ fn rotation(mode: RotationMode) -> Rotation {
         c_b: g,
         inertia: Inertia::Disc,
         alpha_c: g,
+        conservative: true,
     }
 }
 

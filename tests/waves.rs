@@ -276,6 +276,9 @@ struct BlochModel {
     mode: RotationMode,
     /// A⁻¹ with A = Σ (r²𝟙 − r⊗r) (physics.md §3c).
     a_inv: DMat3,
+    /// The share of the G part of τ whose moment acts back through Ω (the gradient of the
+    /// shear energy; 0 for the paper's law): 1 averaged, 1 − α_c/G cosserat.
+    reaction: f64,
 }
 
 impl BlochModel {
@@ -336,6 +339,7 @@ impl BlochModel {
             alpha: rot.alpha_c,
             mode: rot.mode,
             a_inv: a.inverse(),
+            reaction: rot.reaction_share(m.shear_modulus),
         }
     }
 
@@ -356,6 +360,8 @@ impl BlochModel {
         let omega_avg = ang.transform(self.a_inv);
         let mut f = CV::ZERO;
         let mut m = CV::ZERO;
+        // Moment that the shear energy owes to Ω_0 (it depends on Ω_0 through the slips).
+        let mut m_omega = CV::ZERO;
         for (r, &p) in self.neighbours.iter().zip(&phases) {
             let n = *r / d;
             let du = u.scale(p - C::ONE);
@@ -371,6 +377,7 @@ impl BlochModel {
             // Tangential displacement at the contact (§1.4): l = (Δu)⊥ − q(θ_i + θ_j) × n.
             let l = du_perp - rot.cross(n) * q;
             let mut tau = l * (2.0 * g / d);
+            m_omega = m_omega + cross_real(n, tau * (s * self.reaction)) * q;
             if self.mode == RotationMode::Cosserat {
                 // Couple part (§3d): −q[(θ_i − Ω_i) + (θ_j − Ω_j)] × n with modulus α_c.
                 let rel = (th - omega_avg) + (th - omega_avg).scale(p);
@@ -379,11 +386,23 @@ impl BlochModel {
             let force = (CV::real(n).scale(sigma) + tau) * s;
             f = f + force;
             if self.mode.has_own_dof() {
-                // q n × F + K, K = −S r [c_t P_n + c_b(𝟙 − P_n)](θ_i − θ_j) (§1.7, §3b).
+                // q n × F + K, K = −S r [c_t P_n + c_b(𝟙 − P_n)](θ_i − θ_j) (§1.7, §3b); the
+                // part of F that acts through Ω moves to the reaction below.
                 let phi = th.scale(C::ONE - p);
                 let twist = CV::real(n).scale(phi.dot(n));
                 let k_rel = (twist * self.c_t + (phi - twist) * self.c_b) * (-s * d);
                 m = m + cross_real(n, force) * q + k_rel;
+            }
+        }
+        if self.reaction != 0.0 {
+            m = m - m_omega;
+            // Ω_i = A⁻¹ Σ_j r_ij × (u_j − u_i) (integrated) enters the energy of every bond
+            // of i; its gradient is W_i × r_ij on j and −W_i × r_ij on i, W = A⁻¹ M_Ω. On
+            // the automaton at the origin: −W_0 × r_j from its own Ω and W_j × r_j0 =
+            // −p_j W_0 × r_j from each neighbour's.
+            let w = m_omega.transform(self.a_inv);
+            for (r, &p) in self.neighbours.iter().zip(&phases) {
+                f = f - (w + w.scale(p)).cross(*r);
             }
         }
         [
@@ -578,6 +597,7 @@ fn rotation(packing: Packing, mode: RotationMode) -> Rotation {
         } else {
             g
         },
+        conservative: true,
     }
 }
 
@@ -857,7 +877,10 @@ fn bloch_analysis_reproduces_physics_md_4_5() {
         RotationMode::Independent,
         RotationMode::Averaged,
     ] {
-        let model = BlochModel::new(Packing::Cubic, d, m, rotation(Packing::Cubic, mode));
+        // physics.md §4.5 is the paper's force law of the averaged mode.
+        let mut rot = rotation(Packing::Cubic, mode);
+        rot.conservative = false;
+        let model = BlochModel::new(Packing::Cubic, d, m, rot);
         for &s in &[0.2, 0.52, 0.98, PI / 2.0, 2.5] {
             let k = s / d;
             let p = model.omega2(k, 2) * rho * d * d;
@@ -922,7 +945,9 @@ fn bloch_analysis_reproduces_physics_md_4_5() {
         RotationMode::Independent,
         RotationMode::Averaged,
     ] {
-        let model = BlochModel::new(Packing::Fcc, d, m, rotation(Packing::Fcc, mode));
+        let mut rot = rotation(Packing::Fcc, mode);
+        rot.conservative = false;
+        let model = BlochModel::new(Packing::Fcc, d, m, rot);
         for &sh in &[0.1, 0.7, 2.0, 3.0] {
             let km = model.matrix(DVec3::new(0.0, 0.0, sh / h));
             let sector = |i: usize| match i {
@@ -986,6 +1011,35 @@ fn bloch_analysis_reproduces_physics_md_4_5() {
             1.0
         };
         assert!((cs - want).abs() < 1e-5, "FCC {mode:?} long-wave S: {cs}");
+    }
+}
+
+#[test]
+fn bloch_analysis_of_the_conservative_averaged_mode() {
+    // The Ω-reaction adds, along [001] (s = k h, h = d sc, d/√2 FCC), to the S branch of
+    // the paper's law ρω²h² = G[4(1 − cos s) − sin² s] the term −a G sin² s (1 − cos s),
+    // a = 1/4 sc (derived by hand: the moment of a shear wave is M_Ω = G S sin s (1 − cos s)/2
+    // per unit amplitude, W = M/(4d²), F = −2i d sin s W) and 3/8 FCC (fitted from the
+    // model to 1e-12, the same form). The long-wave phase speed is then vs(1 + s²/48) sc and
+    // vs(1 − s²/96) FCC, against vs(1 + s²/12) for the paper's law. P is unchanged (no
+    // tangential slip, M_Ω = 0).
+    let m = steel();
+    let (g, lam, rho) = (m.shear_modulus, m.lambda(), m.density);
+    for (p, h, a) in [(Packing::Cubic, D, 0.25), (Packing::Fcc, D / SQRT_2, 0.375)] {
+        let model = BlochModel::new(p, D, m, rotation(p, RotationMode::Averaged));
+        for &s in &[0.05, 0.2, 0.52, 0.98, PI / 2.0, 2.5] {
+            let k = s / h;
+            let (c, sn) = (s.cos(), s.sin());
+            let sw = model.omega2(k, 0) * rho * h * h;
+            let want = g * (4.0 * (1.0 - c) - sn * sn - a * sn * sn * (1.0 - c));
+            assert!(
+                (sw / want - 1.0).abs() < 1e-10,
+                "{p:?} S at s = {s}: {sw} vs {want}"
+            );
+            let pw = model.omega2(k, 2) * rho * h * h;
+            let p_exact = 4.0 * g * (1.0 - c) + lam * sn * sn;
+            assert!((pw / p_exact - 1.0).abs() < 1e-12, "{p:?} P at s = {s}");
+        }
     }
 }
 

@@ -21,7 +21,7 @@ use super::mca_elastic::ElasticParams;
 use crate::rotation::RotationMode;
 use crate::simd::{LANES, Lane, Portable, Vec3s};
 use crate::soa::Soa3;
-use crate::system::{Phase, System};
+use crate::system::{Phase, System, symmetric_inverse};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::marker::PhantomData;
@@ -347,13 +347,20 @@ struct StrainInputs<'a> {
     vel: View3<'a>,
 }
 
-/// Pass A for one task: the stretch of every bond into `eps_sum` of both ends, and with
-/// `AVERAGE` r × (v_j − v_i) into `spin_sum` of both ends.
+/// The per-automaton sums of pass A.
+struct StrainSums<'a> {
+    eps: Shared<'a, 1>,
+    spin: Shared<'a, 3>,
+    /// A_i = Σ (r²𝟙 − r⊗r), six numbers per automaton (xx, yy, zz, xy, xz, yz).
+    fabric: Shared<'a, 1>,
+}
+
+/// Pass A for one task: the stretch of every bond into `eps` of both ends, and with
+/// `AVERAGE` r × (v_j − v_i) into `spin` and r²𝟙 − r⊗r into `fabric` of both ends.
 fn strain_task<const AVERAGE: bool, const FAST: bool>(
     inp: &StrainInputs,
     bonds: Range<usize>,
-    eps_sum: &Shared<1>,
-    spin_sum: &Shared<3>,
+    sums: &StrainSums,
 ) {
     #[cfg(target_arch = "x86_64")]
     if crate::simd::use_avx2() {
@@ -361,23 +368,21 @@ fn strain_task<const AVERAGE: bool, const FAST: bool>(
         unsafe fn avx2<const AVERAGE: bool, const FAST: bool>(
             inp: &StrainInputs,
             bonds: Range<usize>,
-            eps_sum: &Shared<1>,
-            spin_sum: &Shared<3>,
+            sums: &StrainSums,
         ) {
-            strain_body::<AVERAGE, FAST, crate::simd::Avx>(inp, bonds, eps_sum, spin_sum)
+            strain_body::<AVERAGE, FAST, crate::simd::Avx>(inp, bonds, sums)
         }
         // SAFETY: the CPU has AVX2 (`use_avx2`).
-        return unsafe { avx2::<AVERAGE, FAST>(inp, bonds, eps_sum, spin_sum) };
+        return unsafe { avx2::<AVERAGE, FAST>(inp, bonds, sums) };
     }
-    strain_body::<AVERAGE, FAST, Portable>(inp, bonds, eps_sum, spin_sum)
+    strain_body::<AVERAGE, FAST, Portable>(inp, bonds, sums)
 }
 
 #[inline(always)]
 fn strain_body<const AVERAGE: bool, const FAST: bool, L: Lane>(
     inp: &StrainInputs,
     bonds: Range<usize>,
-    eps_sum: &Shared<1>,
-    spin_sum: &Shared<3>,
+    sums: &StrainSums,
 ) {
     let g = &inp.geo;
     let mut b = bonds.start;
@@ -385,9 +390,9 @@ fn strain_body<const AVERAGE: bool, const FAST: bool, L: Lane>(
         let (ids, i, j, contig) = group::<FAST>(g.ends, g.image, g.n_real, b, bonds.end);
         let valid = LANES.min(bonds.end - b);
         if contig {
-            strain_group::<AVERAGE, L, true>(inp, &ids, &i, &j, valid, eps_sum, spin_sum);
+            strain_group::<AVERAGE, L, true>(inp, &ids, &i, &j, valid, sums);
         } else {
-            strain_group::<AVERAGE, L, false>(inp, &ids, &i, &j, valid, eps_sum, spin_sum);
+            strain_group::<AVERAGE, L, false>(inp, &ids, &i, &j, valid, sums);
         }
         b += LANES;
     }
@@ -401,9 +406,9 @@ fn strain_group<const AVERAGE: bool, L: Lane, const CONTIG: bool>(
     i: &[usize; LANES],
     j: &[usize; LANES],
     valid: usize,
-    eps_sum: &Shared<1>,
-    spin_sum: &Shared<3>,
+    sums: &StrainSums,
 ) {
+    let eps_sum = &sums.eps;
     let g = &inp.geo;
     let n_real = g.n_real;
     let r = g.pair_vectors::<L, CONTIG>(ids, i, j);
@@ -430,7 +435,30 @@ fn strain_group<const AVERAGE: bool, L: Lane, const CONTIG: bool>(
     if AVERAGE {
         // r_ij × (v_j − v_i) is the same seen from either end.
         let spin = r.cross(inp.vel.lanes::<L, CONTIG>(j) - inp.vel.lanes::<L, CONTIG>(i));
-        scatter3::<L, CONTIG>(spin_sum, i, j, valid, n_real, &spin, &spin);
+        scatter3::<L, CONTIG>(&sums.spin, i, j, valid, n_real, &spin, &spin);
+        let (x, y, z) = (r.x, r.y, r.z);
+        let parts = [
+            y * y + z * z,
+            x * x + z * z,
+            x * x + y * y,
+            -(x * y),
+            -(x * z),
+            -(y * z),
+        ]
+        .map(|p| p.to_array());
+        for l in 0..valid {
+            for (k, p) in parts.iter().enumerate() {
+                sums.fabric.add(6 * at::<CONTIG>(i, l) + k, p[l]);
+            }
+        }
+        for l in 0..valid {
+            let jl = at::<CONTIG>(j, l);
+            if jl < n_real {
+                for (k, p) in parts.iter().enumerate() {
+                    sums.fabric.add(6 * jl + k, p[l]);
+                }
+            }
+        }
     }
 }
 
@@ -447,6 +475,10 @@ struct BondInputs<'a> {
     g2: f64,
     alpha2: f64,
     micro_share: f64,
+    /// Whether the bonds add their Ω-reaction moments (`Rotation::has_reaction`).
+    reaction: bool,
+    /// Cosserat: the share of S τ whose moment acts through Ω (`Rotation::reaction_share`).
+    reaction_share: f64,
 }
 
 /// The bond state and the per-automaton sums a bond pass writes.
@@ -456,6 +488,7 @@ struct BondOutputs<'a> {
     couple: Shared<'a, 3>,
     force: Shared<'a, 3>,
     moment: Shared<'a, 3>,
+    reaction: Shared<'a, 3>,
 }
 
 /// What a bond pass does: update the bond state, and/or add the bond forces.
@@ -646,11 +679,88 @@ fn bond_group<const MODE: u8, const WORK: u8, const VISC: u8, L: Lane, const CON
     // Newton's third law exactly: the second end takes the negated force.
     let n_real = g.n_real;
     scatter3::<L, CONTIG>(&out.force, i, j, valid, n_real, &bond, &-bond);
+    // The moment of F_b about either centre is (r/2) × F_b (q_ij = q_ji = r/2). In the
+    // conservative averaged modes the part of it that the energy owes to Ω goes to the
+    // Ω-reaction sum (all of it in `averaged`, S(1 − α_c/G)τ in `cosserat`), the rest
+    // to the own rotation.
+    let half = r * 0.5;
+    let mut micro = bond;
+    if inp.reaction {
+        let through_omega = if MODE == MODE_COSSERAT {
+            tau * (area * inp.reaction_share)
+        } else {
+            bond
+        };
+        micro = micro - through_omega;
+        let arm = half.cross(through_omega);
+        scatter3::<L, CONTIG>(&out.reaction, i, j, valid, n_real, &arm, &arm);
+    }
     if own {
-        // The moment of F_b about either centre is (r/2) × F_b (q_ij = q_ji = r/2).
-        let arm = (r * 0.5).cross(bond);
+        let arm = half.cross(micro);
         scatter3::<L, CONTIG>(&out.moment, i, j, valid, n_real, &(arm + kb), &(arm - kb));
     }
+}
+
+/// Inputs of the Ω-reaction kernel.
+struct ReactionInputs<'a> {
+    geo: Geometry<'a>,
+    /// W = A⁻¹M of every automaton, ghosts included.
+    w: View3<'a>,
+}
+
+/// The Ω-reaction of one task's bonds: Ω_i = A_i⁻¹ Σ r × (v_j − v_i) makes the shear energy
+/// depend on every neighbour of i, and its gradient is the pair force (W_i + W_j) × r on j
+/// and the opposite on i (docs/physics-notes.md, "Conservative averaged modes").
+fn reaction_task<const FAST: bool>(inp: &ReactionInputs, bonds: Range<usize>, force: &Shared<3>) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::use_avx2() {
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2<const FAST: bool>(
+            inp: &ReactionInputs,
+            bonds: Range<usize>,
+            force: &Shared<3>,
+        ) {
+            reaction_body::<FAST, crate::simd::Avx>(inp, bonds, force)
+        }
+        // SAFETY: the CPU has AVX2 (`use_avx2`).
+        return unsafe { avx2::<FAST>(inp, bonds, force) };
+    }
+    reaction_body::<FAST, Portable>(inp, bonds, force)
+}
+
+#[inline(always)]
+fn reaction_body<const FAST: bool, L: Lane>(
+    inp: &ReactionInputs,
+    bonds: Range<usize>,
+    force: &Shared<3>,
+) {
+    let g = &inp.geo;
+    let mut b = bonds.start;
+    while b < bonds.end {
+        let (ids, i, j, contig) = group::<FAST>(g.ends, g.image, g.n_real, b, bonds.end);
+        let valid = LANES.min(bonds.end - b);
+        if contig {
+            reaction_group::<L, true>(inp, &ids, &i, &j, valid, force);
+        } else {
+            reaction_group::<L, false>(inp, &ids, &i, &j, valid, force);
+        }
+        b += LANES;
+    }
+}
+
+#[inline(always)]
+fn reaction_group<L: Lane, const CONTIG: bool>(
+    inp: &ReactionInputs,
+    ids: &[usize; LANES],
+    i: &[usize; LANES],
+    j: &[usize; LANES],
+    valid: usize,
+    force: &Shared<3>,
+) {
+    let g = &inp.geo;
+    let r = g.pair_vectors::<L, CONTIG>(ids, i, j);
+    let f = (inp.w.lanes::<L, CONTIG>(i) + inp.w.lanes::<L, CONTIG>(j)).cross(r);
+    scatter3::<L, CONTIG>(force, i, j, valid, g.n_real, &-f, &f);
 }
 
 /// Inputs of the bond-energy kernel.
@@ -759,15 +869,20 @@ impl StepKernels {
         } else {
             &mut sys.omega
         };
+        let a_inv = &mut sys.a_inv[..if AVERAGE { n } else { 0 }];
         if AVERAGE {
             par_fill(spin_target, n, DVec3::ZERO);
+            a_inv
+                .par_chunks_mut(AUTOMATON_CHUNK)
+                .for_each(|c| c.fill([0.0; 6]));
         }
         {
-            let eps_sum = Shared::scalars(&mut sys.eps_v[..n]);
-            let spin_sum = Shared::vectors(spin_target, n);
-            run_phases(t.phases(), |r| {
-                strain_task::<AVERAGE, FAST>(&inp, r, &eps_sum, &spin_sum)
-            });
+            let sums = StrainSums {
+                eps: Shared::scalars(&mut sys.eps_v[..n]),
+                spin: Shared::vectors(spin_target, n),
+                fabric: Shared::scalars(a_inv.as_flattened_mut()),
+            };
+            run_phases(t.phases(), |r| strain_task::<AVERAGE, FAST>(&inp, r, &sums));
         }
         let inv_v = &sys.inv_volume;
         sys.eps_v[..n]
@@ -776,25 +891,13 @@ impl StepKernels {
             .with_min_len(AUTOMATON_CHUNK)
             .for_each(|(i, e)| *e *= inv_v[i]);
         if AVERAGE {
-            let a_inv = &sys.a_inv[..n];
-            let (x, y, z) = (
-                &mut spin_target.x[..n],
-                &mut spin_target.y[..n],
-                &mut spin_target.z[..n],
-            );
-            x.par_chunks_mut(AUTOMATON_CHUNK)
-                .zip(y.par_chunks_mut(AUTOMATON_CHUNK))
-                .zip(z.par_chunks_mut(AUTOMATON_CHUNK))
-                .zip(a_inv.par_chunks(AUTOMATON_CHUNK))
-                .for_each(|(((x, y), z), a)| {
-                    for (((x, y), z), m) in x.iter_mut().zip(y.iter_mut()).zip(z.iter_mut()).zip(a)
-                    {
-                        let (lx, ly, lz) = (*x, *y, *z);
-                        *x = m[0] * lx + m[3] * ly + m[4] * lz;
-                        *y = m[3] * lx + m[1] * ly + m[5] * lz;
-                        *z = m[4] * lx + m[5] * ly + m[2] * lz;
-                    }
-                });
+            a_inv
+                .par_chunks_mut(AUTOMATON_CHUNK)
+                .for_each(|c| c.iter_mut().for_each(|a| *a = symmetric_inverse(*a)));
+            for &(i, m) in &sys.a_singular {
+                a_inv[i as usize] = m;
+            }
+            apply_a_inv(a_inv, spin_target, n);
         }
     }
 
@@ -889,10 +992,16 @@ impl StepKernels {
             // α_c = 0, and in between with the blend: exact in both limits (modes b and c),
             // and objective, because a superposed rigid rotation shifts φ̇ and Ω alike.
             micro_share: (sys.rotation.alpha_c / g).min(1.0),
+            reaction: WORK != WORK_UPDATE && sys.rotation.has_reaction(),
+            reaction_share: sys.rotation.reaction_share(g),
         };
+        let reaction = inp.reaction;
         if WORK != WORK_UPDATE {
             par_fill(&mut sys.force, n, DVec3::ZERO);
             par_fill(&mut sys.moment, n, DVec3::ZERO);
+            if reaction {
+                par_fill(&mut sys.reaction, n, DVec3::ZERO);
+            }
         }
         let out = BondOutputs {
             tau: Shared::vectors(&mut sys.tau, nb),
@@ -900,6 +1009,7 @@ impl StepKernels {
             couple: Shared::vectors(&mut sys.tau_couple, nb),
             force: Shared::vectors(&mut sys.force, n),
             moment: Shared::vectors(&mut sys.moment, n),
+            reaction: Shared::vectors(&mut sys.reaction, n),
         };
         if WORK == WORK_UPDATE {
             // No automaton is written: every task may run at once.
@@ -912,6 +1022,33 @@ impl StepKernels {
                 bond_task::<MODE, WORK, VISC, FAST>(&inp, &out, r)
             });
         }
+        if reaction {
+            Self::add_reaction::<FAST>(sys);
+        }
+    }
+
+    /// The Ω-reaction of the conservative averaged modes, after the bond pass has summed
+    /// the moments M_i: W_i = A_i⁻¹ M_i, the halo step for W, then the pair forces
+    /// (W_i + W_j) × r of every bond.
+    fn add_reaction<const FAST: bool>(sys: &mut System) {
+        let n = sys.n_real;
+        apply_a_inv(&sys.a_inv[..n], &mut sys.reaction, n);
+        crate::boundary::refresh_ghost_reaction(sys);
+        let t = &sys.topology;
+        let inp = ReactionInputs {
+            geo: Geometry {
+                pos: View3::of(&sys.pos),
+                ends: t.ends(),
+                image: t.image(),
+                shifts: &sys.image_shifts,
+                r0: &sys.r0,
+                area: &sys.area,
+                n_real: n,
+            },
+            w: View3::of(&sys.reaction),
+        };
+        let force = Shared::vectors(&mut sys.force, n);
+        run_phases(t.phases(), |r| reaction_task::<FAST>(&inp, r, &force));
     }
 }
 
@@ -958,6 +1095,23 @@ impl StepKernels {
             _ => run(energy_task::<MODE_AVERAGED>),
         }
     }
+}
+
+/// x_i ← A_i⁻¹ x_i for the first n automata (A⁻¹ stored as xx, yy, zz, xy, xz, yz).
+fn apply_a_inv(a_inv: &[[f64; 6]], v: &mut Soa3, n: usize) {
+    let (x, y, z) = (&mut v.x[..n], &mut v.y[..n], &mut v.z[..n]);
+    x.par_chunks_mut(AUTOMATON_CHUNK)
+        .zip(y.par_chunks_mut(AUTOMATON_CHUNK))
+        .zip(z.par_chunks_mut(AUTOMATON_CHUNK))
+        .zip(a_inv.par_chunks(AUTOMATON_CHUNK))
+        .for_each(|(((x, y), z), a)| {
+            for (((x, y), z), m) in x.iter_mut().zip(y.iter_mut()).zip(z.iter_mut()).zip(a) {
+                let (lx, ly, lz) = (*x, *y, *z);
+                *x = m[0] * lx + m[3] * ly + m[4] * lz;
+                *y = m[3] * lx + m[1] * ly + m[5] * lz;
+                *z = m[4] * lx + m[5] * ly + m[2] * lz;
+            }
+        });
 }
 
 /// Bonds per partial sum of the bond energy.

@@ -86,6 +86,8 @@ pub fn forces(sys: &System) -> (Vec<DVec3>, Vec<DVec3>) {
     let n_real = sys.n_real;
     let mut f = vec![DVec3::ZERO; n_real];
     let mut mom = vec![DVec3::ZERO; n_real];
+    let mut react = vec![DVec3::ZERO; n_real];
+    let share = rot.reaction_share(m.shear_modulus);
     for b in 0..sys.n_bonds() {
         let [i, j] = sys.ends()[b].map(|x| x as usize);
         let r = sys.pair_vector(b);
@@ -102,17 +104,67 @@ pub fn forces(sys: &System) -> (Vec<DVec3>, Vec<DVec3>) {
         } else {
             DVec3::ZERO
         };
+        // The conservative averaged modes: the part of the tangential force whose moment
+        // the energy owes to Ω drives the Ω-reaction instead of the own rotation.
+        let through_omega = if rot.has_reaction() {
+            if rot.mode == RotationMode::Cosserat {
+                sys.tau.get(b) * (sys.area[b] * share)
+            } else {
+                force
+            }
+        } else {
+            DVec3::ZERO
+        };
         f[i] += force;
+        react[i] += (n * q_i).cross(through_omega);
         if own {
-            mom[i] += (n * q_i).cross(force) + k;
+            mom[i] += (n * q_i).cross(force - through_omega) + k;
         }
         if j < n_real {
             f[j] -= force;
+            react[j] += (-n * q_j).cross(-through_omega);
             if own {
                 // The contact point seen from j is at −q_ji n; the force on j is −F.
-                mom[j] += (-n * q_j).cross(-force) - k;
+                mom[j] += (-n * q_j).cross(-(force - through_omega)) - k;
             }
         }
     }
+    if rot.has_reaction() {
+        add_reaction(sys, &react, &mut f);
+    }
     (f, mom)
+}
+
+/// The Ω-reaction from the moments M_i, straight from the gradient: Ω_i = A_i⁻¹ Σ_k
+/// r_ik × (v_k − v_i), so the power −Ω_i·M_i of i's moment is carried by the forces
+/// (A_i⁻¹M_i) × r_ik on every neighbour k and their negative sum on i.
+fn add_reaction(sys: &System, moments: &[DVec3], f: &mut [DVec3]) {
+    let n_real = sys.n_real;
+    let a_inv = |i: usize, m: DVec3| {
+        let a = sys.a_inv[i];
+        DVec3::new(
+            a[0] * m.x + a[3] * m.y + a[4] * m.z,
+            a[3] * m.x + a[1] * m.y + a[5] * m.z,
+            a[4] * m.x + a[5] * m.y + a[2] * m.z,
+        )
+    };
+    let mut w: Vec<DVec3> = (0..n_real).map(|i| a_inv(i, moments[i])).collect();
+    for g in &sys.ghosts {
+        w.push(g.axial(w[g.source as usize]));
+    }
+    for b in 0..sys.n_bonds() {
+        let [i, j] = sys.ends()[b].map(|x| x as usize);
+        let r_ij = sys.pair_vector(b);
+        let r_ji = -r_ij;
+        // Ω_i depends on the motion of j relative to i …
+        if j < n_real {
+            f[j] += w[i].cross(r_ij);
+        }
+        f[i] -= w[i].cross(r_ij);
+        // … and Ω_j on that of i relative to j.
+        f[i] += w[j].cross(r_ji);
+        if j < n_real {
+            f[j] -= w[j].cross(r_ji);
+        }
+    }
 }

@@ -831,12 +831,36 @@ impl Setup {
             }
             (_, None) => g,
         };
+        let conservative = match r.conservative {
+            Some(_) if !mode.uses_average() => {
+                return Err(ScenarioError::at(
+                    "rotation.conservative",
+                    format!(
+                        "the choice of force law applies only to modes \"averaged\" and \"cosserat\" (Ω taken from the surroundings); mode \"{}\" is conservative as it is",
+                        mode.name()
+                    ),
+                ));
+            }
+            Some(c) => c,
+            None => true,
+        };
+        if conservative && mode == RotationMode::Cosserat && alpha_c > g {
+            return Err(ScenarioError::at(
+                "rotation.alpha_c",
+                format!(
+                    "{} GPa exceeds G = {} GPa: the conservative cosserat pair energy (S/r)[(G − α_c)|l_Ω|² + α_c|l_φ|²] is then indefinite and the lattice unstable; use α_c ≤ G, or `conservative = false` for the paper's (non-conservative) force law",
+                    num(alpha_c * 1e-9),
+                    num(g * 1e-9)
+                ),
+            ));
+        }
         let rotation = Rotation {
             mode,
             c_t,
             c_b,
             inertia,
             alpha_c,
+            conservative,
         };
 
         // Boundaries.

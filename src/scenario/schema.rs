@@ -106,6 +106,9 @@ pub struct RotationSpec {
     pub c_b: Option<Q<Pressure>>,
     /// Cosserat couple modulus α_c (`cosserat` only, required there).
     pub alpha_c: Option<Q<Pressure>>,
+    /// `averaged`, `cosserat`: forces as the gradient of the shear energy (default true);
+    /// false is the paper's law.
+    pub conservative: Option<bool>,
     /// "cube", "sphere", "disc" (default: cube for cubic, sphere for FCC, disc in 2D).
     pub inertia: Option<InertiaName>,
     /// An explicit moment of inertia per automaton (instead of `inertia`): kg m², or

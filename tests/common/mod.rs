@@ -28,6 +28,7 @@ pub fn rotation(mode: RotationMode, packing: Packing) -> Rotation {
         } else {
             g
         },
+        conservative: true,
     }
 }
 
