@@ -390,6 +390,20 @@ impl System {
         sys
     }
 
+    /// Choose the force law of the averaged modes (`Rotation::conservative`) on a built
+    /// system: the Ω-reaction array and A⁻¹ of the initial positions are set up anew.
+    pub fn set_conservative(&mut self, conservative: bool) {
+        self.rotation.conservative = conservative;
+        self.reaction = if self.rotation.has_reaction() {
+            Soa3::zeros(self.pos.len())
+        } else {
+            Soa3::default()
+        };
+        if self.rotation.mode.uses_average() {
+            (self.a_inv, self.a_singular) = self.averaging_inverses();
+        }
+    }
+
     /// λ of the normal law (λ, or λ* in plane stress; `Material::normal_law_lambda`).
     pub fn normal_law_lambda(&self) -> f64 {
         self.material.normal_law_lambda(self.plane)

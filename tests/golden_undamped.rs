@@ -71,6 +71,14 @@ fn constrained(packing: Packing, mode: RotationMode, faces: FaceTopology) -> Sim
     Simulation::new(sys, constraints, loads, dt_default())
 }
 
+/// The same simulation with the paper's force law of the averaged modes (the recorded
+/// bits of the averaged cases predate the conservative law).
+fn papers_law(sim: Simulation) -> Simulation {
+    let mut sys = sim.sys;
+    sys.set_conservative(false);
+    Simulation::new(sys, sim.constraints, sim.loads, sim.dt)
+}
+
 fn cases() -> Vec<(String, Simulation)> {
     let mut v = Vec::new();
     for p in [Packing::Cubic, Packing::Fcc] {
@@ -81,13 +89,25 @@ fn cases() -> Vec<(String, Simulation)> {
         ] {
             v.push((
                 format!("{p:?} {m:?} free agitated"),
-                agitated(p, m, 5, FaceTopology::Open, 2.0),
+                papers_law(agitated(p, m, 5, FaceTopology::Open, 2.0)),
             ));
             v.push((
                 format!("{p:?} {m:?} constrained, symmetry x/y"),
-                constrained(p, m, FaceTopology::Symmetry),
+                papers_law(constrained(p, m, FaceTopology::Symmetry)),
             ));
         }
+    }
+    // The conservative law of the averaged modes (recorded when it was introduced).
+    for p in [Packing::Cubic, Packing::Fcc] {
+        let m = RotationMode::Averaged;
+        v.push((
+            format!("{p:?} {m:?} conservative, free agitated"),
+            agitated(p, m, 5, FaceTopology::Open, 2.0),
+        ));
+        v.push((
+            format!("{p:?} {m:?} conservative, constrained, symmetry x/y"),
+            constrained(p, m, FaceTopology::Symmetry),
+        ));
     }
     v
 }
@@ -97,8 +117,10 @@ fn cases() -> Vec<(String, Simulation)> {
 /// once. All twelve re-recorded when the bond passes became a conflict-free scatter (issue
 /// 7): the bonds are stored in blocks by direction, and each automaton sums its bond
 /// forces in the order of the schedule instead of its adjacency order (the same values,
-/// rounded in another order).
-const GOLDEN: [u64; 12] = [
+/// rounded in another order). The averaged cases run the paper's force law (its bits are
+/// unchanged by the conservative law); the last four, the conservative law, were recorded
+/// when it was introduced.
+const GOLDEN: [u64; 16] = [
     0x6b8b6c0720d314af,
     0x24191d4ffb604f64,
     0x77e9a1daa0a1b00a,
@@ -111,6 +133,10 @@ const GOLDEN: [u64; 12] = [
     0xf81b7769fa50b2ce,
     0x8963199f3396e9be,
     0x20b51dfb5ab27d8e,
+    0x99d67ab40c06cb19,
+    0x4f0becce5ce3b4c5,
+    0xbfe94d14ed1b18b6,
+    0xbd19ccd619d26486,
 ];
 
 #[test]
@@ -124,7 +150,7 @@ fn undamped_steps_are_bit_identical_to_the_recorded_ones() {
         println!("{name}: {h:#018x}");
         got.push(h);
     }
-    println!("const GOLDEN: [u64; 12] = {got:#018x?};");
+    println!("const GOLDEN: [u64; 16] = {got:#018x?};");
     let bad: Vec<usize> = (0..got.len()).filter(|&k| got[k] != GOLDEN[k]).collect();
     assert!(
         bad.is_empty(),

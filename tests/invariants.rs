@@ -105,10 +105,11 @@ fn momentum_and_angular_momentum_are_conserved() {
 #[test]
 fn the_papers_averaged_law_does_not_conserve_angular_momentum() {
     // physics.md §3c: the paper's law discards the moments of the tangential forces, so L
-    // is only approximate. This guards against a test above that could not fail.
-    for m in [RotationMode::Averaged, RotationMode::Cosserat] {
+    // is only approximate. This guards against a test above that could not fail. (The
+    // paper's cosserat law keeps the moments of mode b and conserves L.)
+    for m in [RotationMode::Averaged] {
         let mut sys = system(Packing::Cubic, m, [6; 3], [[FaceTopology::Open; 2]; 3]);
-        sys.rotation.conservative = false;
+        sys.set_conservative(false);
         for i in 0..sys.n_real {
             sys.vel.set(i, random_vec(i, 1) * 2.0);
             if m.has_own_dof() {

@@ -536,15 +536,25 @@ fn momentum_and_angular_momentum_are_conserved() {
                 dl / scale_l
             );
             assert!(dp < 1e-12 * scale_p, "{p:?} {mode:?}: Δp = {dp:e}");
-            if mode == RotationMode::Independent {
-                assert!(dl < 1e-11 * scale_l, "{p:?}: ΔL = {dl:e}");
-            }
-            if mode == RotationMode::Averaged {
-                // Moments of the tangential forces are discarded (physics.md §3c): L is not
-                // exactly conserved, which guards the test above against being vacuous.
-                assert!(dl > 1e-9 * scale_l, "{p:?}: ΔL = {dl:e}");
+            if mode != RotationMode::None {
+                // Averaged: the Ω-reaction carries the moments of the tangential forces.
+                assert!(dl < 1e-11 * scale_l, "{p:?} {mode:?}: ΔL = {dl:e}");
             }
         }
+        // The paper's law of the averaged mode discards those moments (physics.md §3c): L
+        // is not exactly conserved, which guards the test above against being vacuous.
+        let mut sim = agitated(p, RotationMode::Averaged, 10, FaceTopology::Open, 2.0);
+        sim.sys.set_conservative(false);
+        let mut sim = Simulation::new(sim.sys, sim.constraints, sim.loads, sim.dt);
+        let l0 = angular_momentum(&sim.sys);
+        for _ in 0..500 {
+            sim.step().unwrap();
+        }
+        let dl = (angular_momentum(&sim.sys) - l0).length();
+        assert!(
+            dl > 1e-9 * l0.length().max(1e-30),
+            "{p:?} paper's law: ΔL = {dl:e}"
+        );
     }
 }
 
@@ -552,20 +562,15 @@ fn momentum_and_angular_momentum_are_conserved() {
 fn energy_drift_of_an_undamped_2d_block() {
     // physics.md §7.2: drift < 1 % over 10⁴ steps at Δt = 0.2 d/vp, measured as the change
     // of the mean over the first and the last 1000 steps (the full-step energy of velocity
-    // Verlet oscillates about the shadow energy). Averaged mode on a periodic block, as in
-    // 3D (free surfaces make its stiffness non-symmetric, docs/physics-notes.md).
+    // Verlet oscillates about the shadow energy). Free faces in every mode (10⁵ steps in
+    // tests/energy_free.rs).
     for p in PACKINGS {
         for mode in MODES {
             for plane in [Plane::Strain, Plane::Stress] {
                 if plane == Plane::Stress && mode != RotationMode::Independent {
                     continue;
                 }
-                let faces = if mode == RotationMode::Averaged {
-                    FaceTopology::Periodic
-                } else {
-                    FaceTopology::Open
-                };
-                let mut sim = agitated(p, mode, 10, faces, 1.0);
+                let mut sim = agitated(p, mode, 10, FaceTopology::Open, 1.0);
                 sim.sys.plane = Some(plane);
                 let e0 = energies(&sim.sys).total();
                 let mut samples = Vec::new();

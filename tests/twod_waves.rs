@@ -167,6 +167,9 @@ struct Bloch2 {
     lambda: f64,
     c_b: f64,
     mode: RotationMode,
+    /// The conservative averaged law: the Ω-reaction (gradient of the shear energy
+    /// through Ω); false for the paper's law.
+    reaction: bool,
 }
 
 impl Bloch2 {
@@ -201,6 +204,7 @@ impl Bloch2 {
             },
             c_b: rot.c_b,
             mode: rot.mode,
+            reaction: rot.has_reaction(),
         }
     }
 
@@ -223,6 +227,8 @@ impl Bloch2 {
         }
         let omega_avg = ang * (1.0 / r2);
         let mut f = [C::default(); 3];
+        // The moment of the tangential forces, which the energy owes to Ω_0.
+        let mut m_omega = C::default();
         for (r, &p) in self.neighbours.iter().zip(&phases) {
             let n = *r / d;
             let du = [u[0] * (p - C::ONE), u[1] * (p - C::ONE)];
@@ -244,10 +250,22 @@ impl Bloch2 {
             let fy = (sigma * n.y + l[1] * (2.0 * g / d)) * s;
             f[0] = f[0] + fx;
             f[1] = f[1] + fy;
+            m_omega = m_omega + (fy * n.x - fx * n.y) * q;
             if self.mode == RotationMode::Independent {
                 // q (n × F)_z + K, K = −S r c_b (θ_i − θ_j).
                 let k_rel = th * (C::ONE - p) * (-s * d * self.c_b);
                 f[2] = f[2] + (fy * n.x - fx * n.y) * q + k_rel;
+            }
+        }
+        if self.reaction && self.mode == RotationMode::Averaged {
+            // Ω_i = Σ (r × Δu)_z / Σ r² enters every bond energy of i: its gradient is
+            // W_i ẑ × r_ij on j and the opposite on i, W = M_Ω/Σ r². At the origin: −W_0 ẑ × r_j
+            // (own Ω) and −p_j W_0 ẑ × r_j (each neighbour's); ẑ × r = (−r_y, r_x).
+            let w = m_omega * (1.0 / r2);
+            for (r, &p) in self.neighbours.iter().zip(&phases) {
+                let wp = w + w * p;
+                f[0] = f[0] + wp * r.y;
+                f[1] = f[1] - wp * r.x;
             }
         }
         f
@@ -427,7 +445,23 @@ fn closed_forms_along_y() {
                         RotationMode::None => close(sw, 4.0 * g * (1.0 - cs), "S none"),
                         RotationMode::Cosserat => unreachable!(),
                         RotationMode::Averaged => {
-                            close(sw, g * (4.0 * (1.0 - cs) - sn * sn), "S averaged")
+                            // The paper's law, and the Ω-reaction of the conservative law:
+                            // −a G sin² s (1 − cos s), a = 1/4 square (as along a cubic
+                            // axis, tests/waves.rs), a = 1/3 hexagonal (fitted from the
+                            // model, the same form to 1e-10 at every s). Hexagonal: the
+                            // phase speed vs(1 + (1/12 − a/4)s² + …) has no s² term.
+                            let mut paper = rotation(mode);
+                            paper.conservative = false;
+                            let pm = Bloch2::new(packing, m, plane, paper);
+                            let sp = pm.omega2(k, 1, 0) * rho * h * h;
+                            close(sp, g * (4.0 * (1.0 - cs) - sn * sn), "S averaged, paper");
+                            let a = if packing == Packing::Hexagonal {
+                                1.0 / 3.0
+                            } else {
+                                0.25
+                            };
+                            let want = g * (4.0 * (1.0 - cs) - sn * sn - a * sn * sn * (1.0 - cs));
+                            close(sw, want, "S averaged, conservative");
                         }
                         RotationMode::Independent => {
                             let km = model.matrix(DVec3::new(0.0, k, 0.0));
@@ -696,6 +730,8 @@ struct Case {
     name: &'static str,
     packing: Packing,
     mode: RotationMode,
+    /// The paper's force law of the averaged mode instead of the conservative one.
+    papers_law: bool,
     plane: Plane,
     wave: Wave,
     /// Propagation axis: 0 = x (along the rows), 1 = y (normal to the rows).
@@ -718,7 +754,8 @@ struct Outcome {
 fn check(case: &Case) -> Outcome {
     let start = Instant::now();
     let m = steel();
-    let rot = rotation(case.mode);
+    let mut rot = rotation(case.mode);
+    rot.conservative = !case.papers_law;
     let axis = case.axis;
     let across = 1 - axis;
     let h = case.packing.layer_spacing_along(axis, D);
@@ -901,6 +938,7 @@ fn along_y(
         name,
         packing,
         mode,
+        papers_law: false,
         plane: Plane::Strain,
         wave,
         axis: 1,
@@ -952,14 +990,34 @@ fn s_wave_hexagonal_independent_rotation() {
 
 #[test]
 fn s_wave_hexagonal_averaged_rotation() {
+    // The paper's law: its lattice correction (+0.77 %) exceeds the tolerance at this
+    // pulse. The conservative law is dispersion-free to O(s²) normal to the rows (Bloch
+    // closed forms above): +0.03 % here, too small to tell from c; it is checked along the
+    // square axis instead (s_wave_square_averaged_conservative).
+    let c = steel().vs();
+    check(&Case {
+        papers_law: true,
+        ..along_y(
+            "S, hex, averaged (paper's law)",
+            Packing::Hexagonal,
+            RotationMode::Averaged,
+            Wave::S,
+            c,
+            20.0,
+        )
+    });
+}
+
+#[test]
+fn s_wave_square_averaged_conservative() {
     let c = steel().vs();
     check(&along_y(
-        "S, hex, averaged",
-        Packing::Hexagonal,
+        "S, square, averaged",
+        Packing::Square,
         RotationMode::Averaged,
         Wave::S,
         c,
-        20.0,
+        8.0,
     ));
 }
 
@@ -1039,6 +1097,7 @@ fn hex_along_x(name: &'static str, mode: RotationMode, wave: Wave, c: f64, pulse
         name,
         packing: Packing::Hexagonal,
         mode,
+        papers_law: false,
         plane: Plane::Strain,
         wave,
         axis: 0,

@@ -351,7 +351,8 @@ struct StrainInputs<'a> {
 struct StrainSums<'a> {
     eps: Shared<'a, 1>,
     spin: Shared<'a, 3>,
-    /// A_i = Σ (r²𝟙 − r⊗r), six numbers per automaton (xx, yy, zz, xy, xz, yz).
+    /// A_i = Σ (r²𝟙 − r⊗r), six numbers per automaton (xx, yy, zz, xy, xz, yz); empty for
+    /// the paper's law, which keeps the A of the initial positions.
     fabric: Shared<'a, 1>,
 }
 
@@ -436,6 +437,8 @@ fn strain_group<const AVERAGE: bool, L: Lane, const CONTIG: bool>(
         // r_ij × (v_j − v_i) is the same seen from either end.
         let spin = r.cross(inp.vel.lanes::<L, CONTIG>(j) - inp.vel.lanes::<L, CONTIG>(i));
         scatter3::<L, CONTIG>(&sums.spin, i, j, valid, n_real, &spin, &spin);
+    }
+    if AVERAGE && sums.fabric.len > 0 {
         let (x, y, z) = (r.x, r.y, r.z);
         let parts = [
             y * y + z * z,
@@ -869,9 +872,19 @@ impl StepKernels {
         } else {
             &mut sys.omega
         };
-        let a_inv = &mut sys.a_inv[..if AVERAGE { n } else { 0 }];
+        // The conservative law uses the A of the current positions (the same A as its
+        // Ω-reaction, which makes the angular momentum balance exact).
+        let current_a = AVERAGE && sys.rotation.has_reaction();
+        let a_sum = current_a;
+        let a_inv: &mut [[f64; 6]] = if AVERAGE {
+            &mut sys.a_inv[..n]
+        } else {
+            &mut []
+        };
         if AVERAGE {
             par_fill(spin_target, n, DVec3::ZERO);
+        }
+        if a_sum {
             a_inv
                 .par_chunks_mut(AUTOMATON_CHUNK)
                 .for_each(|c| c.fill([0.0; 6]));
@@ -880,7 +893,11 @@ impl StepKernels {
             let sums = StrainSums {
                 eps: Shared::scalars(&mut sys.eps_v[..n]),
                 spin: Shared::vectors(spin_target, n),
-                fabric: Shared::scalars(a_inv.as_flattened_mut()),
+                fabric: Shared::scalars(if a_sum {
+                    a_inv.as_flattened_mut()
+                } else {
+                    &mut []
+                }),
             };
             run_phases(t.phases(), |r| strain_task::<AVERAGE, FAST>(&inp, r, &sums));
         }
@@ -890,13 +907,15 @@ impl StepKernels {
             .enumerate()
             .with_min_len(AUTOMATON_CHUNK)
             .for_each(|(i, e)| *e *= inv_v[i]);
-        if AVERAGE {
+        if a_sum {
             a_inv
                 .par_chunks_mut(AUTOMATON_CHUNK)
                 .for_each(|c| c.iter_mut().for_each(|a| *a = symmetric_inverse(*a)));
             for &(i, m) in &sys.a_singular {
                 a_inv[i as usize] = m;
             }
+        }
+        if AVERAGE {
             apply_a_inv(a_inv, spin_target, n);
         }
     }
