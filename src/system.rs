@@ -282,7 +282,7 @@ pub struct System {
     pub a_inv: Vec<[f64; 6]>,
     /// The automata whose initial A is singular (≤ 2 neighbours, or collinear ones), with
     /// the pseudo-inverse of that A: they keep it (a current A would be near-singular).
-    pub a_singular: Vec<(u32, [f64; 6])>,
+    pub a_singular: Vec<SingularA>,
 
     pub ghosts: Vec<Ghost>,
 
@@ -516,7 +516,7 @@ impl System {
     }
 
     /// A_i⁻¹ of the initial positions, and the automata whose A is singular.
-    fn averaging_inverses(&self) -> (Vec<[f64; 6]>, Vec<(u32, [f64; 6])>) {
+    fn averaging_inverses(&self) -> (Vec<[f64; 6]>, Vec<SingularA>) {
         let mut singular = Vec::new();
         let inverses = (0..self.n_real)
             .map(|i| {
@@ -732,6 +732,9 @@ pub fn available_memory() -> Option<(u64, &'static str)> {
     .filter_map(|(b, what)| b.map(|b| (b, what)))
     .min_by_key(|&(b, _)| b)
 }
+
+/// An automaton whose initial A is singular, with the pseudo-inverse of that A.
+pub type SingularA = (u32, [f64; 6]);
 
 /// Whether a symmetric A (xx, yy, zz, xy, xz, yz) ≥ 0 is far from singular: its
 /// determinant above 1e-6 of (tr A/3)³, i.e. no eigenvalue below about 1e-6 of the mean.
