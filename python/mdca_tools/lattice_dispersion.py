@@ -25,9 +25,12 @@ def _cross_matrix(n):
     return np.array([[0.0, -n[2], n[1]], [n[2], 0.0, -n[0]], [-n[1], n[0], 0.0]])
 
 
-def sc_stiffness(k, d, G, lam, mode, c_t=None, c_b=None):
+def sc_stiffness(k, d, G, lam, mode, c_t=None, c_b=None, conservative=True):
     """Stiffness matrix K(k) per automaton (3x3 for none/averaged, 6x6 with the
-    rotations for independent) so that w^2 m U = (K x)_U, w^2 J Th = (K x)_Th."""
+    rotations for independent) so that w^2 m U = (K x)_U, w^2 J Th = (K x)_Th.
+    averaged: `conservative` adds the Omega-reaction of mdca's default law (the
+    gradient of the shear energy through Omega, docs/physics-notes.md); False is
+    the paper's law of physics.md 4.5."""
     c_t = G if c_t is None else c_t
     c_b = G if c_b is None else c_b
     S = d * d
@@ -38,6 +41,10 @@ def sc_stiffness(k, d, G, lam, mode, c_t=None, c_b=None):
     sin_k = np.sin(k * d)
     # averaged mode: Omega = A U with A = (i/2d) sum_a sin(k_a d) [e_a]_x
     A = sum((0.5j / d) * sin_k[a] * _cross_matrix(_AXES[a]) for a in range(3))
+    # averaged, conservative: moment of the tangential forces on i (per U), and the
+    # sum over bonds of (1 + e) d [n]_x, which maps W = M/(4 d^2) to the reaction force
+    moment_u = np.zeros((3, 3), dtype=complex)
+    spread = np.zeros((3, 3), dtype=complex)
     for a in range(3):
         for sign in (1.0, -1.0):
             n = sign * _AXES[a]
@@ -53,6 +60,9 @@ def sc_stiffness(k, d, G, lam, mode, c_t=None, c_b=None):
                 Fth += tang * (-N)
             elif mode == "averaged":
                 Fu = Fu + tang * (-N) @ A
+                tangential = (2 * G * S / d) * (e - 1.0) * Pt + tang * (-N) @ A
+                moment_u += (d / 2) * N @ tangential
+                spread += (1.0 + e) * d * N
             elif mode != "none":
                 raise ValueError(f"unknown rotation mode {mode!r}")
             K[:3, :3] -= Fu
@@ -64,6 +74,9 @@ def sc_stiffness(k, d, G, lam, mode, c_t=None, c_b=None):
                 Mth = Mth - S * d * (c_t * Pn + c_b * Pt) * (1.0 - e)
                 K[3:, :3] -= Mu
                 K[3:, 3:] -= Mth
+    if mode == "averaged" and conservative:
+        # force on i: -sum_b (W_i + W_j) x r_b = sum_b (1 + e) d [n]_x W, W = M/(4 d^2)
+        K[:3, :3] -= spread @ moment_u / (4 * d * d)
     K[:3, :3] += (S * lam / d) * np.outer(sin_k, sin_k)
     return K
 

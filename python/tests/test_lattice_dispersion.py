@@ -16,8 +16,8 @@ D = 2.5e-3
 S = np.array([0.2, 0.52, 0.98, math.pi / 2, math.pi])
 
 
-def speed(direction, pol, mode, s=S):
-    return sc_branch(direction, pol, s, D, RHO, G, LAM, mode) / (np.asarray(s) / D)
+def speed(direction, pol, mode, s=S, **kw):
+    return sc_branch(direction, pol, s, D, RHO, G, LAM, mode, **kw) / (np.asarray(s) / D)
 
 
 def test_physics_table_4_5():
@@ -28,7 +28,18 @@ def test_physics_table_4_5():
              "averaged": [1.0033, 1.0209, 1.0615, 1.1027, 0.9003],
              "independent": [1.0049, 1.0301, 1.0816, 1.1222, 0.9003]}
     for mode, ref in table.items():
-        assert np.allclose(speed([1, 0, 0], [0, 1, 0], mode) / VS, ref, atol=6e-5), mode
+        # physics.md 4.5 is the paper's law of the averaged mode
+        kw = {"conservative": False} if mode == "averaged" else {}
+        assert np.allclose(speed([1, 0, 0], [0, 1, 0], mode, **kw) / VS, ref, atol=6e-5), mode
+
+
+def test_conservative_averaged_s_branch():
+    # The Omega-reaction adds -G sin^2 s (1 - cos s)/4 to rho w^2 d^2 along [100]
+    # (docs/physics-notes.md; the same closed form as the Rust Bloch model)
+    w = sc_branch([1, 0, 0], [0, 1, 0], S, D, RHO, G, LAM, "averaged")
+    c, sn = np.cos(S), np.sin(S)
+    want = G * (4 * (1 - c) - sn**2 - sn**2 * (1 - c) / 4)
+    assert np.allclose(RHO * w**2 * D**2, want, rtol=1e-12)
 
 
 def test_optical_branch_of_own_rotation():
