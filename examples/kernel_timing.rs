@@ -70,6 +70,12 @@ fn main() {
         mdanalysis_compat: false,
     };
     time("frame capture", &mut |s| {
-        std::hint::black_box(mdca::output::capture(&s.sys, &settings, 0, 0.0, 0.0));
+        std::hint::black_box(mdca::output::capture(
+            &s.sys,
+            &settings,
+            0,
+            0.0,
+            &Default::default(),
+        ));
     });
 }

@@ -229,35 +229,97 @@ pub fn kicks(d: &Damping) -> bool {
     matches!(d, Damping::Local { .. } | Damping::Global { .. })
 }
 
-/// A damped half kick `v += h F_damped/m` (and ω), for local and global damping.
-/// Returns false (and does nothing) when the damping does not act in the kicks.
-pub fn kick(sys: &mut System, h: f64) -> bool {
+/// Which half kick: the one leaving a full step (before the drift) or the one arriving at
+/// the next (after the force evaluation).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HalfKick {
+    Leaving,
+    Arriving,
+}
+
+/// Work done by the damping impulse h·d of a half kick, per component: the impulse times
+/// the mean velocity across it. The kick is split as damping then force when leaving a full
+/// step and as force then damping when arriving, so that the force impulses and the drift
+/// between them form an undamped velocity-Verlet step (`energy`); v is the velocity before
+/// the kick, f the force, hm = h/m.
+#[inline(always)]
+fn impulse_work(d: DVec3, f: DVec3, v: DVec3, hm: f64, h: f64, half: HalfKick) -> DVec3 {
+    let before = match half {
+        HalfKick::Leaving => v,
+        HalfKick::Arriving => v + f * hm,
+    };
+    d * (before + d * (0.5 * hm)) * h
+}
+
+/// A local-damping half kick of one velocity: the new velocity and the damping work per
+/// component.
+#[inline(always)]
+fn kicked_local(f: DVec3, v: DVec3, im: f64, h: f64, alpha: f64, half: HalfKick) -> (DVec3, DVec3) {
+    let g = local(f, v, alpha);
+    let hm = h * im;
+    (v + g * hm, impulse_work(g - f, f, v, hm, h, half))
+}
+
+/// A global-damping half kick of one velocity (F − c m v), as `kicked_local`.
+#[inline(always)]
+fn kicked_global(f: DVec3, v: DVec3, im: f64, h: f64, c: f64, half: HalfKick) -> (DVec3, DVec3) {
+    let d = v * (-c / im);
+    (
+        v + (f * im - v * c) * h,
+        impulse_work(d, f, v, h * im, h, half),
+    )
+}
+
+/// The damping work per component of one automaton's half kick (translation with the
+/// inverse mass, rotation with the inverse inertia); zero for a damping outside the kicks.
+pub fn kick_work(d: &Damping, f: DVec3, v: DVec3, im: f64, h: f64, half: HalfKick) -> DVec3 {
+    match *d {
+        Damping::Local { alpha } => kicked_local(f, v, im, h, alpha, half).1,
+        Damping::Global { c } => kicked_global(f, v, im, h, c, half).1,
+        Damping::None | Damping::Pair(_) => DVec3::ZERO,
+    }
+}
+
+/// A damped half kick `v += h F_damped/m` (and ω), for local and global damping. Returns the
+/// work done by the damping impulses on all real automata (unweighted, ≤ 0 up to round-off;
+/// `parts`: at least `soa::chunks(n)` partial sums), or None (and does nothing) when the
+/// damping does not act in the kicks.
+pub fn kick(sys: &mut System, h: f64, half: HalfKick, parts: &mut [f64]) -> Option<f64> {
     let n = sys.n_real;
     let own = sys.rotation.mode.has_own_dof();
+    let sum = |w: DVec3| w.x + w.y + w.z;
     match sys.damping {
         Damping::Local { alpha } => {
             let (f, im) = (&sys.force, &sys.inv_mass);
-            crate::soa::par_map(&mut sys.vel, n, |i, v| {
-                v + local(f.get(i), v, alpha) * (h * im[i])
+            let mut work = crate::soa::par_map_sum(&mut sys.vel, n, parts, |i, v| {
+                let (v, w) = kicked_local(f.get(i), v, im[i], h, alpha, half);
+                (v, sum(w))
             });
             if own {
                 let (m, ij) = (&sys.moment, &sys.inv_inertia);
-                crate::soa::par_map(&mut sys.omega, n, |i, w| {
-                    w + local(m.get(i), w, alpha) * (h * ij[i])
+                work += crate::soa::par_map_sum(&mut sys.omega, n, parts, |i, w| {
+                    let (w, e) = kicked_local(m.get(i), w, ij[i], h, alpha, half);
+                    (w, sum(e))
                 });
             }
-            true
+            Some(work)
         }
         Damping::Global { c } => {
             let (f, im) = (&sys.force, &sys.inv_mass);
-            crate::soa::par_map(&mut sys.vel, n, |i, v| v + (f.get(i) * im[i] - v * c) * h);
+            let mut work = crate::soa::par_map_sum(&mut sys.vel, n, parts, |i, v| {
+                let (v, w) = kicked_global(f.get(i), v, im[i], h, c, half);
+                (v, sum(w))
+            });
             if own {
                 let (m, ij) = (&sys.moment, &sys.inv_inertia);
-                crate::soa::par_map(&mut sys.omega, n, |i, w| w + (m.get(i) * ij[i] - w * c) * h);
+                work += crate::soa::par_map_sum(&mut sys.omega, n, parts, |i, w| {
+                    let (w, e) = kicked_global(m.get(i), w, ij[i], h, c, half);
+                    (w, sum(e))
+                });
             }
-            true
+            Some(work)
         }
-        Damping::None | Damping::Pair(_) => false,
+        Damping::None | Damping::Pair(_) => None,
     }
 }
 

@@ -8,9 +8,14 @@
 //! 4. passes B+C, fused per bond: bond state τ, Δφ, then forces and moments;
 //! 5. external loads at t + Δt;
 //! 6. half kick; constraints at t + Δt; instability check.
+//!
+//! The work of loads and prescribed motions and the work dissipated by damping are booked
+//! along the way (`energy`).
 
 use crate::boundary::{self, Constraints};
 use crate::counters::{Counters, Stage};
+use crate::damping::HalfKick;
+use crate::energy::{Books, Ledger};
 use crate::interaction::StepKernels;
 use crate::loading::ForceLoad;
 use crate::observables::{self, Energies};
@@ -111,16 +116,24 @@ pub struct Simulation {
     pub counters: Counters,
     /// Work done on the body by loads and prescribed motions (symmetry-weighted).
     pub external_work: f64,
+    /// Work done against the damping forces: the energy they took out (symmetry-weighted;
+    /// 0 without damping).
+    pub dissipated_work: f64,
     /// Speeds above this count as a runaway (non-physical strain ~ v/vp ≥ 1).
     pub speed_limit: f64,
     load_weights: Vec<Vec<f64>>,
     prescribed_weights: Vec<Vec<f64>>,
+    /// Per prescribed automaton, the components whose work it books (1 or 0): the prescribed
+    /// ones that no later motion of the same kind takes over. Free components of a roller
+    /// grip are integrated and booked like any free degree of freedom.
+    prescribed_owned: Vec<Vec<DVec3>>,
     // Previous full-step internal force and velocity of prescribed automata, for their work.
     prescribed_prev: Vec<Vec<(DVec3, DVec3)>>,
     prescribed_vhalf: Vec<Vec<DVec3>>,
     /// Positions and rotations of the constrained automata before the fused kick and drift
     /// (preallocated; see `kick_and_drift`).
     constrained_before: Vec<(DVec3, DVec3)>,
+    ledger: Ledger,
 }
 
 impl Simulation {
@@ -144,6 +157,16 @@ impl Simulation {
             .iter()
             .map(|p| vec![DVec3::ZERO; p.automata.len()])
             .collect();
+        let prescribed_owned = owned_components(&constraints);
+        let mut sys = sys;
+        if matches!(sys.damping, crate::damping::Damping::Pair(_)) {
+            // The viscous parts of the forces, for the dissipated work.
+            sys.visc_force = crate::soa::Soa3::zeros(sys.n_real);
+            if sys.rotation.mode.has_own_dof() {
+                sys.visc_moment = crate::soa::Soa3::zeros(sys.n_real);
+            }
+        }
+        let ledger = Ledger::new(&sys, &constraints);
         let speed_limit = sys.material.vp();
         let mut sim = Simulation {
             sys,
@@ -154,12 +177,15 @@ impl Simulation {
             time: 0.0,
             counters: Counters::default(),
             external_work: 0.0,
+            dissipated_work: 0.0,
             speed_limit,
             load_weights,
             prescribed_weights,
+            prescribed_owned,
             prescribed_prev,
             prescribed_vhalf,
             constrained_before: Vec::new(),
+            ledger,
         };
         sim.constraints.apply(&mut sim.sys, 0.0);
         boundary::refresh_ghost_kinematics(&mut sim.sys);
@@ -219,15 +245,40 @@ impl Simulation {
         }
     }
 
-    fn kick(sys: &mut System, h: f64) {
+    /// A half kick; returns the energy that the damping in the kicks took out (0 without).
+    fn kick(sys: &mut System, h: f64, half: HalfKick, ledger: &mut Ledger) -> f64 {
         // Local and global damping act in the kicks (physics.md §7.3); off by default.
-        if crate::damping::kick(sys, h) {
-            return;
+        if crate::damping::kicks(&sys.damping) {
+            let special = ledger.kick_correction(sys, h, half);
+            let all = crate::damping::kick(sys, h, half, ledger.parts()).unwrap_or(0.0);
+            return -(all + special);
         }
         let n = sys.n_real;
         crate::soa::par_add_scaled(&mut sys.vel, n, &sys.force, &sys.inv_mass, h);
         if sys.rotation.mode.has_own_dof() {
             crate::soa::par_add_scaled(&mut sys.omega, n, &sys.moment, &sys.inv_inertia, h);
+        }
+        0.0
+    }
+
+    /// The trapezoid work ½(F_v,n + F_v,n+1)·Δt v_{n+½} of the pair viscosity, one half per
+    /// call (before and after the force evaluation): the energy it takes out.
+    fn book_viscous_work(&mut self) {
+        if self.sys.visc_force.is_empty() {
+            return;
+        }
+        let t0 = std::time::Instant::now();
+        self.dissipated_work -= 0.5 * self.dt * self.ledger.viscous_power(&self.sys);
+        self.counters.add(Stage::Integrate, t0.elapsed());
+    }
+
+    /// The external and dissipated work so far and the shadow correction of the current
+    /// forces (`energy`; one pass over the automata).
+    pub fn books(&self) -> Books {
+        Books {
+            external_work: self.external_work,
+            dissipated_work: self.dissipated_work,
+            shadow_correction: self.ledger.shadow_correction(&self.sys, self.dt),
         }
     }
 
@@ -240,7 +291,10 @@ impl Simulation {
         let h = 0.5 * dt;
         let (sys, cons) = (&mut self.sys, &self.constraints);
         if crate::damping::kicks(&sys.damping) {
-            self.counters.time(Stage::Integrate, || Self::kick(sys, h));
+            let ledger = &mut self.ledger;
+            self.dissipated_work += self.counters.time(Stage::Integrate, || {
+                Self::kick(sys, h, HalfKick::Leaving, ledger)
+            });
             self.counters
                 .time(Stage::Boundary, || cons.apply(sys, t_half));
             self.counters
@@ -314,6 +368,8 @@ impl Simulation {
         let t_half = self.time + 0.5 * dt;
         let t_new = self.time + dt;
         self.kick_and_drift(t_half);
+        // The old viscous forces over this drift (before pass C replaces them).
+        self.book_viscous_work();
         let sys = &mut self.sys;
         self.counters
             .time(Stage::Boundary, || boundary::refresh_ghost_kinematics(sys));
@@ -323,6 +379,7 @@ impl Simulation {
         self.counters.time(Stage::Bonds, || {
             StepKernels::update_bonds_and_forces(sys, dt)
         });
+        self.book_viscous_work();
 
         // Load work: ½(F_n + F_{n+1})·Δx with Δx = Δt v_{n+½}.
         let mut work = 0.0;
@@ -351,20 +408,23 @@ impl Simulation {
         self.add_loads(t_new);
         let sys = &mut self.sys;
         let cons = &self.constraints;
-        self.counters
-            .time(Stage::Integrate, || Self::kick(sys, 0.5 * dt));
+        let ledger = &mut self.ledger;
+        self.dissipated_work += self.counters.time(Stage::Integrate, || {
+            Self::kick(sys, 0.5 * dt, HalfKick::Arriving, ledger)
+        });
         self.counters
             .time(Stage::Boundary, || cons.apply(sys, t_new));
 
         // Work of prescribed motions: ΔKE of the driven automata minus the work of the
         // internal forces on them (exact energy bookkeeping of the constraint).
-        for (((p, prev), w), vh) in self
+        for ((((p, prev), w), vh), own) in self
             .constraints
             .prescribed
             .iter()
             .zip(&mut self.prescribed_prev)
             .zip(&self.prescribed_weights)
             .zip(&self.prescribed_vhalf)
+            .zip(&self.prescribed_owned)
         {
             for (k, &i) in p.automata.iter().enumerate() {
                 let i = i as usize;
@@ -383,8 +443,10 @@ impl Simulation {
                     )
                 };
                 let (f_old, v_old) = prev[k];
-                let dke = 0.5 * m * (v_new.length_squared() - v_old.length_squared());
-                work += w[k] * (dke - 0.5 * (f_old + f_new).dot(vh[k]) * dt);
+                // Only the components this motion prescribes (× 1.0 keeps the bits).
+                let c = own[k];
+                let dke = 0.5 * m * ((v_new * c).length_squared() - (v_old * c).length_squared());
+                work += w[k] * (dke - 0.5 * (f_old + f_new).dot(vh[k] * c) * dt);
                 prev[k] = (f_new, v_new);
             }
         }
@@ -455,4 +517,34 @@ impl Simulation {
     pub fn energies(&self) -> Energies {
         observables::energies(&self.sys)
     }
+}
+
+/// For each prescribed motion and automaton, the components it books (1.0) or not (0.0): the
+/// prescribed ones that no later motion of the same kind (translation or rotation) also
+/// prescribes, since the last one applied holds the velocity.
+fn owned_components(c: &Constraints) -> Vec<Vec<DVec3>> {
+    let mut last = std::collections::HashMap::new();
+    for (k, p) in c.prescribed.iter().enumerate() {
+        for &i in &p.automata {
+            let e = last.entry((i, p.angular)).or_insert([usize::MAX; 3]);
+            for a in 0..3 {
+                if p.components[a] {
+                    e[a] = k;
+                }
+            }
+        }
+    }
+    c.prescribed
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            p.automata
+                .iter()
+                .map(|&i| {
+                    let e = last[&(i, p.angular)];
+                    DVec3::from_array(std::array::from_fn(|a| f64::from(u8::from(e[a] == k))))
+                })
+                .collect()
+        })
+        .collect()
 }

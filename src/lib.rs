@@ -8,6 +8,7 @@ pub mod bench;
 pub mod boundary;
 pub mod counters;
 pub mod damping;
+pub mod energy;
 pub mod integrator;
 pub mod interaction;
 pub mod lattice;

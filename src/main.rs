@@ -329,6 +329,9 @@ fn cmd_run(
         say!("{}", report.performance_line());
         say!("{}", report.counters);
         say!("wrote {} frames to {}", report.frames, file.display());
+        if !matches!(report.outcome, Outcome::Unstable(_)) {
+            say!("{}", report.balance.line(report.dimension == 2));
+        }
     }
     Ok(match report.outcome {
         Outcome::Completed => ExitCode::SUCCESS,

@@ -1,6 +1,7 @@
 //! The run loop: steps, output frames, progress, interruption and the final status.
 
 use crate::counters::{Counters, Stage};
+use crate::energy::Balance;
 use crate::integrator::Instability;
 use crate::output::h5md::{H5mdWriter, OutputError};
 use crate::output::target::Target;
@@ -28,6 +29,10 @@ pub struct RunReport {
     pub counters: Counters,
     pub n_automata: usize,
     pub n_bonds: usize,
+    /// The energy balance at the frames and at the end (the last frame for an unstable run).
+    pub balance: Balance,
+    /// Dimension of the model (2D energies are per unit thickness).
+    pub dimension: usize,
 }
 
 impl RunReport {
@@ -91,20 +96,16 @@ pub fn execute(
     };
     let mut frames = 0u64;
     let mut output_time = Duration::ZERO;
+    let mut balance = Balance::default();
     let mut write_frame = |sim: &crate::integrator::Simulation,
                            writer: &mut H5mdWriter,
                            output_time: &mut Duration|
      -> Result<(), OutputError> {
         let t0 = Instant::now();
         let spare = writer.recycled_frame();
-        let f = output::capture_into(
-            &sim.sys,
-            &setup.output,
-            sim.step,
-            sim.time,
-            sim.external_work,
-            spare,
-        );
+        let books = sim.books();
+        let f = output::capture_into(&sim.sys, &setup.output, sim.step, sim.time, &books, spare);
+        balance.record(sim.step, f.observables[3], &books);
         writer.write(f)?;
         *output_time += t0.elapsed();
         frames += 1;
@@ -160,9 +161,14 @@ pub fn execute(
         ),
     };
     let t0 = Instant::now();
+    // The balance at the last step (an interrupted run may end between frames); an unstable
+    // state is not worth it: its last frame stands.
+    if balance.step != sim.step && !matches!(outcome, Outcome::Unstable(_)) {
+        balance.record(sim.step, sim.energies().total(), &sim.books());
+    }
     // Whatever was sampled after the last frame (an interrupted or unstable run).
     flush_samples(&mut sampling, &mut writer, false)?;
-    writer.finish(status, &message)?;
+    writer.finish(status, &message, &balance)?;
     output_time += t0.elapsed();
     let wall = wall0.elapsed();
     let mut counters = sim.counters.clone();
@@ -175,5 +181,7 @@ pub fn execute(
         counters,
         n_automata: sim.sys.n_real,
         n_bonds: sim.sys.n_bonds(),
+        balance,
+        dimension: sim.sys.dimension(),
     })
 }

@@ -208,6 +208,50 @@ pub fn par_map(t: &mut Soa3, n: usize, f: impl Fn(usize, DVec3) -> DVec3 + Sync)
         });
 }
 
+/// Number of chunks of the parallel element-wise updates for n elements (the length of the
+/// partial-sum buffer of `par_map_sum`).
+pub fn chunks(n: usize) -> usize {
+    n.div_ceil(CHUNK)
+}
+
+/// `par_map` that also sums a per-element value: `(t[i], s_i) = f(i, t[i])`, returns Σ s_i.
+/// Each chunk sums in element order into its slot of `parts` (at least `chunks(n)` long,
+/// preallocated), and the slots are added in order: the sum does not depend on the number
+/// of threads, and nothing is allocated.
+pub fn par_map_sum(
+    t: &mut Soa3,
+    n: usize,
+    parts: &mut [f64],
+    f: impl Fn(usize, DVec3) -> (DVec3, f64) + Sync,
+) -> f64 {
+    let parts = &mut parts[..chunks(n)];
+    let (x, y, z) = (&mut t.x[..n], &mut t.y[..n], &mut t.z[..n]);
+    x.par_chunks_mut(CHUNK)
+        .zip(y.par_chunks_mut(CHUNK))
+        .zip(z.par_chunks_mut(CHUNK))
+        .zip(parts.par_iter_mut())
+        .enumerate()
+        .for_each(|(k, (((x, y), z), part))| {
+            let mut sum = 0.0;
+            for l in 0..x.len() {
+                let (v, s) = f(k * CHUNK + l, DVec3::new(x[l], y[l], z[l]));
+                (x[l], y[l], z[l]) = (v.x, v.y, v.z);
+                sum += s;
+            }
+            *part = sum;
+        });
+    parts.iter().sum()
+}
+
+/// Σ f(i) for i < n in the chunks of `par_map_sum` (same determinism, no allocation).
+pub fn par_sum(n: usize, parts: &mut [f64], f: impl Fn(usize) -> f64 + Sync) -> f64 {
+    let parts = &mut parts[..chunks(n)];
+    parts.par_iter_mut().enumerate().for_each(|(k, part)| {
+        *part = (k * CHUNK..((k + 1) * CHUNK).min(n)).map(&f).sum();
+    });
+    parts.iter().sum()
+}
+
 /// A mutable window of a `Soa3`.
 pub struct Soa3Mut<'a> {
     pub x: &'a mut [f64],

@@ -301,6 +301,11 @@ pub struct System {
 
     /// Damping for quasi-static runs (`Damping::None` unless a scenario asks for it).
     pub damping: Damping,
+    /// Per real automaton, the pair-viscous part of `force` and `moment` (pass C), for the
+    /// dissipated work (`energy`). Empty unless pair viscosity is on: `Simulation::new`
+    /// sizes them (the moment only for modes with an own rotation).
+    pub visc_force: Soa3,
+    pub visc_moment: Soa3,
 }
 
 impl System {
@@ -367,6 +372,8 @@ impl System {
             automaton_weights: Vec::new(),
             bond_weights: Vec::new(),
             damping: Damping::None,
+            visc_force: Soa3::default(),
+            visc_moment: Soa3::default(),
         };
         if rotation.mode.uses_average() {
             sys.a_inv = sys.averaging_inverses();
@@ -562,7 +569,11 @@ impl System {
         let v3 = std::mem::size_of::<DVec3>();
         let n_all = self.pos.len();
         let per_all = n_all * (3 * v3 + 8) + self.omega_macro.len() * v3;
-        let per_real = self.n_real * (3 * v3 + 3 * 8) + self.theta.bytes() + self.a_inv.len() * 48;
+        let per_real = self.n_real * (3 * v3 + 3 * 8)
+            + self.theta.bytes()
+            + self.a_inv.len() * 48
+            + self.visc_force.bytes()
+            + self.visc_moment.bytes();
         let nb = self.n_bonds();
         let per_bond = nb * (8 + 8 + v3)
             + (self.phi.len() + self.tau_couple.len()) * v3
@@ -578,7 +589,8 @@ impl System {
     /// Bytes that the arrays of a system with these counts will hold, before building it:
     /// the accounting of `bytes_per_automaton` (with the adjacency, which the stability
     /// estimate always builds) plus the ghost list. `keep_theta`: an output asks for the
-    /// rotation; `pair_damping`: the pair viscosity keeps 4 coefficients per bond.
+    /// rotation; `pair_damping`: the pair viscosity keeps 4 coefficients per bond and its
+    /// force (and moment) per automaton.
     pub fn estimate_bytes(
         c: &Counts,
         mode: RotationMode,
@@ -592,7 +604,13 @@ impl System {
         let per_all = n_all * (3 * v3 + 8) + if cosserat { n_all * v3 } else { 0 };
         let per_real = n * (3 * v3 + 3 * 8)
             + if keep_theta { n * v3 } else { 0 }
-            + if mode.uses_average() { n * 48 } else { 0 };
+            + if mode.uses_average() { n * 48 } else { 0 }
+            // The viscous force (and moment) per automaton, for the dissipated work.
+            + if pair_damping {
+                n * v3 * (1 + u64::from(mode.has_own_dof()))
+            } else {
+                0
+            };
         let rotational = u64::from(mode.has_own_dof()) + u64::from(cosserat);
         let adjacency = 4 * (n + 1 + 2 * c.real_bonds + c.ghost_bonds);
         let per_bond = nb * (8 + 8 + v3)

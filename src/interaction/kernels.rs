@@ -456,6 +456,9 @@ struct BondOutputs<'a> {
     couple: Shared<'a, 3>,
     force: Shared<'a, 3>,
     moment: Shared<'a, 3>,
+    /// The pair-viscous parts alone (empty unless recorded for the dissipated work).
+    visc_force: Shared<'a, 3>,
+    visc_moment: Shared<'a, 3>,
 }
 
 /// What a bond pass does: update the bond state, and/or add the bond forces.
@@ -627,9 +630,10 @@ fn bond_group<const MODE: u8, const WORK: u8, const VISC: u8, L: Lane, const CON
     }
     if VISC != crate::damping::VISC_OFF {
         let (mut f, mut k) = ([DVec3::ZERO; LANES], [DVec3::ZERO; LANES]);
+        let mut v = [[DVec3::ZERO; 3]; LANES];
         for l in 0..LANES {
             let (il, jl) = (at::<CONTIG>(i, l), at::<CONTIG>(j, l));
-            let (fv, _, kv) = crate::damping::pair_viscous(
+            let (fv, arm, kv) = crate::damping::pair_viscous(
                 &ld(inp.visc, ids[l]),
                 r.lane(l),
                 inp.vel.get(jl) - inp.vel.get(il),
@@ -639,9 +643,19 @@ fn bond_group<const MODE: u8, const WORK: u8, const VISC: u8, L: Lane, const CON
                 own,
             );
             (f[l], k[l]) = (bond.lane(l) + fv, kb.lane(l) + kv);
+            v[l] = [fv, arm, kv];
         }
         bond = Vec3s::from_fn(|l| f[l]);
         kb = Vec3s::from_fn(|l| k[l]);
+        // The viscous parts alone, for the dissipated work (`energy`).
+        if out.visc_force.len != 0 {
+            let [fv, arm, kv] = [0, 1, 2].map(|c| Vec3s::<L>::from_fn(|l| v[l][c]));
+            scatter3::<L, CONTIG>(&out.visc_force, i, j, valid, g.n_real, &fv, &-fv);
+            if own {
+                let m = &out.visc_moment;
+                scatter3::<L, CONTIG>(m, i, j, valid, g.n_real, &(arm + kv), &(arm - kv));
+            }
+        }
     }
     // Newton's third law exactly: the second end takes the negated force.
     let n_real = g.n_real;
@@ -894,12 +908,24 @@ impl StepKernels {
             par_fill(&mut sys.force, n, DVec3::ZERO);
             par_fill(&mut sys.moment, n, DVec3::ZERO);
         }
+        // The viscous parts are kept where `Simulation::new` sized their arrays.
+        let visc_n =
+            if VISC != crate::damping::VISC_OFF && WORK != WORK_UPDATE && sys.visc_force.len() == n
+            {
+                par_fill(&mut sys.visc_force, n, DVec3::ZERO);
+                par_fill(&mut sys.visc_moment, n, DVec3::ZERO);
+                n
+            } else {
+                0
+            };
         let out = BondOutputs {
             tau: Shared::vectors(&mut sys.tau, nb),
             phi: Shared::vectors(&mut sys.phi, nb),
             couple: Shared::vectors(&mut sys.tau_couple, nb),
             force: Shared::vectors(&mut sys.force, n),
             moment: Shared::vectors(&mut sys.moment, n),
+            visc_force: Shared::vectors(&mut sys.visc_force, visc_n),
+            visc_moment: Shared::vectors(&mut sys.visc_moment, visc_n),
         };
         if WORK == WORK_UPDATE {
             // No automaton is written: every task may run at once.

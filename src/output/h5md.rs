@@ -7,6 +7,7 @@
 
 use super::target::{PathError, Target};
 use super::{Field, FieldData, Frame, OBSERVABLES, OutputSettings};
+use crate::energy::Balance;
 use crate::probes::{AttrValue, Block, FixedData, SeriesLayout};
 use glam::DVec3;
 use hdf5::types::VarLenUnicode;
@@ -110,6 +111,7 @@ enum Msg {
     Finish {
         status: String,
         message: String,
+        balance: Box<Balance>,
     },
 }
 
@@ -563,6 +565,28 @@ impl State {
         }
     }
 
+    /// The final figures of the energy balance as attributes of /observables.
+    fn write_balance(&self, b: &Balance) -> hdf5::Result<()> {
+        let obs = self.file.group("observables")?;
+        for (name, v) in [
+            ("energy_balance_error", b.error),
+            ("energy_balance_relative_error", b.relative_error()),
+            ("energy_balance_max_error", b.max_error),
+            ("energy_balance_bound", b.bound),
+            ("energy_balance_scale", b.scale),
+        ] {
+            f64_attr(&obs, name, v)?;
+        }
+        obs.new_attr::<i64>()
+            .shape(())
+            .create("energy_balance_step")?
+            .write_scalar(&(b.step as i64))?;
+        obs.new_attr::<u8>()
+            .shape(())
+            .create("energy_balance_met")?
+            .write_scalar(&u8::from(b.met()))
+    }
+
     fn finish(&mut self, status: &str, message: &str) -> hdf5::Result<()> {
         self.parameters.attr("status")?.write_scalar(&vlu(status))?;
         self.parameters
@@ -796,8 +820,13 @@ fn run(
                 state.target.publish()?;
                 let _ = done.send(());
             }
-            Msg::Finish { status, message } => {
+            Msg::Finish {
+                status,
+                message,
+                balance,
+            } => {
                 state.target.publish()?;
+                state.write_balance(&balance).map_err(|e| state.fail(e))?;
                 state.finish(&status, &message).map_err(|e| state.fail(e))?;
                 return Ok(());
             }
@@ -904,12 +933,19 @@ impl H5mdWriter {
         }
     }
 
-    /// Record the final status and wait for every queued frame to be written.
-    pub fn finish(mut self, status: &str, message: &str) -> Result<(), OutputError> {
+    /// Record the final status and energy balance and wait for every queued frame to be
+    /// written.
+    pub fn finish(
+        mut self,
+        status: &str,
+        message: &str,
+        balance: &Balance,
+    ) -> Result<(), OutputError> {
         if let Some(tx) = self.tx.take() {
             let _ = tx.send(Msg::Finish {
                 status: status.into(),
                 message: message.into(),
+                balance: Box::new(balance.clone()),
             });
         }
         match self.handle.take().map(|h| h.join()) {

@@ -4,6 +4,7 @@
 pub mod h5md;
 pub mod target;
 
+use crate::energy::Books;
 use crate::observables::{self, Energies};
 use crate::system::System;
 use rayon::prelude::*;
@@ -86,13 +87,15 @@ pub enum FieldData {
     F64(Vec<f64>),
 }
 
-/// Observables sampled with every frame.
-pub const OBSERVABLES: [(&str, &str); 5] = [
+/// Observables sampled with every frame (the last three are the `energy::Books`).
+pub const OBSERVABLES: [(&str, &str); 7] = [
     ("kinetic_energy", "J"),
     ("rotational_energy", "J"),
     ("elastic_energy", "J"),
     ("total_energy", "J"),
     ("external_work", "J"),
+    ("dissipated_work", "J"),
+    ("shadow_correction", "J"),
 ];
 
 /// One output frame.
@@ -101,7 +104,7 @@ pub struct Frame {
     pub step: u64,
     pub time: f64,
     pub fields: Vec<FieldData>,
-    pub observables: [f64; 5],
+    pub observables: [f64; 7],
 }
 
 fn flatten(
@@ -177,8 +180,14 @@ fn interleave(
 }
 
 /// Capture a frame of the real automata.
-pub fn capture(sys: &System, settings: &OutputSettings, step: u64, time: f64, work: f64) -> Frame {
-    capture_into(sys, settings, step, time, work, None)
+pub fn capture(
+    sys: &System,
+    settings: &OutputSettings,
+    step: u64,
+    time: f64,
+    books: &Books,
+) -> Frame {
+    capture_into(sys, settings, step, time, books, None)
 }
 
 /// Capture a frame, reusing the buffers of a written one.
@@ -187,7 +196,7 @@ pub fn capture_into(
     settings: &OutputSettings,
     step: u64,
     time: f64,
-    work: f64,
+    books: &Books,
     spare: Option<Frame>,
 ) -> Frame {
     let n = sys.n_real;
@@ -219,6 +228,14 @@ pub fn capture_into(
         step,
         time,
         fields,
-        observables: [e.kinetic, e.rotational, e.elastic, e.total(), work],
+        observables: [
+            e.kinetic,
+            e.rotational,
+            e.elastic,
+            e.total(),
+            books.external_work,
+            books.dissipated_work,
+            books.shadow_correction,
+        ],
     }
 }
