@@ -5,13 +5,15 @@
 //! Velocity Verlet changes the kinetic energy of a free degree of freedom over a step by
 //! exactly the trapezoid work ½(F_n + F_{n+1})·Δx of its force over the drift Δx = Δt v_{n+½}
 //! plus the change of (Δt²/8)|F|²/m. Summed over the free degrees of freedom this is
-//! `shadow_correction`, B = (Δt²/8)(Σ|F|²/m + Σ|M|²/J). The trapezoid work of the elastic
-//! forces is minus the change of the elastic energy for a linear law, that of the loads is
+//! `shadow_correction`, B = (Δt²/8)(Σ|F|²/m + Σ|M|²/J). The trapezoid work of the loads is
 //! the external work W (`integrator`), that of the pair viscosity is booked here as
 //! dissipated work D, and so are the damping impulses of the kicks (the impulse times the
-//! mean velocity across it, `damping::kick`). Prescribed components book their kinetic
-//! energy change into W. So the balance error e = E + D − W − E(0) equals B(t) − B(0) up to
-//! the nonlinearity of the law, and |e(t)| ≤ max(B(t), B(0)).
+//! mean velocity across it, `damping::kick`); prescribed components book their kinetic
+//! energy change into W. So the balance error e = E + D − W − E(0) is B(t) − B(0) plus what
+//! the trapezoid work of the elastic forces misses of the change of the elastic energy: 0
+//! for a linear law, independent of Δt and of the order of the bond strain times the energy
+//! for the MCA law (its tangential and rotational parts are hypoelastic). The bound is
+//! therefore max B + (ŝ + 1e-12)·scale, ŝ the largest bond strain (`Balance`).
 
 use crate::boundary::Constraints;
 use crate::damping::HalfKick;
@@ -117,6 +119,21 @@ impl Ledger {
         0.125 * dt * dt * (sum + correction)
     }
 
+    /// The largest strain amplitude of a bond, max_b √(U_b / (G S r0)): |ε| of a stretched
+    /// bond, |τ|/2G of a sheared one (one pass over the bonds, at frames).
+    pub fn max_bond_strain(&self, sys: &System) -> f64 {
+        use rayon::prelude::*;
+        let p = crate::interaction::mca_elastic::ElasticParams::of(sys);
+        // The maximum does not depend on the order of the reduction.
+        (0..sys.n_bonds())
+            .into_par_iter()
+            .map(|b| {
+                let u = crate::observables::bond_energy_of(sys, &p, b).max(0.0);
+                (u / (p.shear_modulus * sys.area[b] * sys.r0[b])).sqrt()
+            })
+            .reduce(|| 0.0, f64::max)
+    }
+
     /// Σ w (F_v·v + M_v·ω): the power of the pair-viscous forces and moments of the last
     /// force evaluation at the current (half-step) velocities, symmetry-weighted; 0 when
     /// `System::visc_force` is not kept. Constrained components have zero velocity or belong
@@ -176,22 +193,33 @@ pub struct Books {
     pub external_work: f64,
     pub dissipated_work: f64,
     pub shadow_correction: f64,
+    /// The largest strain amplitude of a bond (`Ledger::max_bond_strain`).
+    pub max_bond_strain: f64,
 }
 
-/// The balance of a run, followed frame by frame.
+/// Round-off allowance of the balance, relative to its scale.
+const ROUND_OFF: f64 = 1e-12;
+
+/// The balance of a run, followed frame by frame: e = E + D − W − E(0) against the bound
+/// max B + (ŝ + 1e-12)·scale, with the running maxima of the shadow correction B, of the
+/// bond strain ŝ and of the scale max(|W|, E, E(0), D) (docs/physics-notes.md).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Balance {
     /// E at the first record.
     pub initial_energy: f64,
-    /// B at the first record.
-    pub initial_bound: f64,
-    /// The largest B and |e| recorded.
-    pub bound: f64,
+    /// The largest B recorded: the bound from the time step.
+    pub bound_verlet: f64,
+    /// The largest ŝ recorded, and (ŝ + 1e-12)·scale: the allowance for the law's nonlinearity.
+    pub max_bond_strain: f64,
+    pub bound_nonlinear: f64,
+    /// The largest |e| recorded.
     pub max_error: f64,
-    /// The last record: step, e, and the scale max(|W|, E, E(0), D).
+    /// The last record: step, e, scale.
     pub step: u64,
     pub error: f64,
     pub scale: f64,
+    /// Whether every record had |e| within the bound of its time.
+    pub met: bool,
     records: u64,
 }
 
@@ -200,28 +228,36 @@ impl Balance {
     pub fn record(&mut self, step: u64, total: f64, b: &Books) {
         if self.records == 0 {
             self.initial_energy = total;
-            self.initial_bound = b.shadow_correction;
+            self.met = true;
         }
         self.records += 1;
         let e = total + b.dissipated_work - b.external_work - self.initial_energy;
         self.step = step;
         self.error = e;
-        self.bound = self.bound.max(b.shadow_correction);
-        // NaN propagates (an unstable state): the bound is then not met.
+        self.scale = self
+            .scale
+            .max(b.external_work.abs())
+            .max(total)
+            .max(self.initial_energy)
+            .max(b.dissipated_work);
+        self.bound_verlet = self.bound_verlet.max(b.shadow_correction);
+        self.max_bond_strain = self.max_bond_strain.max(b.max_bond_strain);
+        self.bound_nonlinear = (self.max_bond_strain + ROUND_OFF) * self.scale;
+        // NaN (an unstable state) fails.
+        self.met &= e.abs() <= self.bound();
         self.max_error = if e.is_nan() {
             f64::NAN
         } else {
             self.max_error.max(e.abs())
         };
-        self.scale = b
-            .external_work
-            .abs()
-            .max(total)
-            .max(self.initial_energy)
-            .max(b.dissipated_work);
     }
 
-    /// |e| / max(|W|, E, E(0), D) at the last record (0 for a body that never moved).
+    /// The bound at the last record.
+    pub fn bound(&self) -> f64 {
+        self.bound_verlet + self.bound_nonlinear
+    }
+
+    /// |e| / scale at the last record (0 for a body that never moved).
     pub fn relative_error(&self) -> f64 {
         if self.scale > 0.0 {
             self.error.abs() / self.scale
@@ -230,28 +266,31 @@ impl Balance {
         }
     }
 
-    /// Whether every recorded |e| stays within the bound from the time step.
-    pub fn met(&self) -> bool {
-        self.max_error <= self.bound
-    }
-
     /// One line for the end of `mdca run`.
     pub fn line(&self, two_d: bool) -> String {
         let j = if two_d { "J/m" } else { "J" };
+        let above = if self.met {
+            String::new()
+        } else {
+            format!(
+                "; ABOVE the bound (largest |E + D - W - E0| over the frames {} {j})",
+                short(self.max_error)
+            )
+        };
         format!(
-            "energy balance: |E + D - W - E0| = {} {j} = {} of max(|W|, E, E0, D) at step {}; largest over the frames {} {j}, {} the bound from the time step {} {j}",
-            num_short(self.error.abs()),
-            num_short(self.relative_error()),
+            "energy balance at step {}: |E + D - W - E0| = {} {j} = {} of max(|W|, E, E0, D); bound {} {j} = dt^2 term {} {j} + nonlinearity of the law {} {j}{above}",
             self.step,
-            num_short(self.max_error),
-            if self.met() { "within" } else { "ABOVE" },
-            num_short(self.bound),
+            short(self.error.abs()),
+            short(self.relative_error()),
+            short(self.bound()),
+            short(self.bound_verlet),
+            short(self.bound_nonlinear),
         )
     }
 }
 
 /// Three significant digits.
-fn num_short(v: f64) -> String {
+fn short(v: f64) -> String {
     if v == 0.0 || !v.is_finite() {
         format!("{v}")
     } else {

@@ -272,13 +272,15 @@ impl Simulation {
         self.counters.add(Stage::Integrate, t0.elapsed());
     }
 
-    /// The external and dissipated work so far and the shadow correction of the current
-    /// forces (`energy`; one pass over the automata).
+    /// The external and dissipated work so far, the shadow correction of the current forces
+    /// and the largest bond strain (`energy`; one pass over the automata and one over the
+    /// bonds).
     pub fn books(&self) -> Books {
         Books {
             external_work: self.external_work,
             dissipated_work: self.dissipated_work,
             shadow_correction: self.ledger.shadow_correction(&self.sys, self.dt),
+            max_bond_strain: self.ledger.max_bond_strain(&self.sys),
         }
     }
 

@@ -78,32 +78,7 @@ pub fn energies(sys: &System) -> Energies {
             .collect();
         parts.iter().sum::<f64>()
     };
-    let bond = |b: usize| {
-        let r = sys.pair_vector(b);
-        let len = r.length();
-        let phi = if own { Some(sys.phi.get(b)) } else { None };
-        // Cosserat: the total τ + τ_c with compliance r/(2G), plus the couple part's excess
-        // compliance r/(2α_c) − r/(2G). Exactly mode b at α_c = G (one spring), mode c at
-        // α_c = 0 (τ_c stays 0), and close to the micropolar split G|sym|² + α|skew|² for
-        // α_c ≪ G. Neither the plain total nor the plain split τ²/4G + τ_c²/4α_c balances
-        // the work of a rotation drive at both ends (docs/physics-notes.md).
-        let couple_excess = match sys.tau_couple.try_get(b) {
-            Some(c) if sys.rotation.alpha_c > 0.0 => {
-                let a = sys.rotation.alpha_c;
-                sys.area[b] * sys.r0[b] * c.length_squared() * (0.25 / a - 0.25 / p.shear_modulus)
-            }
-            _ => 0.0,
-        };
-        bond_energy(
-            &p,
-            len,
-            sys.r0[b],
-            sys.area[b],
-            sys.shear_stress(b),
-            phi,
-            r / len,
-        ) + couple_excess
-    };
+    let bond = |b: usize| bond_energy_of(sys, &p, b);
     let aw = &sys.automaton_weights;
     Energies {
         kinetic: square_sum(&sys.vel, &sys.inv_mass) + weight_correction(aw, kin),
@@ -117,6 +92,36 @@ pub fn energies(sys: &System) -> Energies {
             + crate::interaction::StepKernels::bond_energy(sys)
             + weight_correction(&sys.bond_weights, bond),
     }
+}
+
+/// Elastic energy of bond b (unweighted): normal, shear and relative-rotation parts, and in
+/// cosserat mode the couple part's excess compliance.
+pub fn bond_energy_of(sys: &System, p: &ElasticParams, b: usize) -> f64 {
+    let own = sys.rotation.mode.has_own_dof();
+    let r = sys.pair_vector(b);
+    let len = r.length();
+    let phi = if own { Some(sys.phi.get(b)) } else { None };
+    // Cosserat: the total τ + τ_c with compliance r/(2G), plus the couple part's excess
+    // compliance r/(2α_c) − r/(2G). Exactly mode b at α_c = G (one spring), mode c at
+    // α_c = 0 (τ_c stays 0), and close to the micropolar split G|sym|² + α|skew|² for
+    // α_c ≪ G. Neither the plain total nor the plain split τ²/4G + τ_c²/4α_c balances
+    // the work of a rotation drive at both ends (docs/physics-notes.md).
+    let couple_excess = match sys.tau_couple.try_get(b) {
+        Some(c) if sys.rotation.alpha_c > 0.0 => {
+            let a = sys.rotation.alpha_c;
+            sys.area[b] * sys.r0[b] * c.length_squared() * (0.25 / a - 0.25 / p.shear_modulus)
+        }
+        _ => 0.0,
+    };
+    bond_energy(
+        p,
+        len,
+        sys.r0[b],
+        sys.area[b],
+        sys.shear_stress(b),
+        phi,
+        r / len,
+    ) + couple_excess
 }
 
 /// Total linear momentum of the real automata (no symmetry weights).

@@ -6,9 +6,10 @@ Usage: python3 tests/check_h5md.py OUT.h5 SCENARIO.toml
 Checks the H5MD structure (/h5md, /particles/automata, /connectivity, /observables,
 /parameters), the probes (`[[probe]]`) and loading diagrams (`boundary_<face>`, `load_<k>`)
 under /observables with their own step/time, the hard links of step/time, dtypes, chunking and units, that the stored
-scenario equals the scenario file, that time = step * dt, and the energy balance of an
-undamped elastic run. Prints a short summary and exits 0 when everything holds; prints every
-failed check and exits 1 otherwise (2 when the arguments or imports are wrong).
+scenario equals the scenario file, that time = step * dt, and the energy balance (total +
+dissipated - external work, against the bound stored in /observables@energy_balance_bound).
+Prints a short summary and exits 0 when everything holds; prints every failed check and
+exits 1 otherwise (2 when the arguments or imports are wrong).
 """
 
 import sys
@@ -39,7 +40,12 @@ OBSERVABLES = [
     "elastic_energy",
     "total_energy",
     "external_work",
+    "dissipated_work",
+    "shadow_correction",
+    "max_bond_strain",
 ]
+# Dimensionless observables carry no unit.
+UNITLESS = {"max_bond_strain"}
 
 
 class Checker:
@@ -304,7 +310,7 @@ def validate(c, f, path, scenario_path, scenario_text):
         c.check(v.shape == (tf,), f"{key}/value has shape {v.shape}, expected ({tf},)")
         c.check(o["step"] == g[f"{first}/step"], f"{key}/step is not a hard link of {first}/step")
         c.check(o["time"] == g[f"{first}/time"], f"{key}/time is not a hard link of {first}/time")
-        e_unit = "J m-1" if two_d else "J"
+        e_unit = "" if name in UNITLESS else "J m-1" if two_d else "J"
         c.check(as_str(v.attrs.get("unit", "")) == e_unit, f"{key}/value@unit is not '{e_unit}'")
         obs[name] = v[:]
     if len(obs) == len(OBSERVABLES):
@@ -316,16 +322,45 @@ def validate(c, f, path, scenario_path, scenario_text):
             np.allclose(parts, total, rtol=1e-9, atol=1e-300),
             "total_energy != kinetic + rotational + elastic",
         )
+        dissipated = obs["dissipated_work"]
+        c.check(damped or np.all(dissipated == 0.0), "dissipated_work is not 0 without damping")
+        c.check(np.all(np.diff(dissipated) >= -1e-12 * max(1e-300, float(np.max(np.abs(dissipated))))),
+                "dissipated_work decreases")
         scale = float(np.max(np.abs(work)))
         if c.check(scale > 0, "external_work is zero at every frame: nothing loaded the body"):
-            # With damping energy is dissipated: it may fall below the work, never rise above.
-            gap = total - work if damped else np.abs(total - work)
+            gap = np.abs(total + dissipated - work)
             k = int(np.argmax(gap))
             c.check(
                 gap[k] <= 1e-2 * scale,
                 f"energy balance broken at frame {k} (step {step[k]}): total {total[k]:.6e} J, "
-                f"external work {work[k]:.6e} J, gap {gap[k] / scale:.3e} of max work",
+                f"external work {work[k]:.6e} J, dissipated {dissipated[k]:.6e} J, "
+                f"gap {gap[k] / scale:.3e} of max work",
             )
+        # The final figures (docs/output.md): the bound recomputed from the series.
+        a = f["observables"].attrs
+        names = ["error", "relative_error", "max_error", "bound", "bound_verlet",
+                 "bound_nonlinear", "max_bond_strain", "scale", "step", "met"]
+        if c.check(all(f"energy_balance_{n}" in a for n in names),
+                   "/observables@energy_balance_* attributes are missing"):
+            e = total + dissipated - work - total[0]
+            sc = np.maximum.accumulate(np.maximum.reduce(
+                [np.abs(work), total, np.full_like(total, total[0]), dissipated]))
+            bound = (np.maximum.accumulate(obs["shadow_correction"])
+                     + (np.maximum.accumulate(obs["max_bond_strain"]) + 1e-12) * sc)
+            status = as_str(f["parameters"].attrs.get("status", ""))
+            if status == "completed":
+                c.check(int(a["energy_balance_step"]) == int(step[-1]),
+                        "energy_balance_step is not the last frame of a completed run")
+                c.check(np.isclose(a["energy_balance_error"], e[-1], rtol=1e-9, atol=1e-30),
+                        f"energy_balance_error {a['energy_balance_error']} != {e[-1]}")
+                c.check(np.isclose(a["energy_balance_bound"], bound[-1], rtol=1e-9, atol=1e-30),
+                        f"energy_balance_bound {a['energy_balance_bound']} != {bound[-1]}")
+                met = bool(np.all(np.abs(e) <= bound))
+                c.check(int(a["energy_balance_met"]) == int(met),
+                        "energy_balance_met disagrees with the series")
+            c.check(int(a["energy_balance_met"]) == 1 or status == "unstable",
+                    f"the energy balance misses its bound: |e| = {a['energy_balance_max_error']:.3e} "
+                    f"> {a['energy_balance_bound']:.3e}")
 
     series = check_series(c, f, doc, n, x0[:], g["box"], dt, steps, mdanalysis)
 
@@ -337,7 +372,8 @@ def validate(c, f, path, scenario_path, scenario_text):
     gap = ""
     if len(obs) == len(OBSERVABLES):
         s = float(np.max(np.abs(obs["external_work"])))
-        gap = f", energy gap <= {np.max(np.abs(obs['total_energy'] - obs['external_work'])) / s:.2e} of max work"
+        e = obs["total_energy"] + obs["dissipated_work"] - obs["external_work"]
+        gap = f", energy gap <= {np.max(np.abs(e - e[0])) / s:.2e} of max work"
     print(
         f"check_h5md: {path}: ok: H5MD 1.1, {n} automata, {len(b)} bonds, {tf} frames of "
         f"{', '.join(fields)}, dt = {dt:.6e} s, status {status}{gap}; {series}"

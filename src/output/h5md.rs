@@ -424,7 +424,9 @@ impl State {
             } else {
                 unit
             };
-            str_attr(&v, "unit", unit)?;
+            if !unit.is_empty() {
+                str_attr(&v, "unit", unit)?;
+            }
             observables.push(v);
         }
 
@@ -572,7 +574,10 @@ impl State {
             ("energy_balance_error", b.error),
             ("energy_balance_relative_error", b.relative_error()),
             ("energy_balance_max_error", b.max_error),
-            ("energy_balance_bound", b.bound),
+            ("energy_balance_bound", b.bound()),
+            ("energy_balance_bound_verlet", b.bound_verlet),
+            ("energy_balance_bound_nonlinear", b.bound_nonlinear),
+            ("energy_balance_max_bond_strain", b.max_bond_strain),
             ("energy_balance_scale", b.scale),
         ] {
             f64_attr(&obs, name, v)?;
@@ -584,7 +589,7 @@ impl State {
         obs.new_attr::<u8>()
             .shape(())
             .create("energy_balance_met")?
-            .write_scalar(&u8::from(b.met()))
+            .write_scalar(&u8::from(b.met))
     }
 
     fn finish(&mut self, status: &str, message: &str) -> hdf5::Result<()> {

@@ -87,8 +87,9 @@ pub enum FieldData {
     F64(Vec<f64>),
 }
 
-/// Observables sampled with every frame (the last three are the `energy::Books`).
-pub const OBSERVABLES: [(&str, &str); 7] = [
+/// Observables sampled with every frame (the last four are the `energy::Books`); "" is
+/// dimensionless.
+pub const OBSERVABLES: [(&str, &str); 8] = [
     ("kinetic_energy", "J"),
     ("rotational_energy", "J"),
     ("elastic_energy", "J"),
@@ -96,6 +97,7 @@ pub const OBSERVABLES: [(&str, &str); 7] = [
     ("external_work", "J"),
     ("dissipated_work", "J"),
     ("shadow_correction", "J"),
+    ("max_bond_strain", ""),
 ];
 
 /// One output frame.
@@ -104,7 +106,7 @@ pub struct Frame {
     pub step: u64,
     pub time: f64,
     pub fields: Vec<FieldData>,
-    pub observables: [f64; 7],
+    pub observables: [f64; 8],
 }
 
 fn flatten(
@@ -236,6 +238,7 @@ pub fn capture_into(
             books.external_work,
             books.dissipated_work,
             books.shadow_correction,
+            books.max_bond_strain,
         ],
     }
 }
