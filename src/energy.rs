@@ -297,3 +297,85 @@ fn short(v: f64) -> String {
         format!("{v:.2e}")
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::boundary::PrescribedMotion;
+    use crate::lattice::{FaceTopology, Lattice, LatticeSpec, Packing};
+    use crate::loading::TimeFunction;
+    use crate::rotation::{Inertia, Rotation, RotationMode};
+
+    fn block(mode: RotationMode) -> System {
+        let lat = Lattice::build(&LatticeSpec {
+            packing: Packing::Cubic,
+            size: 1e-3,
+            origin: DVec3::ZERO,
+            layers: [2, 2, 2],
+            faces: [[FaceTopology::Open; 2]; 3],
+        })
+        .unwrap();
+        let m = crate::material::preset("steel").unwrap();
+        let g = m.shear_modulus;
+        let rotation = Rotation {
+            mode,
+            c_t: g,
+            c_b: g,
+            inertia: Inertia::Cube,
+            alpha_c: g,
+        };
+        System::from_lattice(&lat, m, rotation)
+    }
+
+    #[test]
+    fn constrained_components_and_weights_leave_the_free_degrees_of_freedom() {
+        let sys = block(RotationMode::Independent);
+        let motion = |automata: Vec<u32>, angular, components| PrescribedMotion {
+            automata,
+            value: DVec3::X,
+            function: TimeFunction::SmoothRamp { rise: 1e-6 },
+            start: 0.0,
+            angular,
+            components,
+        };
+        let c = Constraints {
+            fixed: vec![0],
+            prescribed: vec![
+                motion(vec![1], false, [true, false, false]),
+                motion(vec![2], true, [true; 3]),
+            ],
+            on_plane: vec![(3, 0b001)],
+        };
+        let l = Ledger::new(&sys, &c);
+        let (o, z) = (DVec3::ZERO, -DVec3::ONE);
+        assert_eq!(
+            l.special,
+            vec![
+                (0, z, z),
+                (1, DVec3::new(-1.0, 0.0, 0.0), o),
+                (2, o, z),
+                // On a plane ⊥ x: v_x = 0 and ω_y = ω_z = 0.
+                (3, DVec3::new(-1.0, 0.0, 0.0), DVec3::new(0.0, -1.0, -1.0)),
+            ]
+        );
+    }
+
+    #[test]
+    fn the_balance_holds_each_record_to_the_bound_of_its_time() {
+        let books = |w: f64, b: f64, s: f64| Books {
+            external_work: w,
+            dissipated_work: 0.0,
+            shadow_correction: b,
+            max_bond_strain: s,
+        };
+        let mut bal = Balance::default();
+        bal.record(0, 0.0, &books(0.0, 0.0, 0.0));
+        bal.record(10, 1.0 + 2e-3, &books(1.0, 1e-3, 1e-3));
+        // e = 2e-3 ≤ B + (ŝ + 1e-12)·scale, scale = E = 1.002: met.
+        assert!(bal.met, "{}", bal.line(false));
+        assert!((bal.bound() - (1e-3 + (1e-3 + 1e-12) * 1.002)).abs() < 1e-15);
+        bal.record(20, 1.0 + 3e-3, &books(1.0, 1e-4, 1e-4));
+        assert!(!bal.met && bal.max_error > 2.9e-3, "{}", bal.line(false));
+        assert!(bal.line(false).contains("ABOVE the bound"));
+    }
+}

@@ -330,7 +330,7 @@ fn run_scenario(dir: &Path, name: &str, extra: &[&str]) -> Run {
     let text = std::fs::read_to_string(cli_common::scenario(&format!("{name}.toml"))).unwrap();
     Run {
         name: name.to_string(),
-        damped: text.contains("[damping]"),
+        damped: text.contains("[damping]") || extra.iter().any(|s| s.starts_with("damping=")),
         total: read(&f, "total_energy"),
         work: read(&f, "external_work"),
         dissipated: read(&f, "dissipated_work"),
@@ -415,4 +415,30 @@ fn the_verlet_term_is_needed_and_falls_as_dt_squared() {
         (3.5..4.5).contains(&ratio),
         "quick: e(0.2 d/vp) / e(0.1 d/vp) = {ratio:.3}, expected 4"
     );
+}
+
+#[test]
+fn damping_in_the_kicks_balances_with_grips_and_symmetry_planes() {
+    // The scenarios use pair viscosity; local and global damping act in the kicks, where
+    // constrained components and the symmetry weights (FCC automata on the planes count ½)
+    // are corrected for.
+    let dir = cli_common::tempdir();
+    for (name, damping) in [
+        ("uniaxial_tension", r#"damping={type="local", alpha=0.5}"#),
+        (
+            "uniaxial_tension",
+            r#"damping={type="global", c="2e4 1/s"}"#,
+        ),
+        ("lamb_fcc", r#"damping={type="global", c="2e4 1/s"}"#),
+    ] {
+        let r = run_scenario(dir.path(), name, &[damping]);
+        let (with, without) = (r.worst(true, 1.0), r.worst(false, 1.0));
+        println!("{name} {damping}: |e|/bound {with:.3}, without D {without:.3}");
+        assert_eq!(r.attr_met, 1, "{name} {damping}: energy_balance_met is 0");
+        assert!(with <= 1.0, "{name} {damping}: |e| above the bound");
+        assert!(
+            without > 2.0,
+            "{name} {damping}: without D only {without:.3}"
+        );
+    }
 }
