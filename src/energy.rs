@@ -29,7 +29,7 @@ pub struct Ledger {
     /// constrained component has weight 0: it does not move (fixed, symmetry plane) or its
     /// energy is booked as external work (prescribed).
     special: Vec<(u32, DVec3, DVec3)>,
-    /// Partial sums of fixed chunks (`soa::par_sum`), preallocated.
+    /// Partial sums of fixed chunks (`soa::par_dot`), preallocated.
     parts: Vec<f64>,
 }
 
@@ -150,7 +150,10 @@ impl Ledger {
             let p = fv.get(i).dot(v.get(i));
             if own { p + mv.get(i).dot(w.get(i)) } else { p }
         };
-        let sum = crate::soa::par_sum(n, &mut self.parts, power);
+        let mut sum = crate::soa::par_dot(fv, v, n, &mut self.parts);
+        if own {
+            sum += crate::soa::par_dot(mv, w, n, &mut self.parts);
+        }
         let correction: f64 = sys
             .automaton_weights
             .iter()

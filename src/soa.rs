@@ -243,11 +243,18 @@ pub fn par_map_sum(
     parts.iter().sum()
 }
 
-/// Σ f(i) for i < n in the chunks of `par_map_sum` (same determinism, no allocation).
-pub fn par_sum(n: usize, parts: &mut [f64], f: impl Fn(usize) -> f64 + Sync) -> f64 {
+/// Σ a[i]·b[i] for i < n in the chunks of `par_map_sum` (same determinism, no allocation).
+pub fn par_dot(a: &Soa3, b: &Soa3, n: usize, parts: &mut [f64]) -> f64 {
     let parts = &mut parts[..chunks(n)];
+    let (ax, ay, az) = (&a.x[..n], &a.y[..n], &a.z[..n]);
+    let (bx, by, bz) = (&b.x[..n], &b.y[..n], &b.z[..n]);
     parts.par_iter_mut().enumerate().for_each(|(k, part)| {
-        *part = (k * CHUNK..((k + 1) * CHUNK).min(n)).map(&f).sum();
+        let r = k * CHUNK..((k + 1) * CHUNK).min(n);
+        let mut sum = 0.0;
+        for i in r {
+            sum += ax[i] * bx[i] + ay[i] * by[i] + az[i] * bz[i];
+        }
+        *part = sum;
     });
     parts.iter().sum()
 }

@@ -630,7 +630,8 @@ fn bond_group<const MODE: u8, const WORK: u8, const VISC: u8, L: Lane, const CON
     }
     if VISC != crate::damping::VISC_OFF {
         let (mut f, mut k) = ([DVec3::ZERO; LANES], [DVec3::ZERO; LANES]);
-        let mut v = [[DVec3::ZERO; 3]; LANES];
+        // The viscous parts alone are also kept, for the dissipated work (`energy`).
+        let keep = out.visc_force.len != 0;
         for l in 0..LANES {
             let (il, jl) = (at::<CONTIG>(i, l), at::<CONTIG>(j, l));
             let (fv, arm, kv) = crate::damping::pair_viscous(
@@ -643,19 +644,21 @@ fn bond_group<const MODE: u8, const WORK: u8, const VISC: u8, L: Lane, const CON
                 own,
             );
             (f[l], k[l]) = (bond.lane(l) + fv, kb.lane(l) + kv);
-            v[l] = [fv, arm, kv];
+            if keep && l < valid {
+                out.visc_force.add(il, fv);
+                if jl < g.n_real {
+                    out.visc_force.add(jl, -fv);
+                }
+                if own {
+                    out.visc_moment.add(il, arm + kv);
+                    if jl < g.n_real {
+                        out.visc_moment.add(jl, arm - kv);
+                    }
+                }
+            }
         }
         bond = Vec3s::from_fn(|l| f[l]);
         kb = Vec3s::from_fn(|l| k[l]);
-        // The viscous parts alone, for the dissipated work (`energy`).
-        if out.visc_force.len != 0 {
-            let [fv, arm, kv] = [0, 1, 2].map(|c| Vec3s::<L>::from_fn(|l| v[l][c]));
-            scatter3::<L, CONTIG>(&out.visc_force, i, j, valid, g.n_real, &fv, &-fv);
-            if own {
-                let m = &out.visc_moment;
-                scatter3::<L, CONTIG>(m, i, j, valid, g.n_real, &(arm + kv), &(arm - kv));
-            }
-        }
     }
     // Newton's third law exactly: the second end takes the negated force.
     let n_real = g.n_real;
