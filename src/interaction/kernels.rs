@@ -912,15 +912,18 @@ impl StepKernels {
             par_fill(&mut sys.moment, n, DVec3::ZERO);
         }
         // The viscous parts are kept where `Simulation::new` sized their arrays.
-        let visc_n =
-            if VISC != crate::damping::VISC_OFF && WORK != WORK_UPDATE && sys.visc_force.len() == n
-            {
-                par_fill(&mut sys.visc_force, n, DVec3::ZERO);
-                par_fill(&mut sys.visc_moment, n, DVec3::ZERO);
-                n
-            } else {
-                0
-            };
+        let own = MODE == MODE_COSSERAT || MODE == MODE_INDEPENDENT;
+        let visc_n = if VISC != crate::damping::VISC_OFF
+            && WORK != WORK_UPDATE
+            && sys.visc_force.len() == n
+            && (!own || sys.visc_moment.len() == n)
+        {
+            par_fill(&mut sys.visc_force, n, DVec3::ZERO);
+            par_fill(&mut sys.visc_moment, n, DVec3::ZERO);
+            n
+        } else {
+            0
+        };
         let out = BondOutputs {
             tau: Shared::vectors(&mut sys.tau, nb),
             phi: Shared::vectors(&mut sys.phi, nb),
