@@ -492,6 +492,9 @@ struct BondOutputs<'a> {
     force: Shared<'a, 3>,
     moment: Shared<'a, 3>,
     reaction: Shared<'a, 3>,
+    /// The pair-viscous parts alone (empty unless recorded for the dissipated work).
+    visc_force: Shared<'a, 3>,
+    visc_moment: Shared<'a, 3>,
 }
 
 /// What a bond pass does: update the bond state, and/or add the bond forces.
@@ -663,9 +666,11 @@ fn bond_group<const MODE: u8, const WORK: u8, const VISC: u8, L: Lane, const CON
     }
     if VISC != crate::damping::VISC_OFF {
         let (mut f, mut k) = ([DVec3::ZERO; LANES], [DVec3::ZERO; LANES]);
+        // The viscous parts alone are also kept, for the dissipated work (`energy`).
+        let keep = out.visc_force.len != 0;
         for l in 0..LANES {
             let (il, jl) = (at::<CONTIG>(i, l), at::<CONTIG>(j, l));
-            let (fv, _, kv) = crate::damping::pair_viscous(
+            let (fv, arm, kv) = crate::damping::pair_viscous(
                 &ld(inp.visc, ids[l]),
                 r.lane(l),
                 inp.vel.get(jl) - inp.vel.get(il),
@@ -675,6 +680,18 @@ fn bond_group<const MODE: u8, const WORK: u8, const VISC: u8, L: Lane, const CON
                 own,
             );
             (f[l], k[l]) = (bond.lane(l) + fv, kb.lane(l) + kv);
+            if keep && l < valid {
+                out.visc_force.add(il, fv);
+                if jl < g.n_real {
+                    out.visc_force.add(jl, -fv);
+                }
+                if own {
+                    out.visc_moment.add(il, arm + kv);
+                    if jl < g.n_real {
+                        out.visc_moment.add(jl, arm - kv);
+                    }
+                }
+            }
         }
         bond = Vec3s::from_fn(|l| f[l]);
         kb = Vec3s::from_fn(|l| k[l]);
@@ -684,16 +701,14 @@ fn bond_group<const MODE: u8, const WORK: u8, const VISC: u8, L: Lane, const CON
     scatter3::<L, CONTIG>(&out.force, i, j, valid, n_real, &bond, &-bond);
     // The moment of F_b about either centre is (r/2) × F_b (q_ij = q_ji = r/2). In the
     // conservative averaged modes the part of it that the energy owes to Ω goes to the
-    // Ω-reaction sum (all of it in `averaged`, S(1 − α_c/G)τ in `cosserat`), the rest
-    // to the own rotation.
+    // Ω-reaction sum (Sτ in `averaged`, S(1 − α_c/G)τ in `cosserat`), the rest to the own
+    // rotation.
     let half = r * 0.5;
     let mut micro = bond;
     if inp.reaction {
-        let through_omega = if MODE == MODE_COSSERAT {
-            tau * (area * inp.reaction_share)
-        } else {
-            bond
-        };
+        // The elastic τ only: the pair viscosity keeps the paper's form (and its
+        // dissipated work is booked from the viscous force alone).
+        let through_omega = tau * (area * inp.reaction_share);
         micro = micro - through_omega;
         let arm = half.cross(through_omega);
         scatter3::<L, CONTIG>(&out.reaction, i, j, valid, n_real, &arm, &arm);
@@ -1022,6 +1037,19 @@ impl StepKernels {
                 par_fill(&mut sys.reaction, n, DVec3::ZERO);
             }
         }
+        // The viscous parts are kept where `Simulation::new` sized their arrays.
+        let own = MODE == MODE_COSSERAT || MODE == MODE_INDEPENDENT;
+        let visc_n = if VISC != crate::damping::VISC_OFF
+            && WORK != WORK_UPDATE
+            && sys.visc_force.len() == n
+            && (!own || sys.visc_moment.len() == n)
+        {
+            par_fill(&mut sys.visc_force, n, DVec3::ZERO);
+            par_fill(&mut sys.visc_moment, n, DVec3::ZERO);
+            n
+        } else {
+            0
+        };
         let out = BondOutputs {
             tau: Shared::vectors(&mut sys.tau, nb),
             phi: Shared::vectors(&mut sys.phi, nb),
@@ -1029,6 +1057,8 @@ impl StepKernels {
             force: Shared::vectors(&mut sys.force, n),
             moment: Shared::vectors(&mut sys.moment, n),
             reaction: Shared::vectors(&mut sys.reaction, n),
+            visc_force: Shared::vectors(&mut sys.visc_force, visc_n),
+            visc_moment: Shared::vectors(&mut sys.visc_moment, visc_n),
         };
         if WORK == WORK_UPDATE {
             // No automaton is written: every task may run at once.

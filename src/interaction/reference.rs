@@ -107,11 +107,7 @@ pub fn forces(sys: &System) -> (Vec<DVec3>, Vec<DVec3>) {
         // The conservative averaged modes: the part of the tangential force whose moment
         // the energy owes to Ω drives the Ω-reaction instead of the own rotation.
         let through_omega = if rot.has_reaction() {
-            if rot.mode == RotationMode::Cosserat {
-                sys.tau.get(b) * (sys.area[b] * share)
-            } else {
-                force
-            }
+            sys.tau.get(b) * (sys.area[b] * share)
         } else {
             DVec3::ZERO
         };
