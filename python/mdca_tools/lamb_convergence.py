@@ -62,6 +62,8 @@ D0 = 2.5e-3
 PAPER = dict(vp=5950.0, vs=3190.0, rho=7800.0, T=5e-6)
 BURIED_LAYER = 1          # the buried source acts on the automata of layer k (depth (k + 1/2) d)
 WINDOW_BEFORE, WINDOW_AFTER = 1.5, 1.5   # receiver window around r/c_R, in units of T
+#: the references built from the exact trace (see the module docstring)
+REFERENCES = ("interpolated", "depth", "lattice_amplitude", "lattice_dispersion", "lattice")
 
 
 # --- the box ----------------------------------------------------------------
@@ -482,7 +484,7 @@ class SurfaceBranch:
         return cls(s, W, gain)
 
 
-def lattice_filter(tg, u, mat, branch, d, r, line):
+def lattice_filter(tg, u, mat, branch, d, r, line, parts=("dispersion", "amplitude")):
     """The exact trace u(t) at distance r as carried by the lattice Rayleigh branch.
 
     Per frequency omega the lattice wave has wavenumber k(omega) (branch inverted) instead of
@@ -492,24 +494,35 @@ def lattice_filter(tg, u, mat, branch, d, r, line):
     the Jacobian of the modal sum taken over omega instead of k: c_R/c_g, and for the point
     source's cylindrical wave also sqrt(k c_R/omega) (the Hankel function's 1/sqrt(k r)).
     No lattice wave above the end of the branch. Body waves are filtered as if they were
-    Rayleigh waves: an estimate."""
+    Rayleigh waves: an estimate.
+
+    parts selects the effects: "dispersion" (the phase, the Jacobian and the end of the
+    branch) and "amplitude" (gain, depth and form factor at the lattice wavenumber, or at
+    omega/c_R without "dispersion")."""
     cs = CubicSpline(branch.s, branch.W)
     s_end = branch.s[-1]
+    disp, amp = "dispersion" in parts, "amplitude" in parts
 
     def H(om):
         W = om * d / mat.c_R
-        ok = (W > 0) & (W < branch.W[-1])
-        s = np.interp(W, branch.W, branch.s)          # monotonic branch: invert
-        s = np.where(ok, s, 0.0)
-        # c_g / c_R = dW/ds, c_ph / c_R = W/s
-        cg = np.where(ok, cs(s, 1), 1.0)
-        cph = np.where(ok & (s > 0), W / np.where(s > 0, s, 1.0), 1.0)
-        g = np.interp(s, branch.s, branch.gain) * np.cos(0.5 * s)
-        jac = 1.0 / np.maximum(cg, 1e-3)
-        if not line:
-            jac = jac / np.sqrt(cph)
-        ph = np.exp(1j * (W - s) * r / d)                # (omega/c_R - k) r
-        out = np.where(ok & (s < s_end), g * jac * ph, 0.0)
+        if disp:
+            ok = (W > 0) & (W < branch.W[-1])
+            s = np.interp(W, branch.W, branch.s)          # monotonic branch: invert
+            s = np.where(ok, s, 0.0)
+            # c_g / c_R = dW/ds, c_ph / c_R = W/s
+            cg = np.where(ok, cs(s, 1), 1.0)
+            cph = np.where(ok & (s > 0), W / np.where(s > 0, s, 1.0), 1.0)
+            jac = 1.0 / np.maximum(cg, 1e-3)
+            if not line:
+                jac = jac / np.sqrt(cph)
+            out = jac * np.exp(1j * (W - s) * r / d)    # (omega/c_R - k) r
+        else:
+            s = W
+            ok = W > 0
+            out = np.ones_like(W, dtype=complex)
+        if amp:
+            out = out * np.interp(s, branch.s, branch.gain) * np.cos(0.5 * s)
+        out = np.where(ok & (s < s_end), out, 0.0)
         out[om == 0] = 1.0
         return out
 
@@ -623,7 +636,7 @@ def analyse_run(run, radii, cache, branch=None, h=0.02e-6, pairs=None):
     cR, T = mat.c_R, mat.T
     t_last = float(run.t[-1])
     t_grid_end = t_last + 20e-6    # room for the best-lag search and the 2D tail's taper
-    res = {"kind": run.kind, "d": run.d, "automata": run.automata, "steps": run.steps,
+    res = {"kind": run.kind, "d": run.d, "automata": run.automata, "steps": run.steps, "t_last": t_last,
            "source_depth": run.source_depth, "receiver_depth": run.receiver_depth,
            "receivers": {}, "pulse_speed": {}}
     traces = {}
@@ -643,6 +656,8 @@ def analyse_run(run, radii, cache, branch=None, h=0.02e-6, pairs=None):
         # (b) the lattice Rayleigh branch (surface sources only: the gain is that of the top automaton)
         if branch is not None and run.kind != "buried":
             refs["lattice"] = lattice_filter(tg, ee, mat, branch, run.d, r, run.line)
+            refs["lattice_dispersion"] = lattice_filter(tg, ee, mat, branch, run.d, r, run.line, ("dispersion",))
+            refs["lattice_amplitude"] = lattice_filter(tg, ee, mat, branch, run.d, r, run.line, ("amplitude",))
         key = f"{r * 100:g}"
         rec = {"r": r, "stencil_r": [float(v) for v in run.r[idx]],
                "vs_exact": compare(run.t, u, tg, e, r, cR, T)}
@@ -661,10 +676,16 @@ def analyse_run(run, radii, cache, branch=None, h=0.02e-6, pairs=None):
             a, b = traces[k1], traces[k2]
             ps = {"sim": pulse_speed(a["t"], a["u"], True, b["t"], b["u"], True, r1, r2, cR, T),
                   "exact": pulse_speed(a["te"], a["e"], False, b["te"], b["e"], False, r1, r2, cR, T)}
-            for name in ("interpolated", "depth", "lattice"):
+            for name in REFERENCES:
                 if f"ref_{name}" in a:
                     ps[name] = pulse_speed(a["te"], a[f"ref_{name}"], False, b["te"], b[f"ref_{name}"], False,
                                            r1, r2, cR, T)
+            # the cruder measure: from peak to peak (the peak times of the receivers' figures)
+            ra, rb = res["receivers"][k1]["vs_exact"], res["receivers"][k2]["vs_exact"]
+            pp_sim = (r2 - r1) / (rb["peak_time"] - ra["peak_time"])
+            pp_ex = (r2 - r1) / (rb["peak_time_ref"] - ra["peak_time_ref"])
+            ps["peak_to_peak"] = {"sim": pp_sim, "exact": pp_ex, "error_vs_exact_measure": pp_sim / pp_ex - 1,
+                                  "error_vs_cR": pp_sim / cR - 1}
             sim, ex = ps["sim"]["speed"], ps["exact"]["speed"]
             ps["error_vs_exact_measure"] = sim / ex - 1
             ps["error_vs_cR"] = sim / cR - 1
@@ -675,6 +696,45 @@ def analyse_run(run, radii, cache, branch=None, h=0.02e-6, pairs=None):
     return res, traces
 
 
+PREDICTION_SIZES = tuple(D0 / m for m in (1, 1.5, 2, 3, 4, 6, 8, 16))
+
+
+def predicted_convergence(mat, branch, cache, radii=(0.05, 0.10), sizes=PREDICTION_SIZES, line=False,
+                          h=0.02e-6, t_end=None):
+    """The lattice prediction (exact trace filtered by the lattice Rayleigh branch, depth and
+    surface amplitude included) against the exact trace at automaton sizes beyond what can be
+    run: the same figures as for the runs, and their orders over the smallest sizes (the
+    asymptotic order of the lattice Rayleigh wave)."""
+    cR, T = mat.c_R, mat.T
+    t_end = t_end or (max(radii) / cR + WINDOW_AFTER * T + 20e-6)
+    ex = {r: cache.trace(line, mat, r, h, t_end, 1.0) for r in radii}
+    rows = []
+    for d in sizes:
+        row = {"d": d, "receivers": {}, "pulse_speed": {}}
+        pred = {}
+        for r, (tg, e) in ex.items():
+            ee = _taper_end(tg, e, t_end - 20e-6 + 2e-6) if line else e
+            pred[r] = lattice_filter(tg, ee, mat, branch, d, r, line)
+            row["receivers"][f"{r * 100:g}"] = {"vs_exact": compare(tg, pred[r], tg, e, r, cR, T, smooth_u=False)}
+        rs = sorted(ex)
+        for i in range(len(rs)):
+            for j in range(i + 1, len(rs)):
+                r1, r2 = rs[i], rs[j]
+                (t1, e1), (t2, e2) = ex[r1], ex[r2]
+                sp = pulse_speed(t1, pred[r1], False, t2, pred[r2], False, r1, r2, cR, T)
+                se = pulse_speed(t1, e1, False, t2, e2, False, r1, r2, cR, T)
+                row["pulse_speed"][f"{r1 * 100:g}-{r2 * 100:g}"] = {
+                    "sim": sp, "exact": se, "error_vs_exact_measure": sp["speed"] / se["speed"] - 1,
+                    "error_vs_cR": sp["speed"] / cR - 1}
+        rows.append(row)
+    cache.save()
+    orders = convergence_orders({"p": rows}, sizes=len(rows))["p"]
+    tail = convergence_orders({"p": rows[-3:]}, sizes=3)["p"]
+    for k in orders:
+        orders[k]["p_smallest3"] = tail[k]["p"]
+    return {"rows": rows, "orders": orders}
+
+
 #: the figures whose order of convergence is fitted: (label, getter of the signed error)
 FIGURES = {
     "corr": ("1 - correlation", lambda rec: 1 - rec["vs_exact"]["corr"]),
@@ -683,20 +743,30 @@ FIGURES = {
 }
 
 
-def convergence_orders(results):
-    """Orders p for every kind, receiver and figure, and for the pulse-to-pulse speeds."""
+def convergence_orders(results, sizes=3):
+    """Orders p for every kind, receiver and figure, and for the pulse-to-pulse speeds: fitted
+    over the `sizes` largest automaton sizes ("p", the issue's three: 2.5, 1.667, 1.25 mm) and
+    over all of them ("p_all", with 0.833 mm if it was run), with the pairwise orders."""
     out = {}
     for kind, runs in results.items():
         runs = sorted(runs, key=lambda x: -x["d"])
         ds = [x["d"] for x in runs]
         o = {}
+        series = {}
         keys = set.intersection(*(set(x["receivers"]) for x in runs)) if runs else set()
         for key in sorted(keys, key=float):
             for fig, (_, get) in FIGURES.items():
-                o[f"{fig}@{key}cm"] = fit_order(ds, [get(x["receivers"][key]) for x in runs])
+                series[f"{fig}@{key}cm"] = [get(x["receivers"][key]) for x in runs]
         pk = set.intersection(*(set(x["pulse_speed"]) for x in runs)) if runs else set()
         for key in sorted(pk):
-            o[f"speed@{key}cm"] = fit_order(ds, [x["pulse_speed"][key]["error_vs_exact_measure"] for x in runs])
+            series[f"speed@{key}cm"] = [x["pulse_speed"][key]["error_vs_exact_measure"] for x in runs]
+            series[f"speed_vs_cR@{key}cm"] = [x["pulse_speed"][key]["error_vs_cR"] for x in runs]
+        for name, errs in series.items():
+            f = fit_order(ds[:sizes], errs[:sizes])
+            fa = fit_order(ds, errs)
+            f.update({"p_all": fa["p"], "C_all": fa["C"], "pairwise": fa["pairwise"],
+                      "sign_change_all": fa["sign_change"], "d": ds, "errors": errs})
+            o[name] = f
         out[kind] = o
     return out
 
@@ -728,7 +798,7 @@ def markdown(summary):
         for k in rk:
             head += [f"corr {k}", f"corr* {k}", f"lag {k} [µs]", f"amp {k}", f"Δt {k} [µs]"]
         for k in pk:
-            head += [f"c {k} [m/s]", f"c/c_ex − 1 ({k})", f"c/c_R − 1 ({k})"]
+            head += [f"c {k} [m/s]", f"c/c_ex − 1 ({k})", f"c/c_R − 1 ({k})", f"peak to peak: c/c_ex − 1 ({k})"]
         L.append("| " + " | ".join(head) + " |")
         L.append("|" + "---|" * len(head))
         for x in rows:
@@ -742,25 +812,32 @@ def markdown(summary):
             for k in pk:
                 v = x["pulse_speed"][k]
                 row += [f"{v['sim']['speed']:.1f}", f"{v['error_vs_exact_measure'] * 100:+.2f} %",
-                        f"{v['error_vs_cR'] * 100:+.2f} %"]
+                        f"{v['error_vs_cR'] * 100:+.2f} %", f"{v['peak_to_peak']['error_vs_exact_measure'] * 100:+.2f} %"]
             L.append("| " + " | ".join(row) + " |")
         o = orders.get(kind, {})
-        row = ["order p", "", "", "", ""]
-        for k in rk:
-            row += [_f(o.get(f"corr@{k}cm", {}).get("p"), ".2f"), "", "",
-                    _f(o.get(f"amplitude@{k}cm", {}).get("p"), ".2f"),
-                    _f(o.get(f"arrival@{k}cm", {}).get("p"), ".2f")]
-        for k in pk:
-            row += ["", _f(o.get(f"speed@{k}cm", {}).get("p"), ".2f"), ""]
-        L.append("| " + " | ".join(row) + " |")
+        n_all = len(rows)
+        for pkey, label in (("p", f"order p ({min(3, n_all)} d)"), ("p_all", f"order p ({n_all} d)")):
+            if pkey == "p_all" and n_all <= 3:
+                continue
+            row = [label, "", "", "", ""]
+            for k in rk:
+                row += [_f(o.get(f"corr@{k}cm", {}).get(pkey), ".2f"), "", "",
+                        _f(o.get(f"amplitude@{k}cm", {}).get(pkey), ".2f"),
+                        _f(o.get(f"arrival@{k}cm", {}).get(pkey), ".2f")]
+            for k in pk:
+                row += ["", _f(o.get(f"speed@{k}cm", {}).get(pkey), ".2f"),
+                        _f(o.get(f"speed_vs_cR@{k}cm", {}).get(pkey), ".2f"), ""]
+            L.append("| " + " | ".join(row) + " |")
         L.append("")
         ex = rows[0]["pulse_speed"]
         for k in pk:
             L.append(f"Exact traces, same measure: c_ex({k}) = {ex[k]['exact']['speed']:.1f} m/s "
-                     f"({ex[k]['exact_measure_vs_cR'] * 100:+.2f} % against c_R = {summary['c_R']:.1f} m/s).")
+                     f"({ex[k]['exact_measure_vs_cR'] * 100:+.2f} % against c_R = {summary['c_R']:.1f} m/s); "
+                     f"from peak to peak {ex[k]['peak_to_peak']['exact']:.1f} m/s "
+                     f"({ex[k]['peak_to_peak']['exact'] / summary['c_R'] * 100 - 100:+.2f} %).")
         L.append("")
         # effects
-        refs = [n for n in ("interpolated", "depth", "lattice") if f"{n}_vs_exact" in rows[0]["receivers"][rk[0]]]
+        refs = [n for n in REFERENCES if f"{n}_vs_exact" in rows[0]["receivers"][rk[0]]]
         head = ["d [mm]", "reference"]
         for k in rk:
             head += [f"corr {k}", f"amp {k}", f"Δt {k} [µs]"]
@@ -787,6 +864,157 @@ def markdown(summary):
                             row += ["—"]
                     L.append("| " + " | ".join(row) + " |")
         L.append("")
+    for kind, pr in summary.get("prediction", {}).items():
+        rows = pr["rows"]
+        rk = sorted(rows[0]["receivers"], key=float)
+        pk = sorted(rows[0]["pulse_speed"])
+        L.append(f"#### Lattice prediction continued to small d ({kind}): the exact trace filtered by the "
+                 "lattice Rayleigh branch, against the exact trace")
+        L.append("")
+        head = ["d [mm]"]
+        for k in rk:
+            head += [f"corr {k}", f"amp {k}", f"Δt {k} [µs]"]
+        for k in pk:
+            head += [f"c/c_ex − 1 ({k})"]
+        L.append("| " + " | ".join(head) + " |")
+        L.append("|" + "---|" * len(head))
+        for x in rows:
+            row = [f"{x['d'] * 1e3:.4g}"]
+            for k in rk:
+                v = x["receivers"][k]["vs_exact"]
+                row += [f"{v['corr']:.4f}", f"{v['amplitude_ratio']:.3f}", f"{v['arrival_error'] * 1e6:+.3f}"]
+            for k in pk:
+                row += [f"{x['pulse_speed'][k]['error_vs_exact_measure'] * 100:+.2f} %"]
+            L.append("| " + " | ".join(row) + " |")
+        o = pr["orders"]
+        for pkey, label in (("p", "order p (all)"), ("p_smallest3", "order p (3 smallest d)")):
+            row = [label]
+            for k in rk:
+                row += [_f(o[f"corr@{k}cm"][pkey], ".2f"), _f(o[f"amplitude@{k}cm"][pkey], ".2f"),
+                        _f(o[f"arrival@{k}cm"][pkey], ".2f")]
+            for k in pk:
+                row += [_f(o[f"speed@{k}cm"][pkey], ".2f")]
+            L.append("| " + " | ".join(row) + " |")
+        L.append("")
+    return "\n".join(L)
+
+
+REF_LABEL = {"interpolated": "exact, interpolated from the stencil automata",
+             "depth": "exact with source and receivers at their depth (estimate)",
+             "lattice_amplitude": "lattice: surface amplitude only",
+             "lattice_dispersion": "lattice: dispersion only",
+             "lattice": "lattice prediction (both)"}
+
+
+def markdown_compact(summary, effects_sizes=None):
+    """The tables of docs/validation.md: the figures of every run with the fitted orders, the
+    effects (references against the exact trace, the run against the lattice prediction) and
+    the lattice prediction continued to small d."""
+    res, orders, runs = summary["results"], summary["orders"], summary["runs"]
+    L = []
+    kinds = [k for k in KINDS if k in res]
+    rk = sorted(set.intersection(*(set(x["receivers"]) for k in kinds for x in res[k])), key=float)
+    pk = sorted(set.intersection(*(set(x["pulse_speed"]) for k in kinds for x in res[k])))
+    head = ["run", "d [mm]", "automata", "steps", "wall [s]", "peak RSS [MB]"]
+    head += [f"corr {k} cm" for k in rk] + [f"amp {k} cm" for k in rk] + [f"Δt {k} cm [µs]" for k in rk]
+    for k in pk:
+        head += [f"c({k} cm)/c_ex − 1", f"c({k} cm)/c_R − 1"]
+    L.append("| " + " | ".join(head) + " |")
+    L.append("|" + "---|" * len(head))
+    for kind in kinds:
+        rows = sorted(res[kind], key=lambda x: -x["d"])
+        for x in rows:
+            m = runs.get(f"{kind}:{x['d'] * 1e3:.4f}", {})
+            rec = x["receivers"]
+            row = [kind, f"{x['d'] * 1e3:.4g}", f"{x['automata']:,}", str(x["steps"]), m.get("wall_s", "—"),
+                   m.get("max_rss_mb", "—")]
+            row += [f"{rec[k]['vs_exact']['corr']:.3f}" for k in rk]
+            row += [f"{rec[k]['vs_exact']['amplitude_ratio']:.3f}" for k in rk]
+            row += [f"{rec[k]['vs_exact']['arrival_error'] * 1e6:+.2f}" for k in rk]
+            for k in pk:
+                v = x["pulse_speed"][k]
+                row += [f"{v['error_vs_exact_measure'] * 100:+.2f} %", f"{v['error_vs_cR'] * 100:+.2f} %"]
+            L.append("| " + " | ".join(row) + " |")
+        o = orders[kind]
+        n = len(rows)
+        for pkey, label in (("p", f"order p, {rows[0]['d'] * 1e3:.3g}–{rows[min(2, n - 1)]['d'] * 1e3:.3g} mm"),
+                            ("p_all", f"order p, {rows[0]['d'] * 1e3:.3g}–{rows[-1]['d'] * 1e3:.3g} mm")):
+            if pkey == "p_all" and n <= 3:
+                continue
+            row = [kind, label, "", "", "", ""]
+            row += [_f(o[f"corr@{k}cm"][pkey], ".2f") for k in rk]
+            row += [_f(o[f"amplitude@{k}cm"][pkey], ".2f") for k in rk]
+            row += [_f(o[f"arrival@{k}cm"][pkey], ".2f") for k in rk]
+            for k in pk:
+                row += [_f(o[f"speed@{k}cm"][pkey], ".2f"), _f(o[f"speed_vs_cR@{k}cm"][pkey], ".2f")]
+            L.append("| " + " | ".join(row) + " |")
+    L.append("")
+    ex = {k: res[k][0]["pulse_speed"] for k in kinds}
+    for k in pk:
+        L.append(f"Pulse to pulse on the exact traces ({k} cm): "
+                 + "; ".join(f"{kind} c_ex = {ex[kind][k]['exact']['speed']:.1f} m/s "
+                             f"({ex[kind][k]['exact_measure_vs_cR'] * 100:+.2f} % against c_R)"
+                             for kind in kinds if kind != "buried") + ".")
+    L.append("")
+    # effects
+    for kind in ("point", "slab"):
+        if kind not in res:
+            continue
+        rows = sorted(res[kind], key=lambda x: -x["d"])
+        if effects_sizes:
+            rows = [x for x in rows if any(abs(x["d"] - e) < 1e-9 for e in effects_sizes)]
+        head = ["d [mm]", f"{kind}: trace"]
+        head += [f"corr {k}" for k in rk] + [f"amp {k}" for k in rk] + [f"Δt {k} [µs]" for k in rk]
+        head += [f"c({k})/c_ex − 1" for k in pk]
+        L.append("| " + " | ".join(head) + " |")
+        L.append("|" + "---|" * len(head))
+        for x in rows:
+            rec = x["receivers"]
+            items = [(REF_LABEL[n], f"{n}_vs_exact", n) for n in REFERENCES if f"{n}_vs_exact" in rec[rk[0]]]
+            items += [("**run**", "vs_exact", "sim"), ("run against the lattice prediction", "vs_lattice", None)]
+            for label, key, psk in items:
+                if key not in rec[rk[0]]:
+                    continue
+                row = [f"{x['d'] * 1e3:.4g}", label]
+                row += [f"{rec[k][key]['corr']:.3f}" for k in rk]
+                row += [f"{rec[k][key]['amplitude_ratio']:.3f}" for k in rk]
+                row += [f"{rec[k][key]['arrival_error'] * 1e6:+.2f}" for k in rk]
+                for k in pk:
+                    ps = x["pulse_speed"][k]
+                    if psk is None:
+                        val = ps["sim"]["speed"] / ps["lattice"]["speed"] - 1 if "lattice" in ps else None
+                    else:
+                        val = ps[psk]["speed"] / ps["exact"]["speed"] - 1 if psk in ps else None
+                    row += ["—" if val is None else f"{val * 100:+.2f} %"]
+                L.append("| " + " | ".join(row) + " |")
+        L.append("")
+    # the prediction continued
+    for kind, pr in summary.get("prediction", {}).items():
+        prow = pr["rows"]
+        prk = sorted(prow[0]["receivers"], key=float)
+        ppk = sorted(prow[0]["pulse_speed"])
+        head = ["d [mm]", f"{kind}: lattice prediction"]
+        head += [f"corr {k}" for k in prk] + [f"amp {k}" for k in prk] + [f"Δt {k} [µs]" for k in prk]
+        head += [f"c({k})/c_ex − 1" for k in ppk]
+        L.append("| " + " | ".join(head) + " |")
+        L.append("|" + "---|" * len(head))
+        for x in prow:
+            rec = x["receivers"]
+            row = [f"{x['d'] * 1e3:.4g}", ""]
+            row += [f"{rec[k]['vs_exact']['corr']:.3f}" for k in prk]
+            row += [f"{rec[k]['vs_exact']['amplitude_ratio']:.3f}" for k in prk]
+            row += [f"{rec[k]['vs_exact']['arrival_error'] * 1e6:+.2f}" for k in prk]
+            row += [f"{x['pulse_speed'][k]['error_vs_exact_measure'] * 100:+.2f} %" for k in ppk]
+            L.append("| " + " | ".join(row) + " |")
+        o = pr["orders"]
+        for pkey, label in (("p", "order p, all"), ("p_smallest3", "order p, 3 smallest d")):
+            row = ["", label]
+            row += [_f(o[f"corr@{k}cm"][pkey], ".2f") for k in prk]
+            row += [_f(o[f"amplitude@{k}cm"][pkey], ".2f") for k in prk]
+            row += [_f(o[f"arrival@{k}cm"][pkey], ".2f") for k in prk]
+            row += [_f(o[f"speed@{k}cm"][pkey], ".2f") for k in ppk]
+            L.append("| " + " | ".join(row) + " |")
+        L.append("")
     return "\n".join(L)
 
 
@@ -797,6 +1025,7 @@ def plot(summary, traces, path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     res, orders = summary["results"], summary["orders"]
     kinds = [k for k in KINDS if k in res]
@@ -856,8 +1085,24 @@ def plot(summary, traces, path):
                 p = o.get("p")
                 ax.loglog(ds, y, styles[kind], color=plt.cm.tab10(j), ms=3, lw=1,
                           label=f"{kind} {key}" + (f": p = {p:.2f}" if p is not None else ""))
+        pr = summary.get("prediction", {}).get("point")
+        if pr:   # the lattice prediction of the point source, continued to small d
+            prow = pr["rows"]
+            pds = np.array([x["d"] * 1e3 for x in prow])
+            keys = sorted(prow[0]["pulse_speed"]) if fig_key == "speed" else sorted(prow[0]["receivers"], key=float)
+            for j, key in enumerate(keys):
+                if fig_key == "speed":
+                    y = [abs(x["pulse_speed"][key]["error_vs_exact_measure"]) for x in prow]
+                else:
+                    y = [abs(FIGURES[fig_key][1](x["receivers"][key])) for x in prow]
+                y = np.array(y) * (1e6 if fig_key == "arrival" else 1.0)
+                ax.loglog(pds, y, "-", color=plt.cm.tab10(j), lw=2.5, alpha=0.25,
+                          label=f"lattice prediction, point {key}" if j == 0 else None)
         ax.set_xlabel("d [mm]", fontsize=8)
         ax.set_title(label, fontsize=9)
+        ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xticks([0.156, 0.3125, 0.625, 1.25, 2.5, 5][: 6 if any(x["d"] > 4e-3 for k in kinds for x in res[k]) else 5])
         ax.tick_params(labelsize=7, which="both")
         ax.legend(fontsize=5.5)
     fig.tight_layout()
@@ -896,7 +1141,14 @@ def analyse_all(results, manifest=None, radii=None, with_lattice=True, cache_nam
         out.setdefault(kind, []).append(res)
         traces[(kind, run.d)] = tr
         cache.save()
-    summary = {"results": out, "orders": convergence_orders(out),
+    prediction = {}
+    if branch is not None and mat is not None:
+        for kind, line in (("point", False), ("slab", True)):
+            if kind in out:
+                rr = sorted({float(k) / 100 for x in out[kind] for k in x["receivers"]})
+                prediction[kind] = predicted_convergence(mat, branch, cache, radii=tuple(rr), line=line,
+                                                         t_end=out[kind][0]["t_last"] + 20e-6)
+    summary = {"results": out, "orders": convergence_orders(out), "prediction": prediction,
                "runs": {f"{m['kind']}:{m['d_mm']}": m for m in latest.values()},
                "c_R": mat.c_R if mat else None,
                "material": None if mat is None else {"vp": mat.vp, "vs": mat.vs, "rho": mat.rho, "T": mat.T}}
@@ -937,6 +1189,8 @@ def main(argv=None):
     text = markdown(summary)
     with open(md, "w") as fh:
         fh.write(text + "\n")
+    with open(os.path.splitext(md)[0] + "_compact.md", "w") as fh:
+        fh.write(markdown_compact(summary) + "\n")
     plot(summary, traces, png)
     print(text)
     print(f"wrote {js}, {md}, {png}")
