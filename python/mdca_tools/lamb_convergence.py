@@ -28,7 +28,14 @@ built from the exact trace:
   their automaton depth (d/2 for the surface row; an estimate: body waves get the same factor);
 * "lattice": the exact trace filtered by the Rayleigh branch and surface amplitude of the sc MCA
   half-space (mdca_tools.lattice_dispersion.sc_surface_branch; the frequency-domain form of the
-  filter of lamb_analysis.measure_surface, for a time trace at fixed r), depth included.
+  filter of lamb_analysis.measure_surface, for a time trace at fixed r), depth included;
+  "lattice_dispersion" and "lattice_amplitude" are its two parts alone (the branch's phase and
+  Jacobian, and the surface amplitude with the depth and the form factor of the load).
+
+The lattice prediction is also continued to automaton sizes that are not run
+(predicted_convergence, down to d = 0.156 mm), for the asymptotic orders. The tables go to
+RESULTS/convergence.md (everything) and RESULTS/convergence_compact.md (those of
+docs/validation.md), the figure to RESULTS/lamb_convergence.png.
 """
 
 import argparse
