@@ -148,13 +148,17 @@ def run_case(mdca, scenarios, kind, d, out, box, threads=2):
            "-j", str(threads)]
     for s in sets:
         cmd += ["--set", s]
-    t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, stderr=subprocess.PIPE)
-    _, status, ru = os.wait4(p.pid, 0)
-    wall = time.perf_counter() - t0
-    err = p.stderr.read().decode(errors="replace")
-    p.stderr.close()
-    code = os.waitstatus_to_exitcode(status)
+    import tempfile
+
+    with tempfile.TemporaryFile() as errf:   # a file, not a pipe: wait4 cannot block on a full pipe
+        t0 = time.perf_counter()
+        p = subprocess.Popen(cmd, stderr=errf)
+        _, status, ru = os.wait4(p.pid, 0)   # the child's own peak RSS
+        p.returncode = os.waitstatus_to_exitcode(status)
+        wall = time.perf_counter() - t0
+        errf.seek(0)
+        err = errf.read().decode(errors="replace")
+    code = p.returncode
     if code != 0:
         raise RuntimeError(f"mdca failed ({code}): {' '.join(cmd)}\n{err}")
     return {"kind": kind, "d_mm": f"{d * 1e3:.4f}", "file": os.path.basename(out),
