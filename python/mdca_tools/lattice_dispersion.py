@@ -164,7 +164,7 @@ def dispersed_peak_radius(t, T, s, w, d, r_guess):
 
 
 def sc_surface_branch(s, d, rho, G, lam, mode, layers=None, inertia=None, top_uz=False,
-                      direction=(1.0, 0.0)):
+                      direction=(1.0, 0.0), surface="paper"):
     """Rayleigh branch w(s) of the sc MCA half-space: free surface z = 0, wave
     vector k = s/d along x. A slab of automata with its bottom clamped (so that
     only the top carries a surface wave), thick enough for the wave (default
@@ -174,7 +174,13 @@ def sc_surface_branch(s, d, rho, G, lam, mode, layers=None, inertia=None, top_uz
     no Rayleigh wave and this is the slowest bulk-like mode); with top_uz also
     |phi_z|^2 of the surface automaton in the mass-normalised mode (phi^H M phi
     = 1), which sets how strongly a vertical force on the surface excites the
-    mode and how much of it a surface receiver sees."""
+    mode and how much of it a surface receiver sees.
+
+    surface="completed" (an experiment, not in mdca yet): the surface automaton's
+    missing upper half-bond is replaced by a copy of its lower one, i.e. its ev
+    counts the lower bond twice and that bond's energy (pair and relative-rotation
+    parts) is 1.5 times the interior one. This is energy-consistent and makes the
+    homogeneous plane-stress state exactly traction-free."""
     from scipy.linalg import eig_banded, solve_banded
 
     if mode not in ("none", "independent"):
@@ -194,6 +200,13 @@ def sc_surface_branch(s, d, rho, G, lam, mode, layers=None, inertia=None, top_uz
         bonds = [(_AXES[0], ex, 0), (-_AXES[0], 1 / ex, 0), (_AXES[1], ey, 0),
                  (-_AXES[1], 1 / ey, 0), (_AXES[2], 1.0, 1), (-_AXES[2], 1.0, -1)]
         has = {0: np.ones(L), 1: np.ones(L), -1: np.r_[0.0, np.ones(L - 1)]}
+        if surface not in ("paper", "completed"):
+            raise ValueError(f"unknown surface treatment {surface!r}")
+        twice, stiff = (2.0, 1.5) if surface == "completed" else (1.0, 1.0)
+        # weight of each bond in the ev of its layer, and the stiffness factor of the
+        # bond between the surface layer and the next
+        wt = {0: np.ones(L), 1: np.r_[twice, np.ones(L - 1)], -1: np.ones(L)}
+        bf = {0: np.ones(L), 1: np.r_[stiff, np.ones(L - 1)], -1: np.r_[1.0, stiff, np.ones(L - 2)]}
 
         def nb(A, phase, dl):  # neighbour values; below the bottom: clamped
             B = np.zeros_like(A)
@@ -208,17 +221,19 @@ def sc_surface_branch(s, d, rho, G, lam, mode, layers=None, inertia=None, top_uz
         def forces(X):
             U = X[:, :3]
             Th = X[:, 3:] if rot else np.zeros_like(U)
-            ev = sum(has[dl] * ((nb(U, ph, dl) - U) @ n) for n, ph, dl in bonds) / (2 * d)
+            ev = sum(has[dl] * wt[dl] * ((nb(U, ph, dl) - U) @ n) for n, ph, dl in bonds) / (2 * d)
             F = np.zeros((L, 3), complex)
             M = np.zeros((L, 3), complex)
             for n, ph, dl in bonds:
                 ok = has[dl][:, None]
                 N = _cross_matrix(n)
                 pair = (2 * G * S / d) * (nb(U, ph, dl) - U + (d / 2) * (Th + nb(Th, ph, dl)) @ N.T)
-                F += ok * (pair + (S * lam / 2) * np.outer(ev + nb(ev, ph, dl), n))
+                f = bf[dl][:, None]
+                w_nb = nb(wt[-dl], 1.0, dl)  # the neighbour's weight of this bond
+                F += ok * (f * pair + (S * lam / 2) * np.outer(wt[dl] * ev + w_nb * nb(ev, ph, dl), n))
                 if rot:
-                    tang = pair - np.outer(pair @ n, n)
-                    M += ok * ((d / 2) * tang @ N.T - S * d * G * (Th - nb(Th, ph, dl)))
+                    tang = f * (pair - np.outer(pair @ n, n))
+                    M += ok * ((d / 2) * tang @ N.T - f * S * d * G * (Th - nb(Th, ph, dl)))
             return np.hstack([F, M]) if rot else F
 
         # the coupling reaches two layers (ev of a neighbour): probing every

@@ -99,3 +99,17 @@ def test_surface_branch():
     # no rotation: no wave below the bulk shear speed sqrt 2 vs
     wn = sc_surface_branch(np.array([0.1]), D, RHO, G, LAM, "none")
     assert wn[0] / (0.1 / D) > 0.99 * math.sqrt(2) * VS
+
+
+def test_completed_surface_removes_most_of_the_first_order_rayleigh_error():
+    # The lattice Rayleigh branch, c/c_R - 1 = a s + b s^2: the paper's surface has a
+    # first-order term a = 0.022 (the cause of the slow convergence of the Lamb surface
+    # response, docs/validation.md); completing the surface automaton's shell cuts it to 0.003
+    s = np.array([0.1, 0.2, 0.4])
+    cR = rayleigh_speed(VP, VS)
+    fit = {}
+    for surface in ("paper", "completed"):
+        c = sc_surface_branch(s, D, RHO, G, LAM, "independent", surface=surface) / (s / D)
+        fit[surface] = np.linalg.lstsq(np.vstack([s, s**2]).T, c / cR - 1, rcond=None)[0]
+    assert 0.015 < fit["paper"][0] < 0.03
+    assert abs(fit["completed"][0]) < 0.2 * fit["paper"][0]
