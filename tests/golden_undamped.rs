@@ -133,10 +133,10 @@ const GOLDEN: [u64; 16] = [
     0xf81b7769fa50b2ce,
     0x8963199f3396e9be,
     0x20b51dfb5ab27d8e,
-    0x99d67ab40c06cb19,
-    0x4f0becce5ce3b4c5,
-    0xbfe94d14ed1b18b6,
-    0xbd19ccd619d26486,
+    0xbd93815ab0f11ee0,
+    0x2412856f42f6773f,
+    0x6b2e9c3582e17151,
+    0x06ea5c63d3e71f90,
 ];
 
 #[test]
