@@ -283,6 +283,10 @@ pub struct System {
     /// The automata whose initial A is singular (≤ 2 neighbours, or collinear ones), with
     /// the pseudo-inverse of that A: they keep it (a current A would be near-singular).
     pub a_singular: Vec<SingularA>,
+    /// Pass A's sums of A = Σ (r²𝟙 − r⊗r) (diagonal, off-diagonal; conservative averaged
+    /// modes only, else empty).
+    pub fabric_diag: Soa3,
+    pub fabric_off: Soa3,
 
     pub ghosts: Vec<Ghost>,
 
@@ -368,6 +372,8 @@ impl System {
             inv_volume: vec![1.0 / volume; n_real],
             a_inv: Vec::new(),
             a_singular: Vec::new(),
+            fabric_diag: Soa3::default(),
+            fabric_off: Soa3::default(),
             ghosts: lat.ghosts.clone(),
             topology,
             image_shifts: lat.image_shifts,
@@ -393,6 +399,9 @@ impl System {
         if rotation.mode.uses_average() {
             (sys.a_inv, sys.a_singular) = sys.averaging_inverses();
         }
+        if rotation.has_reaction() {
+            (sys.fabric_diag, sys.fabric_off) = (Soa3::zeros(n_real), Soa3::zeros(n_real));
+        }
         sys.set_symmetry_weights(lat);
         sys
     }
@@ -409,6 +418,12 @@ impl System {
         if self.rotation.mode.uses_average() {
             (self.a_inv, self.a_singular) = self.averaging_inverses();
         }
+        let n = if self.rotation.has_reaction() {
+            self.n_real
+        } else {
+            0
+        };
+        (self.fabric_diag, self.fabric_off) = (Soa3::zeros(n), Soa3::zeros(n));
     }
 
     /// λ of the normal law (λ, or λ* in plane stress; `Material::normal_law_lambda`).
@@ -614,6 +629,8 @@ impl System {
             + self.theta.bytes()
             + self.a_inv.len() * 48
             + self.a_singular.len() * 56
+            + self.fabric_diag.bytes()
+            + self.fabric_off.bytes()
             + self.visc_force.bytes()
             + self.visc_moment.bytes();
         let nb = self.n_bonds();
@@ -650,7 +667,8 @@ impl System {
             + if mode.uses_average() { n_all * v3 } else { 0 };
         let per_real = n * (3 * v3 + 3 * 8)
             + if keep_theta { n * v3 } else { 0 }
-            + if mode.uses_average() { n * 48 } else { 0 }
+            // A⁻¹, and the two sums of A of the conservative law
+            + if mode.uses_average() { n * 96 } else { 0 }
             // The viscous force (and moment) per automaton, for the dissipated work.
             + if pair_damping {
                 n * v3 * (1 + u64::from(mode.has_own_dof()))

@@ -351,9 +351,10 @@ struct StrainInputs<'a> {
 struct StrainSums<'a> {
     eps: Shared<'a, 1>,
     spin: Shared<'a, 3>,
-    /// A_i = Σ (r²𝟙 − r⊗r), six numbers per automaton (xx, yy, zz, xy, xz, yz); empty for
-    /// the paper's law, which keeps the A of the initial positions.
-    fabric: Shared<'a, 1>,
+    /// A_i = Σ (r²𝟙 − r⊗r): its diagonal (xx, yy, zz) and off-diagonal (xy, xz, yz) parts;
+    /// empty for the paper's law, which keeps the A of the initial positions.
+    fabric_diag: Shared<'a, 3>,
+    fabric_off: Shared<'a, 3>,
 }
 
 /// Pass A for one task: the stretch of every bond into `eps` of both ends, and with
@@ -438,30 +439,20 @@ fn strain_group<const AVERAGE: bool, L: Lane, const CONTIG: bool>(
         let spin = r.cross(inp.vel.lanes::<L, CONTIG>(j) - inp.vel.lanes::<L, CONTIG>(i));
         scatter3::<L, CONTIG>(&sums.spin, i, j, valid, n_real, &spin, &spin);
     }
-    if AVERAGE && sums.fabric.len > 0 {
+    if AVERAGE && sums.fabric_diag.len > 0 {
         let (x, y, z) = (r.x, r.y, r.z);
-        let parts = [
-            y * y + z * z,
-            x * x + z * z,
-            x * x + y * y,
-            -(x * y),
-            -(x * z),
-            -(y * z),
-        ]
-        .map(|p| p.to_array());
-        for l in 0..valid {
-            for (k, p) in parts.iter().enumerate() {
-                sums.fabric.add(6 * at::<CONTIG>(i, l) + k, p[l]);
-            }
-        }
-        for l in 0..valid {
-            let jl = at::<CONTIG>(j, l);
-            if jl < n_real {
-                for (k, p) in parts.iter().enumerate() {
-                    sums.fabric.add(6 * jl + k, p[l]);
-                }
-            }
-        }
+        let diag = Vec3s {
+            x: y * y + z * z,
+            y: x * x + z * z,
+            z: x * x + y * y,
+        };
+        let off = -Vec3s {
+            x: x * y,
+            y: x * z,
+            z: y * z,
+        };
+        scatter3::<L, CONTIG>(&sums.fabric_diag, i, j, valid, n_real, &diag, &diag);
+        scatter3::<L, CONTIG>(&sums.fabric_off, i, j, valid, n_real, &off, &off);
     }
 }
 
@@ -900,19 +891,15 @@ impl StepKernels {
             par_fill(spin_target, n, DVec3::ZERO);
         }
         if a_sum {
-            a_inv
-                .par_chunks_mut(AUTOMATON_CHUNK)
-                .for_each(|c| c.fill([0.0; 6]));
+            par_fill(&mut sys.fabric_diag, n, DVec3::ZERO);
+            par_fill(&mut sys.fabric_off, n, DVec3::ZERO);
         }
         {
             let sums = StrainSums {
                 eps: Shared::scalars(&mut sys.eps_v[..n]),
                 spin: Shared::vectors(spin_target, n),
-                fabric: Shared::scalars(if a_sum {
-                    a_inv.as_flattened_mut()
-                } else {
-                    &mut []
-                }),
+                fabric_diag: Shared::vectors(&mut sys.fabric_diag, if a_sum { n } else { 0 }),
+                fabric_off: Shared::vectors(&mut sys.fabric_off, if a_sum { n } else { 0 }),
             };
             run_phases(t.phases(), |r| strain_task::<AVERAGE, FAST>(&inp, r, &sums));
         }
@@ -923,9 +910,17 @@ impl StepKernels {
             .with_min_len(AUTOMATON_CHUNK)
             .for_each(|(i, e)| *e *= inv_v[i]);
         if a_sum {
+            let (dg, of) = (&sys.fabric_diag, &sys.fabric_off);
             a_inv
                 .par_chunks_mut(AUTOMATON_CHUNK)
-                .for_each(|c| c.iter_mut().for_each(|a| *a = symmetric_inverse(*a)));
+                .enumerate()
+                .for_each(|(c, chunk)| {
+                    for (k, a) in chunk.iter_mut().enumerate() {
+                        let i = c * AUTOMATON_CHUNK + k;
+                        let (d, o) = (dg.get(i), of.get(i));
+                        *a = symmetric_inverse([d.x, d.y, d.z, o.x, o.y, o.z]);
+                    }
+                });
             for &(i, m) in &sys.a_singular {
                 a_inv[i as usize] = m;
             }
