@@ -20,7 +20,7 @@ use mdca::boundary::Constraints;
 use mdca::integrator::Simulation;
 use mdca::lattice::{FaceTopology, Lattice, LatticeSpec, Packing};
 use mdca::observables::energies;
-use mdca::rotation::{Inertia, Rotation, RotationMode};
+use mdca::rotation::{Rotation, RotationMode};
 use mdca::system::System;
 
 const MODES: [RotationMode; 4] = [
@@ -31,18 +31,9 @@ const MODES: [RotationMode; 4] = [
 ];
 
 fn rotation(mode: RotationMode, packing: Packing, conservative: bool) -> Rotation {
-    let g = steel().shear_modulus;
     Rotation {
-        mode,
-        c_t: g,
-        c_b: g,
-        inertia: Inertia::default_for(packing),
-        alpha_c: if mode == RotationMode::Cosserat {
-            0.25 * g
-        } else {
-            g
-        },
         conservative,
+        ..common::rotation(mode, packing)
     }
 }
 
