@@ -24,5 +24,6 @@ pub mod run;
 pub mod scenario;
 pub mod simd;
 pub mod soa;
+pub mod surface;
 pub mod system;
 pub mod units;

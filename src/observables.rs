@@ -160,6 +160,7 @@ pub fn automaton_stress(sys: &System, i: usize) -> DMat3 {
             sys.shear_stress(b),
             DVec3::ZERO,
         );
+        let f = f + crate::surface::extra_force(sys, b);
         // Seen from i: n_i = ±n and F_i = ±F, so q n ⊗ F is the same for both ends.
         let _ = second;
         let qn = r * 0.5;

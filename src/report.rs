@@ -48,7 +48,7 @@ pub fn derived_constants(setup: &Setup, built: &Built) -> Vec<(String, f64, Stri
         ("cell_volume", 1.0 / sys.inv_volume[0], unit("m+3", "m+2")),
         (
             "contact_area",
-            sys.area.first().copied().unwrap_or(0.0),
+            setup.lattice.packing.contact_area(d),
             unit("m+2", "m"),
         ),
         (
@@ -145,6 +145,10 @@ pub fn settings(setup: &Setup, built: &Built) -> Vec<(String, String)> {
     if let Some(plane) = setup.plane {
         s.push(("plane".to_string(), plane.name().to_string()));
     }
+    s.push((
+        "boundary_surface".to_string(),
+        setup.surface.name().to_string(),
+    ));
     for a in 0..3 {
         for side in 0..2 {
             s.push((
@@ -265,6 +269,14 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
         let _ = writeln!(
             r,
             "note: 2D model per unit thickness (1 m): forces per unit thickness (N/m), cell areas m^2, contact lengths m, masses kg/m, moments of inertia kg m, energies J/m"
+        );
+    }
+    if setup.surface != crate::surface::SurfaceTreatment::Paper {
+        let _ = writeln!(
+            r,
+            "surface: {} ({} bonds weighed unequally by their ends)",
+            setup.surface.name(),
+            sys.completion.len()
         );
     }
     let rot = &setup.rotation;

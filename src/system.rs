@@ -319,6 +319,10 @@ pub struct System {
     /// sizes them (the moment only for modes with an own rotation).
     pub visc_force: Soa3,
     pub visc_moment: Soa3,
+
+    /// The completed surface's bonds with unequal end weights in εv, by bond index (empty
+    /// for the paper's surface; `surface::complete`).
+    pub completion: Vec<crate::surface::CompletedBond>,
 }
 
 impl System {
@@ -395,6 +399,7 @@ impl System {
             damping: Damping::None,
             visc_force: Soa3::default(),
             visc_moment: Soa3::default(),
+            completion: Vec::new(),
         };
         if rotation.mode.uses_average() {
             (sys.a_inv, sys.a_singular) = sys.averaging_inverses();

@@ -21,6 +21,7 @@ use mdca::integrator::Simulation;
 use mdca::lattice::{FaceTopology, Lattice, LatticeSpec, Packing};
 use mdca::observables::energies;
 use mdca::rotation::{Rotation, RotationMode};
+use mdca::surface::SurfaceTreatment;
 use mdca::system::System;
 
 const MODES: [RotationMode; 4] = [
@@ -39,6 +40,16 @@ fn rotation(mode: RotationMode, packing: Packing, conservative: bool) -> Rotatio
 
 /// A free block of about `n` automata per edge with random velocities of `speed` m/s.
 fn free_block(packing: Packing, mode: RotationMode, n: usize, conservative: bool) -> Simulation {
+    free_block_with(packing, mode, n, conservative, SurfaceTreatment::Paper)
+}
+
+fn free_block_with(
+    packing: Packing,
+    mode: RotationMode,
+    n: usize,
+    conservative: bool,
+    surface: SurfaceTreatment,
+) -> Simulation {
     let two_d = packing.is_2d();
     let layers = match packing {
         Packing::Hexagonal => [2 * n, 2 * ((n as f64 / 3f64.sqrt()).round() as usize), 1],
@@ -54,6 +65,9 @@ fn free_block(packing: Packing, mode: RotationMode, n: usize, conservative: bool
     })
     .unwrap();
     let mut sys = System::from_lattice(&lat, steel(), rotation(mode, packing, conservative));
+    if surface == SurfaceTreatment::Completed {
+        mdca::surface::complete(&mut sys);
+    }
     let speed = 1.0;
     for i in 0..sys.n_real {
         let mut v = random_vec(i, 1) * speed;
@@ -172,6 +186,38 @@ fn every_mode_conserves_energy_on_free_blocks() {
 /// The nonlinearity budget of the shadow energy: strains are about v/vp ≈ 2e-4, and the
 /// geometric and hypoelastic terms are of that order relative to the (Δt-small) correction.
 const SHADOW_TOL: f64 = 1e-3;
+
+#[test]
+fn the_completed_surface_conserves_energy_on_free_blocks() {
+    // Its forces are the gradient of Σ f E_bond + Σ V λ/2 εv² with the weighted εv
+    // (mdca::surface): the same bounds as the paper's surface, over 2·10⁴ steps.
+    let steps: usize = std::env::var("MDCA_ENERGY_STEPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20_000);
+    for (packing, n) in [
+        (Packing::Cubic, 5),
+        (Packing::Fcc, 5),
+        (Packing::Square, 10),
+        (Packing::Hexagonal, 10),
+    ] {
+        for mode in [RotationMode::Independent, RotationMode::Averaged] {
+            let sim = free_block_with(packing, mode, n, true, SurfaceTreatment::Completed);
+            assert!(!sim.sys.completion.is_empty());
+            let r = record(sim, steps);
+            println!(
+                "completed {packing:?} {mode:?} ({steps} steps): max |E−E0|/E0 {:.2e}, max B/E0 {:.2e}, max |H̃−H̃0|/E0 {:.2e}, drift {:+.2e}",
+                r.max_dev, r.max_bound, r.shadow_dev, r.drift
+            );
+            assert!(
+                r.shadow_dev < SHADOW_TOL,
+                "completed {packing:?} {mode:?}: the shadow energy moved by {:.2e} of E0",
+                r.shadow_dev
+            );
+            assert!(r.max_dev <= r.max_bound + SHADOW_TOL);
+        }
+    }
+}
 
 #[test]
 fn the_papers_averaged_law_is_not_conservative_on_free_blocks() {

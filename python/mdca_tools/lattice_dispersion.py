@@ -164,7 +164,7 @@ def dispersed_peak_radius(t, T, s, w, d, r_guess):
 
 
 def sc_surface_branch(s, d, rho, G, lam, mode, layers=None, inertia=None, top_uz=False,
-                      direction=(1.0, 0.0), surface="paper"):
+                      direction=(1.0, 0.0), surface="paper", c_t=None, c_b=None):
     """Rayleigh branch w(s) of the sc MCA half-space: free surface z = 0, wave
     vector k = s/d along x. A slab of automata with its bottom clamped (so that
     only the top carries a surface wave), thick enough for the wave (default
@@ -187,6 +187,8 @@ def sc_surface_branch(s, d, rho, G, lam, mode, layers=None, inertia=None, top_uz
         raise ValueError("surface branch implemented for modes none and independent")
     rot = mode == "independent"
     nd = 6 if rot else 3
+    c_t = G if c_t is None else c_t
+    c_b = G if c_b is None else c_b
     S = d * d
     m = rho * d**3
     J = m * d * d * (1.0 / 6.0 if inertia is None else inertia)
@@ -233,7 +235,8 @@ def sc_surface_branch(s, d, rho, G, lam, mode, layers=None, inertia=None, top_uz
                 F += ok * (f * pair + (S * lam / 2) * np.outer(wt[dl] * ev + w_nb * nb(ev, ph, dl), n))
                 if rot:
                     tang = f * (pair - np.outer(pair @ n, n))
-                    M += ok * ((d / 2) * tang @ N.T - f * S * d * G * (Th - nb(Th, ph, dl)))
+                    Cm = c_t * np.outer(n, n) + c_b * (np.eye(3) - np.outer(n, n))
+                    M += ok * ((d / 2) * tang @ N.T - f * S * d * (Th - nb(Th, ph, dl)) @ Cm)
             return np.hstack([F, M]) if rot else F
 
         # the coupling reaches two layers (ev of a neighbour): probing every

@@ -928,6 +928,9 @@ impl StepKernels {
         if AVERAGE {
             apply_a_inv(a_inv, spin_target, n);
         }
+        if !sys.completion.is_empty() {
+            crate::surface::add_strain(sys);
+        }
     }
 
     /// Pass B (per bond): the objective update of τ (and Δφ, τ_c) over one step. Positions
@@ -971,6 +974,9 @@ impl StepKernels {
             MODE_INDEPENDENT => by_work!(MODE_INDEPENDENT),
             MODE_COSSERAT => by_work!(MODE_COSSERAT),
             _ => by_work!(MODE_AVERAGED),
+        }
+        if work != Work::Update && !sys.completion.is_empty() {
+            crate::surface::add_forces(sys);
         }
     }
 

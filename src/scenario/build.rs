@@ -13,6 +13,7 @@ use crate::material::{self, Material, Plane};
 use crate::output::{Field, OutputSettings};
 use crate::probes::{self, LayerRequest, ProbeRequest, Reaction, Sampler};
 use crate::rotation::{Inertia, Rotation, RotationMode};
+use crate::surface::SurfaceTreatment;
 use crate::system::{MemoryLimit, System};
 use crate::units::{Dim, num};
 use glam::DVec3;
@@ -89,6 +90,8 @@ pub struct Setup {
     pub material: Material,
     pub rotation: Rotation,
     pub faces: [[FaceCondition; 2]; 3],
+    /// `boundary.surface`: the treatment of automata with missing neighbours.
+    pub surface: SurfaceTreatment,
     pub loads: Vec<LoadRequest>,
     pub dt: f64,
     /// Which key set the time step ("time.dt" or "time.courant").
@@ -1210,6 +1213,10 @@ impl Setup {
             material,
             rotation,
             faces,
+            surface: match f.boundary.surface {
+                Some(super::schema::SurfaceName::Completed) => SurfaceTreatment::Completed,
+                _ => SurfaceTreatment::Paper,
+            },
             loads,
             dt,
             dt_key,
@@ -1309,6 +1316,9 @@ impl Setup {
             Lattice::build(&self.lattice).map_err(|e| ScenarioError::at(self.size_key, e.0))?;
         let mut sys = System::from_lattice(&lat, self.material, self.rotation);
         sys.plane = self.plane;
+        if self.surface == SurfaceTreatment::Completed {
+            crate::surface::complete(&mut sys);
+        }
         // θ is output only: kept when a frame field or a probe asks for it.
         if !self.wants_rotation() {
             sys.theta = crate::soa::Soa3::default();

@@ -133,6 +133,15 @@ pub struct BoundarySpec {
     pub y_max: Option<FaceSpec>,
     pub z_min: Option<FaceSpec>,
     pub z_max: Option<FaceSpec>,
+    /// How the law treats automata with missing neighbours (`crate::surface`).
+    pub surface: Option<SurfaceName>,
+}
+
+#[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum SurfaceName {
+    Paper,
+    Completed,
 }
 
 /// A face condition: a name, or a table for a prescribed velocity.
