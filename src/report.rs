@@ -274,9 +274,10 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
     if setup.surface != crate::surface::SurfaceTreatment::Paper {
         let _ = writeln!(
             r,
-            "surface: {} ({} bonds weighed unequally by their ends)",
+            "surface: {} ({} bonds weighed unequally by their ends; {} automata lack a bond direction on both sides and keep the paper's law there)",
             setup.surface.name(),
-            sys.completion.len()
+            sys.completion.len(),
+            built.surface_incomplete
         );
     }
     let rot = &setup.rotation;

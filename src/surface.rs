@@ -68,8 +68,10 @@ fn has_direction(dirs: &[DVec3], u: DVec3) -> bool {
 }
 
 /// Switch a built system (initial positions) to the completed surface: scale the contact
-/// areas by f and list the bonds with unequal end weights. Idempotent only on a fresh system.
-pub fn complete(sys: &mut System) {
+/// areas by f and list the bonds with unequal end weights. Returns the number of real
+/// automata that lack a bond direction on both sides (FCC edges and corners, strips one or
+/// two automata wide): no copy completes those directions, so they keep the paper's law.
+pub fn complete(sys: &mut System) -> usize {
     assert!(
         sys.completion.is_empty(),
         "the surface of this system is already completed"
@@ -108,6 +110,21 @@ pub fn complete(sys: &mut System) {
         }
     }
     sys.completion = list;
+    incomplete_automata(&dirs)
+}
+
+/// Automata missing some bond direction of the packing on both sides; the packing's
+/// directions are those of the most connected automaton.
+fn incomplete_automata(dirs: &[Vec<DVec3>]) -> usize {
+    let Some(full) = dirs.iter().max_by_key(|d| d.len()) else {
+        return 0;
+    };
+    dirs.iter()
+        .filter(|d| {
+            full.iter()
+                .any(|&u| !has_direction(d, u) && !has_direction(d, -u))
+        })
+        .count()
 }
 
 /// Pass A's part, after its division by V: εv gains (w − f) q0 S ε / V at both ends.

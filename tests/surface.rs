@@ -48,7 +48,8 @@ fn bar(packing: Packing, mode: RotationMode, n: usize, surface: SurfaceTreatment
         sys.plane = Some(mdca::material::Plane::Stress);
     }
     if surface == SurfaceTreatment::Completed {
-        mdca::surface::complete(&mut sys);
+        let incomplete = mdca::surface::complete(&mut sys);
+        assert_eq!(incomplete, 0, "{packing:?} n = {n}: every direction completable");
     }
     sys
 }
@@ -163,6 +164,119 @@ fn uniaxial_stress_of_thin_bars_is_exact_with_the_completed_surface() {
                 // Negative control: the paper's surface is not traction-free.
                 assert!(p.max_force > 10.0 * TOL, "{packing:?} {mode:?} n = {n}");
             }
+        }
+    }
+}
+
+#[test]
+fn fcc_edges_are_the_automata_that_cannot_be_completed() {
+    // An FCC automaton on an edge of a block lacks a bond direction on both sides (for
+    // example (+x, −z) and (−x, +z) on the edge x = max, z = max); cubic blocks have none.
+    let open = [[FaceTopology::Open; 2]; 3];
+    let n = 4;
+    let mut fcc = system(Packing::Fcc, RotationMode::Independent, [n; 3], open);
+    let fcc_incomplete = mdca::surface::complete(&mut fcc);
+    let lat = lattice(Packing::Fcc, [n; 3], open);
+    let on_edge = lat
+        .grid
+        .iter()
+        .filter(|g| {
+            g.iter()
+                .filter(|&&c| c == 0 || c as usize == n - 1)
+                .count()
+                >= 2
+        })
+        .count();
+    assert_eq!(fcc_incomplete, on_edge);
+    let mut sc = system(Packing::Cubic, RotationMode::Independent, [n; 3], open);
+    assert_eq!(mdca::surface::complete(&mut sc), 0);
+}
+
+/// A free block with random velocities and the completed surface.
+fn agitated_completed(packing: Packing, mode: RotationMode) -> mdca::integrator::Simulation {
+    let layers = if packing.is_2d() { [8, 8, 1] } else { [6; 3] };
+    let mut sys = system(packing, mode, layers, [[FaceTopology::Open; 2]; 3]);
+    mdca::surface::complete(&mut sys);
+    assert!(!sys.completion.is_empty());
+    for i in 0..sys.n_real {
+        let mut v = random_vec(i, 1) * 2.0;
+        let mut w = random_vec(i, 2) * (2.0 / D);
+        if packing.is_2d() {
+            v.z = 0.0;
+            w = DVec3::new(0.0, 0.0, w.z);
+        }
+        sys.vel.set(i, v);
+        if mode.has_own_dof() {
+            sys.omega.set(i, w);
+        }
+    }
+    mdca::integrator::Simulation::new(
+        sys,
+        mdca::boundary::Constraints::default(),
+        Vec::new(),
+        dt_default(),
+    )
+}
+
+#[test]
+fn completed_free_blocks_conserve_momentum_and_angular_momentum() {
+    use mdca::observables::{angular_momentum, linear_momentum};
+    for packing in PACKINGS {
+        for mode in MODES {
+            let mut sim = agitated_completed(packing, mode);
+            let s = &sim.sys;
+            let scale_p: f64 = (0..s.n_real)
+                .map(|i| s.vel.get(i).length() / s.inv_mass[i])
+                .sum();
+            let scale_l: f64 = (0..s.n_real)
+                .map(|i| s.pos.get(i).length() * s.vel.get(i).length() / s.inv_mass[i])
+                .sum();
+            let (p0, l0) = (linear_momentum(s), angular_momentum(s));
+            for _ in 0..500 {
+                sim.step().unwrap();
+            }
+            let dp = (linear_momentum(&sim.sys) - p0).length();
+            assert!(dp < 1e-12 * scale_p, "{packing:?} {mode:?}: Δp = {dp:e}");
+            if mode != RotationMode::None {
+                // The added λ forces lie along the bond: no moment about the centres.
+                let dl = (angular_momentum(&sim.sys) - l0).length();
+                assert!(dl < 1e-11 * scale_l, "{packing:?} {mode:?}: ΔL = {dl:e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn completed_surface_runs_do_not_depend_on_the_thread_count() {
+    let run = |threads: usize, packing: Packing, mode: RotationMode| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut sim = agitated_completed(packing, mode);
+            for _ in 0..100 {
+                sim.step().unwrap();
+            }
+            let bits = |v: Vec<DVec3>| {
+                v.iter()
+                    .flat_map(|x| x.to_array().map(f64::to_bits))
+                    .collect::<Vec<_>>()
+            };
+            (
+                bits(sim.sys.pos.to_vecs()),
+                bits(sim.sys.vel.to_vecs()),
+                bits(sim.sys.omega.to_vecs()),
+                sim.sys.eps_v.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            )
+        })
+    };
+    for packing in [Packing::Cubic, Packing::Hexagonal] {
+        for mode in [RotationMode::Independent, RotationMode::Averaged] {
+            assert!(
+                run(1, packing, mode) == run(2, packing, mode),
+                "{packing:?} {mode:?}: 1 and 2 threads differ"
+            );
         }
     }
 }

@@ -141,9 +141,11 @@ def run_overrides(kind, d, box, vp=PAPER["vp"]):
     return "lamb_convergence.toml", sets
 
 
-def run_case(mdca, scenarios, kind, d, out, box, threads=2):
-    """Run one case; returns a row of runs.tsv (wall time, peak RSS of the child)."""
+def run_case(mdca, scenarios, kind, d, out, box, threads=2, extra=()):
+    """Run one case (with the extra --set overrides); returns a row of runs.tsv (wall time,
+    peak RSS of the child)."""
     scen, sets = run_overrides(kind, d, box)
+    sets = sets + list(extra)
     cmd = [str(mdca), "run", os.path.join(scenarios, scen), "-o", out, "--force", "--quiet",
            "-j", str(threads)]
     for s in sets:
@@ -211,6 +213,8 @@ class Run:
     steps: int = 0
     extent: tuple = ()
     meta: dict = field(default_factory=dict)
+    #: the law at the surface: boundary.surface and the relative-rotation moduli (Pa)
+    law: dict = field(default_factory=dict)
 
     @property
     def c_R(self):
@@ -241,6 +245,9 @@ def read_run(path, probe="surface_line"):
         edges = tuple(float(e) for e in f["particles/automata/box/edges"][:])
         d = val("automaton_size")
         meta = {"automata": int(val("automata")), "steps": int(val("steps"))}
+        law = {"surface": _text(der.attrs.get("boundary_surface", "paper")),
+               "c_t": float(der["c_t"][()]) if "c_t" in der else vals["shear_modulus"],
+               "c_b": float(der["c_b"][()]) if "c_b" in der else vals["shear_modulus"]}
     loads = scen["load"]
     fn = loads[0]["function"]
     if fn.get("type") != "sine_dome":
@@ -266,7 +273,7 @@ def read_run(path, probe="surface_line"):
     return Run(path=path, kind=kind, d=d, vp=val("vp"), vs=val("vs"), rho=val("density"),
                G=val("shear_modulus"), lam=val("lambda"), dt=val("dt"), T=T, F=F,
                source_depth=zs, receiver_depth=float(x0[0, 2]), t=t, r=r[order], uz=uz[:, order],
-               automata=meta["automata"], steps=meta["steps"], extent=edges)
+               automata=meta["automata"], steps=meta["steps"], extent=edges, law=law)
 
 
 def lagrange_weights(nodes, r):
@@ -463,17 +470,24 @@ class SurfaceBranch:
     gain: np.ndarray
 
     @classmethod
-    def compute(cls, mat, n=48, cache=None, s_min=0.05):
+    def compute(cls, mat, n=48, cache=None, s_min=0.05, surface="paper", c_t=None, c_b=None):
+        """The branch of the law (surface treatment, relative-rotation moduli c_t and c_b,
+        default G) that the runs use."""
+        c_t = mat.G if c_t is None else c_t
+        c_b = mat.G if c_b is None else c_b
+        law = [surface, c_t, c_b]
         if cache and os.path.exists(cache):
             with open(cache) as fh:
                 z = json.load(fh)
-            if z.get("material") == [mat.vp, mat.vs, mat.rho] and z.get("n") == n and z.get("s_min") == s_min:
+            if (z.get("material") == [mat.vp, mat.vs, mat.rho] and z.get("n") == n and z.get("s_min") == s_min
+                    and z.get("law", ["paper", mat.G, mat.G]) == law):
                 return cls(np.array(z["s"]), np.array(z["W"]), np.array(z["gain"]))
         from .lattice_dispersion import sc_surface_branch
 
         d = D0
         sb = np.r_[np.linspace(s_min, 0.5, n // 3, endpoint=False), np.linspace(0.5, math.pi, n - n // 3)]
-        wb, uz = sc_surface_branch(sb, d, mat.rho, mat.G, mat.lam, "independent", top_uz=True)
+        wb, uz = sc_surface_branch(sb, d, mat.rho, mat.G, mat.lam, "independent", top_uz=True,
+                                   surface=surface, c_t=c_t, c_b=c_b)
         A = uz / wb
         zr = zs = d / 2
         h0 = (rayleigh_depth_factor(sb[0] / d * zr, mat.vp, mat.vs)
@@ -489,7 +503,7 @@ class SurfaceBranch:
         gain = np.r_[1.0, (A / A[0] * h0)[keep]]
         if cache:
             with open(cache, "w") as fh:
-                json.dump({"material": [mat.vp, mat.vs, mat.rho], "n": n, "s_min": s_min,
+                json.dump({"material": [mat.vp, mat.vs, mat.rho], "n": n, "s_min": s_min, "law": law,
                            "s": list(s), "W": list(W),
                            "gain": list(gain)}, fh)
         return cls(s, W, gain)
@@ -1140,11 +1154,16 @@ def analyse_all(results, manifest=None, radii=None, with_lattice=True, cache_nam
     cache = ExactCache(os.path.join(results, cache_name) if cache_name else None)
     out, traces = {}, {}
     mat = None
+    law = None
     for (kind, _), m in sorted(latest.items(), key=lambda kv: (KINDS.index(kv[0][0]), -float(kv[0][1]))):
         run = read_run(os.path.join(results, m["file"]))
         mat = _material(run)
+        if law is None:
+            law = run.law
+        elif run.law != law:
+            raise ValueError(f"{m['file']}: the surface law {run.law} differs from the other runs' {law}")
         if with_lattice and branch is None and run.kind != "buried":
-            branch = SurfaceBranch.compute(mat, cache=os.path.join(results, "surface_branch.json"))
+            branch = SurfaceBranch.compute(mat, cache=os.path.join(results, "surface_branch.json"), **law)
         rr = radii or [r for r in (0.05, 0.10, 0.15)]
         res, tr = analyse_run(run, rr, cache, branch)
         res["wall_s"] = m.get("wall_s")
@@ -1161,7 +1180,7 @@ def analyse_all(results, manifest=None, radii=None, with_lattice=True, cache_nam
                                                          t_end=out[kind][0]["t_last"] + 20e-6)
     summary = {"results": out, "orders": convergence_orders(out), "prediction": prediction,
                "runs": {f"{m['kind']}:{m['d_mm']}": m for m in latest.values()},
-               "c_R": mat.c_R if mat else None,
+               "c_R": mat.c_R if mat else None, "law": law,
                "material": None if mat is None else {"vp": mat.vp, "vs": mat.vs, "rho": mat.rho, "T": mat.T}}
     return summary, traces
 

@@ -144,6 +144,9 @@ pub struct Built {
     pub mirror_planes: [[Option<f64>; 2]; 3],
     /// For each load and prescribed face: a description and the automata it acts on.
     pub load_notes: Vec<String>,
+    /// Completed surface: the automata that lack a bond direction on both sides (they keep
+    /// the paper's law there).
+    pub surface_incomplete: usize,
     /// Probes and loading diagrams (written to /observables).
     pub samplers: Vec<Sampler>,
     /// Stability limit of the time step with damping (the undamped one without).
@@ -702,14 +705,40 @@ impl Setup {
             RotationModeName::Cosserat => RotationMode::Cosserat,
         };
         let g = material.shear_modulus;
+        // The default moduli of the relative-rotation moment: "two discs" (G, G), or a bar of
+        // the contact's square section S and length r: E I/r and G J_t/r with I = S²/12 and
+        // J_t = 0.1406 S² (2D, per unit thickness: E/12; no torsion).
+        let (c_t_default, c_b_default) = match r.moduli {
+            Some(ModuliName::Bar) => {
+                let s_over_r2 = if two_d {
+                    1.0
+                } else {
+                    packing.contact_area(d) / (d * d)
+                };
+                (
+                    0.1406 * g * s_over_r2,
+                    material.young_modulus() * s_over_r2 / 12.0,
+                )
+            }
+            _ => (g, g),
+        };
         let c_t = match r.c_t {
             Some(q) => in_range("rotation.c_t", q.si, "Pa")?,
-            None => g,
+            None => c_t_default,
         };
         let c_b = match r.c_b {
             Some(q) => in_range("rotation.c_b", q.si, "Pa")?,
-            None => g,
+            None => c_b_default,
         };
+        if r.moduli.is_some() && !mode.has_relative_rotation_moment() {
+            return Err(ScenarioError::at(
+                "rotation.moduli",
+                format!(
+                    "the relative-rotation moduli act only in modes \"independent\" and \"cosserat\", not \"{}\"",
+                    mode.name()
+                ),
+            ));
+        }
         // Without an own rotational degree of freedom nothing uses the moment of inertia.
         if !mode.has_own_dof() && (r.inertia.is_some() || r.inertia_value.is_some()) {
             return Err(ScenarioError::at(
@@ -1316,9 +1345,11 @@ impl Setup {
             Lattice::build(&self.lattice).map_err(|e| ScenarioError::at(self.size_key, e.0))?;
         let mut sys = System::from_lattice(&lat, self.material, self.rotation);
         sys.plane = self.plane;
-        if self.surface == SurfaceTreatment::Completed {
-            crate::surface::complete(&mut sys);
-        }
+        let surface_incomplete = if self.surface == SurfaceTreatment::Completed {
+            crate::surface::complete(&mut sys)
+        } else {
+            0
+        };
         // θ is output only: kept when a frame field or a probe asks for it.
         if !self.wants_rotation() {
             sys.theta = crate::soa::Soa3::default();
@@ -1532,6 +1563,7 @@ impl Setup {
             box_hi: lat.box_hi,
             mirror_planes: lat.mirror_planes,
             load_notes: notes,
+            surface_incomplete,
             samplers,
             dt_limit_damped,
         })

@@ -104,6 +104,9 @@ pub struct RotationSpec {
     pub c_t: Option<Q<Pressure>>,
     /// Bending modulus of the relative-rotation moment (default G).
     pub c_b: Option<Q<Pressure>>,
+    /// The analogy that sets the default c_t and c_b: "disc" (G, G) or "bar" (a bar of the
+    /// contact's square section: E S/(12 r²), 0.1406 G S/r²).
+    pub moduli: Option<ModuliName>,
     /// Cosserat couple modulus α_c (`cosserat` only, required there).
     pub alpha_c: Option<Q<Pressure>>,
     /// `averaged`, `cosserat`: forces as the gradient of the shear energy (default true);
@@ -135,6 +138,13 @@ pub struct BoundarySpec {
     pub z_max: Option<FaceSpec>,
     /// How the law treats automata with missing neighbours (`crate::surface`).
     pub surface: Option<SurfaceName>,
+}
+
+#[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ModuliName {
+    Disc,
+    Bar,
 }
 
 #[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
