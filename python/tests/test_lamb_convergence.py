@@ -185,3 +185,46 @@ def test_coarse_runs_give_every_figure(coarse):
     assert abs(b["arrival_error"]) < abs(a["arrival_error"])
     o = coarse["orders"]["point"]["corr@5cm"]
     assert o["p"] > 0 and o["p"] == pytest.approx(o["pairwise"][0])
+
+
+# ------------------------------------------- the law at the surface (slab) ---
+
+LAWS = {"paper": [],
+        "completed_bar": ['boundary.surface="completed"', 'rotation.moduli="bar"']}
+
+
+@pytest.fixture(scope="module")
+def slab_laws(tmp_path_factory):
+    if not MDCA.is_file():
+        pytest.skip(f"mdca binary not found at {MDCA}: run `cargo build --release` or set MDCA_BIN")
+    out = {}
+    for name, sets in LAWS.items():
+        folder = tmp_path_factory.mktemp(name)
+        rows = [lc.run_case(MDCA, REPO / "scenarios", "slab", 2.5e-3, str(folder / "slab.h5"), lc.BOXES["near"],
+                            extra=sets)]
+        summary, _ = lc.analyse_all(str(folder), manifest=rows, radii=[0.05, 0.10], with_lattice=False)
+        out[name] = summary
+    return out
+
+
+def test_completed_surface_and_bar_moduli_cut_the_rayleigh_error(slab_laws):
+    # The plane Rayleigh pulse of the slab at d = 2.5 mm against Lamb's exact 2D solution. The
+    # Bloch model of the half-space (lattice_dispersion.sc_surface_branch, an independent model)
+    # predicts, for the paper's law -> completed surface with bar moduli, 1 - corr at 5 cm
+    # 0.156 -> 0.028 (5.5x), at 10 cm 0.382 -> 0.097 (3.9x) and the pulse-speed excess 5.1 ->
+    # 1.4 % (3.6x) (docs/validation.md); the runs must show at least 70 % of each factor.
+    res = {k: v["results"]["slab"][0] for k, v in slab_laws.items()}
+    assert slab_laws["completed_bar"]["law"]["surface"] == "completed"
+    assert slab_laws["completed_bar"]["law"]["c_b"] == pytest.approx(
+        MAT.G * (3 * MAT.lam + 2 * MAT.G) / (MAT.lam + MAT.G) / 12, rel=1e-9)
+
+    def err(name, r):
+        return 1 - res[name]["receivers"][r]["vs_exact"]["corr"]
+
+    def speed(name):
+        return next(iter(res[name]["pulse_speed"].values()))["error_vs_exact_measure"]
+
+    assert err("paper", "5") / err("completed_bar", "5") > 0.7 * 5.5
+    assert err("paper", "10") / err("completed_bar", "10") > 0.7 * 3.9
+    assert speed("paper") / speed("completed_bar") > 0.7 * 3.6
+    assert speed("completed_bar") > 0   # still fast: the residual dispersion of the lattice

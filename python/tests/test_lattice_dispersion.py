@@ -113,3 +113,20 @@ def test_completed_surface_removes_most_of_the_first_order_rayleigh_error():
         fit[surface] = np.linalg.lstsq(np.vstack([s, s**2]).T, c / cR - 1, rcond=None)[0]
     assert 0.015 < fit["paper"][0] < 0.03
     assert abs(fit["completed"][0]) < 0.2 * fit["paper"][0]
+
+
+def test_bar_moduli_remove_most_of_the_second_order_rayleigh_term():
+    # c/c_R - 1 = a s + b s^2: the relative-rotation moment's bending modulus c_b adds a
+    # curvature stiffness ~ c_b d^2 that makes short Rayleigh waves fast (b = 0.16 with the
+    # default c_b = G); the bar analogy c_b = E/12 nearly cancels it, and leaves the first-order
+    # term of the paper's surface (docs/physics-notes.md, "Free surfaces")
+    s = np.array([0.1, 0.2, 0.4])
+    cR = rayleigh_speed(VP, VS)
+    E = G * (3 * LAM + 2 * G) / (LAM + G)
+    fit = {}
+    for name, cb in (("disc", G), ("bar", E / 12)):
+        c = sc_surface_branch(s, D, RHO, G, LAM, "independent", c_t=cb, c_b=cb) / (s / D)
+        fit[name] = np.linalg.lstsq(np.vstack([s, s**2]).T, c / cR - 1, rcond=None)[0]
+    assert 0.1 < fit["disc"][1] < 0.25
+    assert abs(fit["bar"][1]) < 0.1 * fit["disc"][1]
+    assert fit["bar"][0] > 0.5 * fit["disc"][0]
