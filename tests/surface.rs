@@ -49,7 +49,10 @@ fn bar(packing: Packing, mode: RotationMode, n: usize, surface: SurfaceTreatment
     }
     if surface == SurfaceTreatment::Completed {
         let incomplete = mdca::surface::complete(&mut sys);
-        assert_eq!(incomplete, 0, "{packing:?} n = {n}: every direction completable");
+        assert_eq!(
+            incomplete, 0,
+            "{packing:?} n = {n}: every direction completable"
+        );
     }
     sys
 }
@@ -180,12 +183,7 @@ fn fcc_edges_are_the_automata_that_cannot_be_completed() {
     let on_edge = lat
         .grid
         .iter()
-        .filter(|g| {
-            g.iter()
-                .filter(|&&c| c == 0 || c as usize == n - 1)
-                .count()
-                >= 2
-        })
+        .filter(|g| g.iter().filter(|&&c| c == 0 || c as usize == n - 1).count() >= 2)
         .count();
     assert_eq!(fcc_incomplete, on_edge);
     let mut sc = system(Packing::Cubic, RotationMode::Independent, [n; 3], open);
@@ -267,7 +265,11 @@ fn completed_surface_runs_do_not_depend_on_the_thread_count() {
                 bits(sim.sys.pos.to_vecs()),
                 bits(sim.sys.vel.to_vecs()),
                 bits(sim.sys.omega.to_vecs()),
-                sim.sys.eps_v.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                sim.sys
+                    .eps_v
+                    .iter()
+                    .map(|x| x.to_bits())
+                    .collect::<Vec<_>>(),
             )
         })
     };
