@@ -49,22 +49,17 @@ pub struct CompletedBond {
 /// Cosine above which two bond directions count as the same lattice direction.
 const SAME_DIRECTION: f64 = 1.0 - 1e-6;
 
-/// Unit bond directions of each real automaton, seen from it.
-fn directions(sys: &System) -> Vec<Vec<DVec3>> {
-    (0..sys.n_real)
-        .map(|i| {
-            sys.bonds_of(i)
-                .map(|(b, second)| {
-                    let u = sys.pair_vector(b).normalize();
-                    if second { -u } else { u }
-                })
-                .collect()
-        })
-        .collect()
+/// Unit bond directions of real automaton i, seen from it (computed on the fly: a table
+/// for every automaton would cost more memory than the state).
+fn directions(sys: &System, i: usize) -> impl Iterator<Item = DVec3> + '_ {
+    sys.bonds_of(i).map(|(b, second)| {
+        let u = sys.pair_vector(b).normalize();
+        if second { -u } else { u }
+    })
 }
 
-fn has_direction(dirs: &[DVec3], u: DVec3) -> bool {
-    dirs.iter().any(|d| d.dot(u) > SAME_DIRECTION)
+fn has_direction(sys: &System, i: usize, u: DVec3) -> bool {
+    directions(sys, i).any(|d| d.dot(u) > SAME_DIRECTION)
 }
 
 /// Switch a built system (initial positions) to the completed surface: scale the contact
@@ -76,25 +71,20 @@ pub fn complete(sys: &mut System) -> usize {
         sys.completion.is_empty(),
         "the surface of this system is already completed"
     );
-    let dirs = directions(sys);
     let n = sys.n_real;
     let mut list = Vec::new();
     for b in 0..sys.n_bonds() {
         let [i, j] = sys.ends()[b].map(|x| x as usize);
         let u = sys.pair_vector(b).normalize();
         // The end's weight: 2 if it lacks the bond opposite to this one.
-        let w_i = if has_direction(&dirs[i], -u) {
-            1.0
-        } else {
-            2.0
-        };
+        let w_i = if has_direction(sys, i, -u) { 1.0 } else { 2.0 };
         let w_j = if j < n {
-            if has_direction(&dirs[j], u) { 1.0 } else { 2.0 }
+            if has_direction(sys, j, u) { 1.0 } else { 2.0 }
         } else {
             // A mirror ghost stands for the reflection of its source: look up the
             // reflected direction there.
             let g = &sys.ghosts[j - n];
-            if has_direction(&dirs[g.source as usize], g.signs * u) {
+            if has_direction(sys, g.source as usize, g.signs * u) {
                 1.0
             } else {
                 2.0
@@ -110,23 +100,23 @@ pub fn complete(sys: &mut System) -> usize {
         }
     }
     sys.completion = list;
-    incomplete_automata(&dirs)
+    incomplete_automata(sys)
 }
 
 /// Automata missing some bond direction of the packing on both sides; the packing's
 /// directions are those of the most connected automaton.
-fn incomplete_automata(dirs: &[Vec<DVec3>]) -> usize {
-    let Some(full) = dirs.iter().max_by_key(|d| d.len()) else {
+fn incomplete_automata(sys: &System) -> usize {
+    let Some(most) = (0..sys.n_real).max_by_key(|&i| sys.bonds_of(i).count()) else {
         return 0;
     };
-    dirs.iter()
-        .filter(|d| {
+    let full: Vec<DVec3> = directions(sys, most).collect();
+    (0..sys.n_real)
+        .filter(|&i| {
             full.iter()
-                .any(|&u| !has_direction(d, u) && !has_direction(d, -u))
+                .any(|&u| !has_direction(sys, i, u) && !has_direction(sys, i, -u))
         })
         .count()
 }
-
 /// Pass A's part, after its division by V: εv gains (w − f) q0 S ε / V at both ends.
 pub fn add_strain(sys: &mut System) {
     let n = sys.n_real;

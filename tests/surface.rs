@@ -282,3 +282,70 @@ fn completed_surface_runs_do_not_depend_on_the_thread_count() {
         }
     }
 }
+
+#[test]
+fn shear_of_thin_plates_is_exact_with_the_completed_surface() {
+    // Pure shear e_xz = γ/2 of a plate periodic in x and z with free faces normal to y (the
+    // only faces a shear in x–z leaves traction-free). FCC: the diagonal bonds across the
+    // faces carry part of σ_xz, so the paper's surface automata miss it (a 1/N term in the
+    // plate's shear modulus); cubic: σ_xz lies on bonds the faces do not cut, so both are
+    // exact there.
+    let gamma = 1e-4;
+    for packing in [Packing::Cubic, Packing::Fcc] {
+        for mode in MODES {
+            for n in [2, 3, 5] {
+                let mut out = Vec::new();
+                for s in [SurfaceTreatment::Completed, SurfaceTreatment::Paper] {
+                    let (open, per) = (FaceTopology::Open, FaceTopology::Periodic);
+                    let lat = Lattice::build(&LatticeSpec {
+                        packing,
+                        size: D,
+                        origin: DVec3::ZERO,
+                        layers: [4, n, 4],
+                        faces: [[per; 2], [open; 2], [per; 2]],
+                    })
+                    .unwrap();
+                    let mut sys = System::from_lattice(&lat, steel(), rotation(mode, packing));
+                    if s == SurfaceTreatment::Completed {
+                        assert_eq!(mdca::surface::complete(&mut sys), 0);
+                    }
+                    let e = DMat3::from_cols(
+                        DVec3::new(0.0, 0.0, 0.5 * gamma),
+                        DVec3::ZERO,
+                        DVec3::new(0.5 * gamma, 0.0, 0.0),
+                    );
+                    impose(&mut sys, e);
+                    let g = sys.material.shear_modulus;
+                    let scale = g * gamma * packing.contact_area(D);
+                    let max_force = (0..sys.n_real)
+                        .map(|i| sys.force.get(i).length())
+                        .fold(0.0, f64::max)
+                        / scale;
+                    let mean = (0..sys.n_real)
+                        .map(|i| automaton_stress(&sys, i).col(2)[0])
+                        .sum::<f64>()
+                        / sys.n_real as f64;
+                    out.push((max_force, mean / (g * gamma) - 1.0));
+                }
+                let ((cf, cm), (pf, pm)) = (out[0], out[1]);
+                println!(
+                    "{packing:?} {mode:?} n = {n}: completed max|F|/(GγS) {cf:.2e}, G_plate/G − 1 {cm:+.2e}; paper {pf:.2e}, {pm:+.2e}"
+                );
+                assert!(
+                    cf < TOL,
+                    "{packing:?} {mode:?} n = {n}: net force {cf:.2e} G γ S"
+                );
+                assert!(
+                    cm.abs() < TOL,
+                    "{packing:?} {mode:?} n = {n}: G_plate/G − 1 = {cm:.2e}"
+                );
+                if packing == Packing::Fcc {
+                    assert!(
+                        pm.abs() > 10.0 * TOL,
+                        "{packing:?} {mode:?} n = {n}: paper {pm:.2e}"
+                    );
+                }
+            }
+        }
+    }
+}

@@ -101,18 +101,24 @@ def test_surface_branch():
     assert wn[0] / (0.1 / D) > 0.99 * math.sqrt(2) * VS
 
 
-def test_completed_surface_removes_most_of_the_first_order_rayleigh_error():
-    # The lattice Rayleigh branch, c/c_R - 1 = a s + b s^2: the paper's surface has a
-    # first-order term a = 0.022 (the cause of the slow convergence of the Lamb surface
-    # response, docs/validation.md); completing the surface automaton's shell cuts it to 0.003
-    s = np.array([0.1, 0.2, 0.4])
+def test_completed_surface_makes_the_rayleigh_branch_second_order():
+    # c/c_R - 1 = a s + b s^2 + c s^3 at small s = kd (fitted over 0.025-0.2, where the
+    # cubic term is small): the paper's surface has a first-order term a = 0.017 (the cause
+    # of the slow convergence of the Lamb surface response, docs/validation.md); completing
+    # the surface automata's shells removes it (measured |a| = 2e-5). Fits over larger kd
+    # (0.1-0.4) with two terms mix the cubic term into a and show a spurious 0.002-0.005.
+    s = np.array([0.025, 0.05, 0.1, 0.2])
     cR = rayleigh_speed(VP, VS)
-    fit = {}
+    fit, err = {}, {}
     for surface in ("paper", "completed"):
         c = sc_surface_branch(s, D, RHO, G, LAM, "independent", surface=surface) / (s / D)
-        fit[surface] = np.linalg.lstsq(np.vstack([s, s**2]).T, c / cR - 1, rcond=None)[0]
-    assert 0.015 < fit["paper"][0] < 0.03
-    assert abs(fit["completed"][0]) < 0.2 * fit["paper"][0]
+        err[surface] = c / cR - 1
+        fit[surface] = np.linalg.lstsq(np.vstack([s, s**2, s**3]).T, err[surface], rcond=None)[0]
+    assert 0.012 < fit["paper"][0] < 0.025
+    assert abs(fit["completed"][0]) < 0.02 * fit["paper"][0]
+    # the relative error of the completed branch falls like s^2: (c/c_R - 1)/s halves with s
+    e = err["completed"] / s
+    assert e[1] / e[0] == pytest.approx(2.0, rel=0.05) and e[2] / e[1] == pytest.approx(2.0, rel=0.05)
 
 
 def test_bar_moduli_remove_most_of_the_second_order_rayleigh_term():
