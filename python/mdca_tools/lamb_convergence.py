@@ -56,7 +56,7 @@ from scipy.integrate import IntegrationWarning, quad
 from scipy.interpolate import CubicSpline
 
 from .lamb import lamb_sine_dome_surface_w
-from .lamb_analysis import fit_peak, rayleigh_depth_factor
+from .lamb_analysis import _text, fit_peak, rayleigh_depth_factor
 from .rayleigh import rayleigh_speed
 
 KINDS = ("point", "buried", "slab")
@@ -181,14 +181,6 @@ def _si(v, units):
     if not m or m.group(2) not in units:
         raise ValueError(f"cannot read the quantity {v!r}")
     return float(m.group(1)) * units[m.group(2)]
-
-
-def _text(v):
-    if isinstance(v, bytes):
-        return v.decode()
-    if isinstance(v, np.ndarray):
-        return _text(v[()])
-    return str(v)
 
 
 @dataclass
