@@ -15,6 +15,8 @@
 //! order: halving δ divides the error by 4 (3–5). A τ that did not turn with the body
 //! would be off by θ|σ0|, 10⁴ times the allowance.
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use common::*;
@@ -31,8 +33,6 @@ const MODES: [RotationMode; 4] = [
     RotationMode::Averaged,
     RotationMode::Cosserat,
 ];
-
-const TOL: f64 = 1e-8;
 
 fn interior(n: usize, sys: &System, grid: &[[u32; 3]]) -> Vec<usize> {
     (0..sys.n_real)
