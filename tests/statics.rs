@@ -322,3 +322,48 @@ fn tau_points_along_the_motion_of_j_relative_to_i() {
     );
     assert!(sys.force.get(j as usize).y < 0.0);
 }
+
+#[test]
+fn cosserat_simple_shear_carries_the_skew_stress_of_the_relative_rotation() {
+    // u_x = γ y in mode cosserat (α_c = G/4). Micropolar theory with μ = G, α = α_c
+    // (physics.md §4.4), σ = 2μ ε + 2α (skew ∇u − φ): with the micro-rotation φ held at 0
+    // while the macro-rotation is Ω = −γ/2, σ^{yx} = (G + α_c) γ and σ^{xy} = (G − α_c) γ
+    // (face normal first), a skew stress α_c γ from φ − Ω = γ/2; with φ = Ω it is
+    // symmetric, G γ.
+    // A 10 % error in α_c moves the skew part by 0.025 G γ, 12 times the tolerance.
+    let g = steel().shear_modulus;
+    for p in [Packing::Cubic, Packing::Fcc] {
+        for (spin_share, label) in [(0.0, "φ held at 0"), (1.0, "φ = Ω")] {
+            let mut blk = block(p, RotationMode::Cosserat);
+            let alpha = blk.sys.rotation.alpha_c;
+            assert!(alpha > 0.1 * g && alpha < 0.9 * g);
+            let gamma = 1e-4;
+            let rate = gamma / (STEPS as f64 * dt_default());
+            drive_affine(
+                &mut blk.sys,
+                gradient(rate, &[(0, 1)]),
+                DVec3::new(0.0, 0.0, -0.5 * rate * spin_share),
+            );
+            let skew = alpha * gamma * (1.0 - spin_share);
+            let expected = [
+                [0.0, g * gamma - skew, 0.0],
+                [g * gamma + skew, 0.0, 0.0],
+                [0.0; 3],
+            ];
+            check_stress(
+                &blk,
+                expected,
+                g * gamma,
+                &format!("{p:?} cosserat simple shear, {label}"),
+            );
+            let i = blk.interior[0];
+            println!(
+                "{p:?} cosserat, {label}: σyx/γ = {:.4} GPa, σxy/γ = {:.4} GPa (G ± α_c = {:.4} / {:.4} GPa)",
+                sigma(&blk.sys, i, 1, 0) / gamma / 1e9,
+                sigma(&blk.sys, i, 0, 1) / gamma / 1e9,
+                (g + alpha) / 1e9,
+                (g - alpha) / 1e9
+            );
+        }
+    }
+}
