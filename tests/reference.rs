@@ -60,6 +60,15 @@ fn fast_kernels_match_the_reference() {
                         "{p:?} {faces:?}: Δφ differs by {d:e} of {s:e}"
                     );
                 }
+                if m == RotationMode::Cosserat {
+                    // The couple part τ_c (α_c = G/4 here, so it is not zero).
+                    let s = max_len(&slow.tau_couple.to_vecs());
+                    let d = max_diff(&fast.tau_couple.to_vecs(), &slow.tau_couple.to_vecs());
+                    assert!(
+                        s > 1e-3 * scale && d < 1e-10 * s,
+                        "{p:?} {faces:?}: τ_c differs by {d:e} of {s:e}"
+                    );
+                }
                 StepKernels::gather_forces(&mut fast);
                 let (f_ref, m_ref) = reference::forces(&fast);
                 let n = fast.n_real;
