@@ -206,9 +206,11 @@ fn longitudinal_rotation_wave_matches_the_micropolar_dispersion() {
                 alpha / g,
             );
             // The fit is exact for an eigenmode; what is left is the round-off of the
-            // recurrence (~1e-12) and the nonlinearity of a finite amplitude (θ ~ 2e-3 rad,
-            // relative frequency shift ~θ² < 1e-5 at most).
-            assert!(err.abs() < 1e-6, "dispersion off by {err:e}");
+            // recurrence. A longitudinal micro-rotation along [100] turns every automaton
+            // about the bond axis of its chain, so the rotations of the stored Δφ and τ are
+            // trivial and the wave is linear at any amplitude: measured ≤ 2.4e-15, so 1e-12
+            // (a 1e-6 error of c_t or α_c would fail).
+            assert!(err.abs() < 1e-12, "dispersion off by {err:e}");
             // The longitudinal micro-rotation does not couple to the displacement.
             assert!(max_v < 1e-9, "translation excited: {max_v:e} m/s");
             if mm == 0 {
