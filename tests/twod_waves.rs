@@ -904,13 +904,8 @@ fn check(case: &Case) -> Outcome {
         case.name,
         100.0 * err_lat
     );
-    assert!(
-        err_cont <= disp + MEASUREMENT_TOL,
-        "{}: {:.3} % from the continuum is not explained by the dispersion {:.3} %",
-        case.name,
-        100.0 * err_cont,
-        100.0 * disp
-    );
+    // (|c_meas − c| ≤ |c_meas − c_lat| + |c_lat − c| follows from the two checks above, so it
+    // is not asserted; the check on `disp` is what makes the lattice check able to fail.)
     assert!(
         err_rx < RX_TOL,
         "{}: vs received spectrum {err_rx:e}",

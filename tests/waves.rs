@@ -751,9 +751,14 @@ const ENERGY_TOL: f64 = 5e-5;
 /// ≤ ENERGY_TOL, each with c/v_g − 1 ≤ t_window·c/z_1 − 1 ≈ 4.3, i.e. ≤ 2.2·10⁻⁴.
 const RX_TOL: f64 = 4e-4;
 
+/// The cases whose lattice correction at their pulse is below MEASUREMENT_TOL, so that (a)
+/// cannot tell them from a dispersion-free result: the S wave of the averaged mode on sc is
+/// nearly dispersion-free (0.22 % at its pulse).
+const WEAKLY_DISPERSIVE: [&str; 1] = ["S, sc, averaged"];
+
 /// Run a case, print the numbers and assert (a) agreement with the lattice prediction,
-/// (b) that the deviation from the continuum is the lattice dispersion, (c) agreement with
-/// the prediction for the received spectrum and (d) lossless propagation.
+/// (b) that (a) can fail for a dispersion-free result, (c) agreement with the prediction
+/// for the received spectrum and (d) lossless propagation.
 fn check(case: &Case) -> Outcome {
     let o = run(case);
     let (c, c_lat, c_meas) = (case.c, o.pred.c_lat, o.c_meas);
@@ -815,13 +820,24 @@ fn check(case: &Case) -> Outcome {
         100.0 * err_lat,
         100.0 * MEASUREMENT_TOL
     );
-    assert!(
-        err_cont <= disp + MEASUREMENT_TOL,
-        "{}: c_meas = {c_meas} m/s vs continuum {c} m/s: {:.3} % is not explained by the lattice dispersion {:.3} %",
-        case.name,
-        100.0 * err_cont,
-        100.0 * disp
-    );
+    // (b) The test tells the lattice from the continuum: a dispersion-free result would fail
+    // (a), because the lattice correction exceeds the tolerance, except for the cases listed
+    // as weakly dispersive at their pulse (and those must stay below it, so the list is true).
+    if WEAKLY_DISPERSIVE.contains(&case.name) {
+        assert!(
+            disp <= MEASUREMENT_TOL,
+            "{}: the lattice correction {:.3} % now exceeds the tolerance: remove it from WEAKLY_DISPERSIVE",
+            case.name,
+            100.0 * disp
+        );
+    } else {
+        assert!(
+            disp > MEASUREMENT_TOL,
+            "{}: the lattice correction {:.3} % does not exceed the tolerance, so a dispersion-free result would pass: shorten the pulse",
+            case.name,
+            100.0 * disp
+        );
+    }
     assert!(
         err_rx < RX_TOL,
         "{}: c_meas = {c_meas} m/s vs {} m/s predicted for the received spectrum",
