@@ -128,35 +128,56 @@ fn the_papers_averaged_law_does_not_conserve_angular_momentum() {
 
 #[test]
 fn energy_drift_of_an_undamped_free_block() {
-    // physics.md §7.2: total energy drift below 1 % over 10^4 steps at Δt = 0.2 d/vp. Random
-    // velocities excite every lattice mode, and velocity Verlet's energy at full steps
-    // oscillates by ~(ω_max Δt)²/8 ≈ 3 % about the conserved shadow energy; drift is
-    // therefore the change of the mean over the first and the last 1000 steps.
-    // Free faces in every mode (the averaged modes with their conservative law; 10⁵ steps
-    // and the paper's law in tests/energy_free.rs).
+    // physics.md §7.2: no energy drift over 10^4 steps at Δt = 0.2 d/vp. Random velocities
+    // excite every lattice mode, and velocity Verlet's energy at full steps oscillates about
+    // the conserved shadow energy by B = (Δt²/8)(Σ|F|²/m + Σ|M|²/J) (2–3 % of E0 here), so
+    // the test follows the shadow energy E − B. What E − B leaves of the modified energy
+    // of Verlet is its next order, measured ≤ 2.2e-5 of E0 here (the free-block study of
+    // 10⁵ steps with all packings is tests/energy_free.rs); the bound 2e-4 allows 9× that,
+    // so a tenfold regression fails, and a drift of 1 % (the old bound) fails by 50×.
+    // |E − E0| must stay within B to the same 2e-4.
     for p in PACKINGS {
         for m in MODES {
             let mut sim = agitated(p, m, 6, FaceTopology::Open, 1.0);
+            let bound = |sim: &Simulation| {
+                let s = &sim.sys;
+                let own = s.rotation.mode.has_own_dof();
+                (0..s.n_real)
+                    .map(|i| {
+                        s.force.get(i).length_squared() * s.inv_mass[i]
+                            + if own {
+                                s.moment.get(i).length_squared() * s.inv_inertia[i]
+                            } else {
+                                0.0
+                            }
+                    })
+                    .sum::<f64>()
+                    * sim.dt
+                    * sim.dt
+                    / 8.0
+            };
             let e0 = energies(&sim.sys).total();
-            let mut samples = Vec::new();
+            let h0 = e0 - bound(&sim);
+            let (mut shadow, mut excess) = (0.0f64, 0.0f64);
             for k in 0..10_000 {
                 sim.step().unwrap();
                 if k % 10 == 0 {
-                    samples.push(energies(&sim.sys).total());
+                    let (e, b) = (energies(&sim.sys).total(), bound(&sim));
+                    shadow = shadow.max((e - b - h0).abs() / e0);
+                    excess = excess.max(((e - e0).abs() - b) / e0);
                 }
             }
-            let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
-            let (first, last) = (mean(&samples[..100]), mean(&samples[samples.len() - 100..]));
-            let drift = (last - first) / first;
-            let max_dev = samples
-                .iter()
-                .map(|e| ((e - e0) / e0).abs())
-                .fold(0.0, f64::max);
             println!(
-                "{p:?} {m:?}: E0 = {e0:.6e} J, mean first/last 1000 steps {first:.6e}/{last:.6e} J, drift {drift:.3e}, max deviation {max_dev:.3e}"
+                "{p:?} {m:?}: E0 = {e0:.6e} J, max |H̃ − H̃0|/E0 = {shadow:.2e}, max (|E − E0| − B)/E0 = {excess:.2e}"
             );
-            assert!(drift.abs() < 0.01, "{p:?} {m:?}: drift {drift}");
-            assert!(max_dev < 0.05, "{p:?} {m:?}: max deviation {max_dev}");
+            assert!(
+                shadow < 2e-4,
+                "{p:?} {m:?}: shadow energy moved by {shadow:.2e} of E0"
+            );
+            assert!(
+                excess < 2e-4,
+                "{p:?} {m:?}: |E − E0| exceeds B by {excess:.2e} of E0"
+            );
         }
     }
 }
