@@ -11,18 +11,32 @@ use cli_common::*;
 /// (every layer rotates as one, and the longitudinal micro-rotation does not couple to the
 /// displacement): J φ̈_n = −4 α_c d³ φ_n + c_t d³ (φ_{n+1} − 2φ_n + φ_{n−1}), the face
 /// layer n = 0 driven, the last layer free. Integrated here with RK4 at Δt/8, independently
-/// of mdca's kernels. argv = file.
+/// of mdca's kernels. The constants come from the theory, not from what mdca writes: the
+/// paper's steel (ρ = 7800 kg/m³, vs = 3.19 km/s, vp = 5.95 km/s), the scenario's d and α_c
+/// (read from the scenario text stored in the file), c_t = G (the default), the cube's
+/// J = ρ d⁵/6, Δt = 0.2 d/vp and the micropolar c4 = √(c_t d² d³/J) = √6·vs. argv = file.
 const PLANE: &str = r#"
-import sys, h5py, numpy as np
+import sys, re, tomllib, h5py, numpy as np
 f = h5py.File(sys.argv[1], "r")
-o, der = f["observables/axis"], f["parameters/derived"]
+o = f["observables/axis"]
 w = o["angular_velocity/value"][:, :, 0]
 t = o["angular_velocity/time"][:]
 x = o["initial_position"][:, 0]
-d = float(der["automaton_size"][()]); rho = float(der["density"][()]) if "density" in der else 7800.0
-J = float(der["moment_of_inertia"][()]); G = float(der["shear_modulus"][()])
-alpha = float(der["alpha_c"][()]); ct = float(der["c_t"][()]); dt = float(der["dt"][()])
-c4 = float(der["cosserat_c4_axis"][()])
+text = f["parameters/scenario_effective"][()]
+scen = tomllib.loads(text.decode() if isinstance(text, bytes) else str(text))
+UNITS = {"mm": 1e-3, "m": 1.0, "MPa": 1e6, "GPa": 1e9, "Pa": 1.0}
+def si(v):
+    if isinstance(v, (int, float)):
+        return float(v)
+    m = re.fullmatch(r"\s*([-+0-9.eE]+)\s*(\S+)\s*", v)
+    return float(m.group(1)) * UNITS[m.group(2)]
+assert scen["material"] == {"preset": "steel"} and scen["specimen"]["packing"] == "cubic"
+rho, vs, vp = 7800.0, 3190.0, 5950.0
+G = rho * vs**2
+d = si(scen["specimen"]["size"]); alpha = si(scen["rotation"]["alpha_c"]); ct = G
+J = rho * d**5 / 6.0
+dt = scen["time"].get("courant", 0.2) * d / vp
+c4 = np.sqrt(6.0) * vs
 n = len(x); amp = 100.0; T = 4e-6
 def drive(s):   # prescribed ω on the face and its angle
     s = np.clip(s, 0.0, T)
@@ -55,12 +69,14 @@ def peak(v):
     return x[i] + 0.5 * d * (a - c) / (a - 2*b + c)
 k0, k1 = len(t) // 4, len(t) - 1
 speed = (peak(w[k1]) - peak(w[k0])) / (t[k1] - t[k0])
+speed_chain = (peak(chain[k1]) - peak(chain[k0])) / (t[k1] - t[k0])
 ratio = -w[k1].min() / w[k1].max()
 ratio_chain = -chain[k1].min() / chain[k1].max()
 print(f"max |mdca - chain| / amplitude {err:.3e}")
 print(f"peak speed {speed:.1f} m/s, micropolar c4 {c4:.1f} m/s, ratio {speed / c4:.4f}")
 print(f"opposite-sign lobe at t = {t[k1]*1e6:.1f} us: {ratio:.4f} of the peak (chain {ratio_chain:.4f}); peak {w[k1].max():.2f} of {amp}")
-print("RESULT", err, speed / c4, ratio, ratio_chain, w[k1].max() / amp)
+print(f"chain peak speed {speed_chain:.1f} m/s ({speed_chain / c4:.4f} c4)")
+print("RESULT", err, speed / c4, ratio, ratio_chain, w[k1].max() / amp, speed_chain / c4)
 "#;
 
 fn numbers(out: &str) -> Vec<f64> {
@@ -121,8 +137,15 @@ fn plane_rotation_wave_matches_the_lattice_chain_and_keeps_its_sign() {
         "error falls as dt^{order}, not dt^2"
     );
     // The pulse (12.5 d long) moves at the lattice group velocity c4 cos(s/2) of its
-    // spectrum, s = kd ≲ 0.5: between 0.97 c4 and c4.
-    assert!(r[1] > 0.96 && r[1] < 1.005, "peak speed {} c4", r[1]);
+    // spectrum, s = kd ≲ 0.5: the exact chain's own peak speed (0.98 c4). mdca's differs by
+    // velocity Verlet's phase error, (ωΔt)²/24 ≤ 7e-4 of the speed at ωΔt ≤ 0.13: allow 2e-3.
+    assert!(r[5] > 0.97 && r[5] < 1.0, "chain peak speed {} c4", r[5]);
+    assert!(
+        (r[1] - r[5]).abs() < 2e-3,
+        "peak speed {} c4 against the chain's {} c4",
+        r[1],
+        r[5]
+    );
     // It keeps its sign (the paper's Fig. 2a): the only opposite-sign part is the lattice
     // dispersion's trailing lobe, as in the exact chain; the cutoff (3 kHz) lies far below
     // the spectrum, so the amplitude is kept.
