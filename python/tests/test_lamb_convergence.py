@@ -228,3 +228,28 @@ def test_completed_surface_and_bar_moduli_cut_the_rayleigh_error(slab_laws):
     assert err("paper", "10") / err("completed_bar", "10") > 0.7 * 3.9
     assert speed("paper") / speed("completed_bar") > 0.7 * 3.6
     assert speed("completed_bar") > 0   # still fast: the residual dispersion of the lattice
+
+
+def test_the_lamb_trace_converges_in_dt_at_second_order(tmp_path):
+    # Velocity Verlet is second order in Δt: the slab's surface trace at 5 cm (d = 2.5 mm)
+    # at courant 0.2 and 0.1 against courant 0.05 must differ in the ratio
+    # (0.2² − 0.05²)/(0.1² − 0.05²) = 5 (allow 3.5-6.5), and the Δt error at the default
+    # courant 0.2 must be small against the spatial error of this d (1 - corr = 0.18 at 5 cm,
+    # docs/validation.md): below 2 % of the peak. Measured: ratio 4.74, 0.24 % of the peak.
+    if not MDCA.is_file():
+        pytest.skip(f"mdca binary not found at {MDCA}")
+    traces = {}
+    for courant in (0.2, 0.1, 0.05):
+        path = tmp_path / f"slab_{courant}.h5"
+        lc.run_case(MDCA, REPO / "scenarios", "slab", 2.5e-3, str(path), lc.BOXES["near"],
+                    extra=[f"time.courant={courant}"])
+        run = lc.read_run(str(path))
+        traces[courant] = (run.t, lc.receiver_trace(run, 0.05))
+    t_ref, u_ref = traces[0.05]
+    grid = np.linspace(0.0, min(t[-1] for t, _ in traces.values()), 2000)
+    ref = np.interp(grid, t_ref, u_ref)
+    peak = np.abs(ref).max()
+    err = {c: np.abs(np.interp(grid, *traces[c]) - ref).max() for c in (0.2, 0.1)}
+    ratio = err[0.2] / err[0.1]
+    assert 3.5 < ratio < 6.5, (err, ratio)
+    assert err[0.2] / peak < 0.02, err[0.2] / peak
