@@ -383,7 +383,9 @@ def rotation_rows(results):
             big = v[np.abs(v) > 0.1 * np.abs(v).max()]
             changes = int(np.sum(np.sign(big[1:]) != np.sign(big[:-1])))
             rows.append(_row(claim, "rotation_wave_spherical", float(-w.min() / w.max()), None,
-                             note=f"FCC, c_b = G/100; {changes} sign changes along the rotation axis (|ω| > 10 % of the peak)"))
+                             note=f"FCC, c_b = G/100; {changes} sign changes along the rotation axis (|ω| > 10 % of the peak); "
+                                  "NOT REPRODUCED as the paper's effect: the dispersion-only case (cubic, c_t = c_b) "
+                                  "also has such zones, and the 2 µs pulse (6 d) cannot separate them"))
     return rows
 
 
