@@ -752,9 +752,10 @@ const ENERGY_TOL: f64 = 5e-5;
 const RX_TOL: f64 = 4e-4;
 
 /// The cases whose lattice correction at their pulse is below MEASUREMENT_TOL, so that (a)
-/// cannot tell them from a dispersion-free result: the S wave of the averaged mode on sc is
-/// nearly dispersion-free (0.22 % at its pulse).
-const WEAKLY_DISPERSIVE: [&str; 1] = ["S, sc, averaged"];
+/// cannot tell them from a dispersion-free result: the S waves of the averaged mode are
+/// nearly dispersion-free (sc 0.22 %, FCC 0.065 % at their pulses; FCC reaches only 0.20 %
+/// with a pulse of 8 layers, where its correction changes sign).
+const WEAKLY_DISPERSIVE: [&str; 2] = ["S, sc, averaged", "S, fcc, averaged"];
 
 /// Run a case, print the numbers and assert (a) agreement with the lattice prediction,
 /// (b) that (a) can fail for a dispersion-free result, (c) agreement with the prediction
@@ -1145,6 +1146,28 @@ fn s_wave_fcc_independent_rotation() {
     check(&fcc(
         "S, fcc, independent",
         RotationMode::Independent,
+        Wave::S,
+        steel().vs(),
+        28.0,
+    ));
+}
+
+#[test]
+fn s_wave_fcc_averaged_rotation() {
+    check(&fcc(
+        "S, fcc, averaged",
+        RotationMode::Averaged,
+        Wave::S,
+        steel().vs(),
+        20.0,
+    ));
+}
+
+#[test]
+fn s_wave_fcc_cosserat() {
+    check(&fcc(
+        "S, fcc, cosserat (alpha_c = G/4)",
+        RotationMode::Cosserat,
         Wave::S,
         steel().vs(),
         28.0,
