@@ -117,6 +117,7 @@ fn incomplete_automata(sys: &System) -> usize {
         })
         .count()
 }
+
 /// Pass A's part, after its division by V: εv gains (w − f) q0 S ε / V at both ends.
 pub fn add_strain(sys: &mut System) {
     let n = sys.n_real;
@@ -132,10 +133,14 @@ pub fn add_strain(sys: &mut System) {
     }
 }
 
-/// The λ force of completed bond `cb` on its first end, along n (scalar).
+/// The ends of completed bond `cb` and the λ force on its first end, along n.
 #[inline]
-fn lambda_force(sys: &System, cb: &CompletedBond, i: usize, j: usize) -> f64 {
-    0.5 * sys.normal_law_lambda() * cb.c * (sys.eps_v[i] - sys.eps_v[j])
+fn lambda_force(sys: &System, cb: &CompletedBond) -> (usize, usize, DVec3) {
+    let b = cb.bond as usize;
+    let [i, j] = sys.ends()[b].map(|x| x as usize);
+    let r = sys.pair_vector(b);
+    let f = 0.5 * sys.normal_law_lambda() * cb.c * (sys.eps_v[i] - sys.eps_v[j]);
+    (i, j, r * (f / r.length()))
 }
 
 /// Pass C's part: the λ forces that f S does not give (along n, equal and opposite, so no
@@ -143,11 +148,7 @@ fn lambda_force(sys: &System, cb: &CompletedBond, i: usize, j: usize) -> f64 {
 pub fn add_forces(sys: &mut System) {
     let n = sys.n_real;
     for k in 0..sys.completion.len() {
-        let cb = sys.completion[k];
-        let b = cb.bond as usize;
-        let [i, j] = sys.ends()[b].map(|x| x as usize);
-        let r = sys.pair_vector(b);
-        let f = r * (lambda_force(sys, &cb, i, j) / r.length());
+        let (i, j, f) = lambda_force(sys, &sys.completion[k]);
         sys.force.add(i, f);
         if j < n {
             sys.force.add(j, -f);
@@ -162,12 +163,7 @@ pub fn extra_force(sys: &System, b: usize) -> DVec3 {
         .completion
         .binary_search_by_key(&(b as u32), |cb| cb.bond)
     {
-        Ok(k) => {
-            let cb = &sys.completion[k];
-            let [i, j] = sys.ends()[b].map(|x| x as usize);
-            let r = sys.pair_vector(b);
-            r * (lambda_force(sys, cb, i, j) / r.length())
-        }
+        Ok(k) => lambda_force(sys, &sys.completion[k]).2,
         Err(_) => DVec3::ZERO,
     }
 }

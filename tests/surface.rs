@@ -9,7 +9,7 @@ mod common;
 use common::*;
 use glam::{DMat3, DVec3};
 use mdca::interaction::StepKernels;
-use mdca::lattice::{FaceTopology, Lattice, LatticeSpec, Packing};
+use mdca::lattice::{FaceTopology, Packing};
 use mdca::observables::automaton_stress;
 use mdca::rotation::RotationMode;
 use mdca::surface::SurfaceTreatment;
@@ -35,15 +35,7 @@ fn bar(packing: Packing, mode: RotationMode, n: usize, surface: SurfaceTreatment
         Packing::Fcc => ([n, 4, 4], per),
         Packing::Cubic => ([n, 4, n], open),
     };
-    let lat = Lattice::build(&LatticeSpec {
-        packing,
-        size: D,
-        origin: DVec3::ZERO,
-        layers,
-        faces: [[open; 2], [per; 2], [z; 2]],
-    })
-    .unwrap();
-    let mut sys = System::from_lattice(&lat, steel(), rotation(mode, packing));
+    let mut sys = system(packing, mode, layers, [[open; 2], [per; 2], [z; 2]]);
     if packing.is_2d() {
         sys.plane = Some(mdca::material::Plane::Stress);
     }
@@ -297,15 +289,8 @@ fn shear_of_thin_plates_is_exact_with_the_completed_surface() {
                 let mut out = Vec::new();
                 for s in [SurfaceTreatment::Completed, SurfaceTreatment::Paper] {
                     let (open, per) = (FaceTopology::Open, FaceTopology::Periodic);
-                    let lat = Lattice::build(&LatticeSpec {
-                        packing,
-                        size: D,
-                        origin: DVec3::ZERO,
-                        layers: [4, n, 4],
-                        faces: [[per; 2], [open; 2], [per; 2]],
-                    })
-                    .unwrap();
-                    let mut sys = System::from_lattice(&lat, steel(), rotation(mode, packing));
+                    let faces = [[per; 2], [open; 2], [per; 2]];
+                    let mut sys = system(packing, mode, [4, n, 4], faces);
                     if s == SurfaceTreatment::Completed {
                         assert_eq!(mdca::surface::complete(&mut sys), 0);
                     }
