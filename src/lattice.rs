@@ -196,6 +196,8 @@ pub struct Counts {
     pub ghost_bonds: u64,
     /// Ghost automata, an upper bound (exact for cubic and square: one bond per ghost).
     pub ghosts: u64,
+    /// Bonds of an automaton with all its neighbours.
+    pub coordination: u64,
 }
 
 impl Counts {
@@ -317,6 +319,7 @@ impl LatticeSpec {
             real_bonds: directed_plain / 2,
             ghost_bonds,
             ghosts: ghost_bonds,
+            coordination: self.packing.coordination() as u64,
         })
     }
 }

@@ -32,6 +32,26 @@ pub struct Phase {
     pub tasks: Vec<std::ops::Range<usize>>,
 }
 
+/// An empty slot of the gather table.
+pub const NO_BOND: u32 = u32::MAX;
+/// Bit of a gather table's `image` entry: the slot's `LANES` bonds have one image and end,
+/// and join consecutive automata to consecutive automata.
+pub const CONTIGUOUS_SLOT: u8 = 0x80;
+
+/// The gather table of the averaged rotation (pass A): for every group of `LANES`
+/// consecutive real automata and every slot, the `LANES` entries stored together: the
+/// other end of the bond (`SECOND_END` set where the automaton is the bond's second end,
+/// `NO_BOND` for an empty slot) and the bond's image (`CONTIGUOUS_SLOT` set on the first
+/// lane when the slot loads as vectors). An automaton sums its bonds in slot order: bonds
+/// from it before bonds to it, each by the other end's index, so that consecutive automata
+/// of a regular packing have the same neighbour offset in every slot.
+#[derive(Clone, Debug)]
+pub struct GatherTable {
+    pub slots: usize,
+    pub other: Vec<u32>,
+    pub image: Vec<u8>,
+}
+
 /// CSR adjacency of the real automata: entries are bond ids, `SECOND_END` set where the
 /// automaton is j, in bond order.
 #[derive(Clone, Debug)]
@@ -58,6 +78,7 @@ pub struct Topology {
     image: Vec<u8>,
     phases: Vec<Phase>,
     adjacency: std::sync::OnceLock<Adjacency>,
+    gather: std::sync::OnceLock<GatherTable>,
 }
 
 impl Topology {
@@ -88,6 +109,7 @@ impl Topology {
             image,
             phases,
             adjacency: std::sync::OnceLock::new(),
+            gather: std::sync::OnceLock::new(),
         })
     }
 
@@ -231,13 +253,64 @@ impl Topology {
             .map(|&x| ((x & !SECOND_END) as usize, x & SECOND_END != 0))
     }
 
-    /// Bytes held (the adjacency only once something has asked for it).
+    /// The gather table of the averaged rotation (built on first use; `System` builds it
+    /// with the topology in the averaged modes, outside the time step).
+    pub fn gather(&self) -> &GatherTable {
+        self.gather.get_or_init(|| {
+            let lanes = crate::simd::LANES;
+            let adj = self.adjacency();
+            let n = self.n_real;
+            let slots = (0..n)
+                .map(|i| (adj.start[i + 1] - adj.start[i]) as usize)
+                .max()
+                .unwrap_or(0);
+            let groups = n.div_ceil(lanes);
+            let mut other = vec![NO_BOND; groups * slots * lanes];
+            let mut image = vec![13u8; groups * slots * lanes];
+            let mut mine: Vec<(u32, u32, u8)> = Vec::with_capacity(slots);
+            for i in 0..n {
+                mine.clear();
+                for &e in &adj.entries[adj.start[i] as usize..adj.start[i + 1] as usize] {
+                    let b = (e & !SECOND_END) as usize;
+                    let end = e & SECOND_END;
+                    let o = self.ends[b][(end == 0) as usize];
+                    mine.push((end, o, self.image[b]));
+                }
+                mine.sort_unstable();
+                let (g, l) = (i / lanes, i % lanes);
+                for (s, &(end, o, m)) in mine.iter().enumerate() {
+                    other[(g * slots + s) * lanes + l] = o | end;
+                    image[(g * slots + s) * lanes + l] = m;
+                }
+            }
+            for at in (0..other.len()).step_by(lanes) {
+                let o = &other[at..at + lanes];
+                let contiguous = o
+                    .iter()
+                    .all(|&x| x != NO_BOND && x & SECOND_END == o[0] & SECOND_END)
+                    && (1..lanes).all(|l| o[l] == o[0] + l as u32)
+                    && image[at..at + lanes].iter().all(|&m| m == image[at]);
+                if contiguous {
+                    image[at] |= CONTIGUOUS_SLOT;
+                }
+            }
+            GatherTable {
+                slots,
+                other,
+                image,
+            }
+        })
+    }
+
+    /// Bytes held (the adjacency and the gather table only once something has asked for
+    /// them).
     pub fn bytes(&self) -> usize {
         let adjacency = self
             .adjacency
             .get()
             .map_or(0, |a| 4 * (a.start.len() + a.entries.len()));
-        self.ends.len() * 9 + adjacency
+        let gather = self.gather.get().map_or(0, |g| 5 * g.other.len());
+        self.ends.len() * 9 + adjacency + gather
     }
 }
 
@@ -283,10 +356,6 @@ pub struct System {
     /// The automata whose initial A is singular (≤ 2 neighbours, or collinear ones), with
     /// the pseudo-inverse of that A: they keep it (a current A would be near-singular).
     pub a_singular: Vec<SingularA>,
-    /// Pass A's sums of A = Σ (r²𝟙 − r⊗r) (diagonal, off-diagonal; conservative averaged
-    /// modes only, else empty).
-    pub fabric_diag: Soa3,
-    pub fabric_off: Soa3,
 
     pub ghosts: Vec<Ghost>,
 
@@ -376,8 +445,6 @@ impl System {
             inv_volume: vec![1.0 / volume; n_real],
             a_inv: Vec::new(),
             a_singular: Vec::new(),
-            fabric_diag: Soa3::default(),
-            fabric_off: Soa3::default(),
             ghosts: lat.ghosts.clone(),
             topology,
             image_shifts: lat.image_shifts,
@@ -403,9 +470,7 @@ impl System {
         };
         if rotation.mode.uses_average() {
             (sys.a_inv, sys.a_singular) = sys.averaging_inverses();
-        }
-        if rotation.has_reaction() {
-            (sys.fabric_diag, sys.fabric_off) = (Soa3::zeros(n_real), Soa3::zeros(n_real));
+            sys.topology.gather();
         }
         sys.set_symmetry_weights(lat);
         sys
@@ -423,12 +488,6 @@ impl System {
         if self.rotation.mode.uses_average() {
             (self.a_inv, self.a_singular) = self.averaging_inverses();
         }
-        let n = if self.rotation.has_reaction() {
-            self.n_real
-        } else {
-            0
-        };
-        (self.fabric_diag, self.fabric_off) = (Soa3::zeros(n), Soa3::zeros(n));
     }
 
     /// λ of the normal law (λ, or λ* in plane stress; `Material::normal_law_lambda`).
@@ -467,6 +526,9 @@ impl System {
     /// arrays are the caller's to reorder.
     pub fn set_bonds(&mut self, ends: Vec<[u32; 2]>, image: Vec<u8>) -> Result<(), String> {
         self.topology = Topology::new(self.n_real, self.pos.len(), ends, image)?;
+        if self.rotation.mode.uses_average() {
+            self.topology.gather();
+        }
         Ok(())
     }
 
@@ -634,8 +696,6 @@ impl System {
             + self.theta.bytes()
             + self.a_inv.len() * 48
             + self.a_singular.len() * 56
-            + self.fabric_diag.bytes()
-            + self.fabric_off.bytes()
             + self.visc_force.bytes()
             + self.visc_moment.bytes();
         let nb = self.n_bonds();
@@ -672,8 +732,14 @@ impl System {
             + if mode.uses_average() { n_all * v3 } else { 0 };
         let per_real = n * (3 * v3 + 3 * 8)
             + if keep_theta { n * v3 } else { 0 }
-            // A⁻¹, and the two sums of A of the conservative law
-            + if mode.uses_average() { n * 96 } else { 0 }
+            // A⁻¹, and the gather table of the averaged rotation (5 bytes a slot, as
+            // many slots as a full automaton has bonds: exact when one automaton has all
+            // its neighbours)
+            + if mode.uses_average() {
+                n * 48 + 5 * c.coordination * n.div_ceil(crate::simd::LANES as u64) * crate::simd::LANES as u64
+            } else {
+                0
+            }
             // The viscous force (and moment) per automaton, for the dissipated work.
             + if pair_damping {
                 n * v3 * (1 + u64::from(mode.has_own_dof()))

@@ -119,24 +119,27 @@ fn cases() -> Vec<(String, Simulation)> {
 /// forces in the order of the schedule instead of its adjacency order (the same values,
 /// rounded in another order). The averaged cases run the paper's force law (its bits are
 /// unchanged by the conservative law); the last four, the conservative law, were recorded
-/// when it was introduced.
+/// when it was introduced. The eight averaged cases were re-recorded when pass A started
+/// to gather Ω per automaton (issue 7): each automaton sums r × Δv and A over its own
+/// bonds in slot order instead of the schedule's order (the same values, rounded in
+/// another order; positions agree to 1e-14 after 300 steps).
 const GOLDEN: [u64; 16] = [
     0x6b8b6c0720d314af,
     0x24191d4ffb604f64,
     0x77e9a1daa0a1b00a,
     0x15844ab6f68e64da,
-    0xdb17b6e2af050567,
-    0x9f7dd1efa8f5cd73,
+    0x71752c25f985c1ff,
+    0xaf8039202d4f5e8e,
     0xae0767e82b4365c5,
     0xef37a6703b522821,
     0xc6328c8322c55ece,
     0xf81b7769fa50b2ce,
-    0x8963199f3396e9be,
-    0x20b51dfb5ab27d8e,
-    0xbd93815ab0f11ee0,
-    0x2412856f42f6773f,
-    0x6b2e9c3582e17151,
-    0x06ea5c63d3e71f90,
+    0x7111544991f588ed,
+    0xf680751d350a8060,
+    0xf085ebc4c4f75aff,
+    0xa0c9ea08ed023c58,
+    0x9dfffba1eb88a010,
+    0x36fbd13990de08be,
 ];
 
 #[test]

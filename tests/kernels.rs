@@ -171,3 +171,139 @@ fn the_schedule_covers_every_bond_once_with_disjoint_phases() {
         assert!(tasks > 1, "{p:?}: the test block should need several tasks");
     }
 }
+
+/// The averaged rotation of pass A (gathered per automaton): its contiguous variant against
+/// the lane-by-lane one bit for bit, and both against a scalar sum over the adjacency, on
+/// every packing, open, mirrored and periodic faces, both surface laws, both force laws,
+/// and block sizes that are not multiples of the lane count.
+#[test]
+fn the_gathered_averaged_rotation_matches_its_lane_by_lane_and_scalar_forms() {
+    let mut cases = 0;
+    for p in [
+        Packing::Cubic,
+        Packing::Fcc,
+        Packing::Square,
+        Packing::Hexagonal,
+    ] {
+        for m in [RotationMode::Averaged, RotationMode::Cosserat] {
+            for faces in [
+                FaceTopology::Periodic,
+                FaceTopology::Symmetry,
+                FaceTopology::Open,
+            ] {
+                for (n, completed, conservative) in [
+                    (7, false, true),
+                    (9, true, true),
+                    (9, false, false),
+                    (31, false, true),
+                ] {
+                    // FCC and hexagonal periodic faces need even layer counts.
+                    let even = |k: usize| {
+                        if faces == FaceTopology::Periodic
+                            && !matches!(p, Packing::Cubic | Packing::Square)
+                        {
+                            k + k % 2
+                        } else {
+                            k
+                        }
+                    };
+                    let layers = if p.is_2d() {
+                        [even(n * 3), even(n * 2 + 1), 1]
+                    } else {
+                        [even(n), even(n + 1), even(n)]
+                    };
+                    let mut face_list = [[faces; 2]; 3];
+                    if p.is_2d() {
+                        face_list[2] = [FaceTopology::Open; 2];
+                    }
+                    let mut sys = system(p, m, layers, face_list);
+                    if !conservative {
+                        sys.set_conservative(false);
+                    }
+                    if completed {
+                        mdca::surface::complete(&mut sys);
+                    }
+                    for i in 0..sys.n_real {
+                        sys.vel.set(i, random_vec(i, 1));
+                        sys.pos.add(i, random_vec(i, 2) * (0.05 * D));
+                    }
+                    mdca::boundary::refresh_ghost_kinematics(&mut sys);
+                    let (mut fast, mut plain) = (sys.clone(), sys);
+                    StepKernels::strain_and_average(&mut fast);
+                    StepKernels::strain_and_average_general(&mut plain);
+                    let n = fast.n_real;
+                    let spin = |s: &System| {
+                        let w = if m == RotationMode::Cosserat {
+                            &s.omega_macro
+                        } else {
+                            &s.omega
+                        };
+                        w.head(n)
+                            .iter()
+                            .flat_map(|v| v.to_array().map(f64::to_bits))
+                            .collect::<Vec<_>>()
+                    };
+                    let label = format!(
+                        "{p:?} {m:?} {faces:?} {layers:?} completed {completed} conservative {conservative}"
+                    );
+                    assert!(
+                        fast.eps_v[..n] == plain.eps_v[..n]
+                            && fast.eps_v[..n].iter().any(|&e| e != 0.0),
+                        "{label}: εv differs"
+                    );
+                    assert!(
+                        spin(&fast) == spin(&plain) && spin(&fast).iter().any(|&w| w != 0),
+                        "{label}: Ω differs"
+                    );
+                    assert!(fast.a_inv == plain.a_inv, "{label}: A⁻¹ differs");
+                    assert_matches_scalar_average(&fast, &label);
+                    cases += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(cases, 96);
+}
+
+/// Ω_i = A_i⁻¹ Σ r × (v_j − v_i) summed in plain scalar code over the adjacency, with A_i
+/// of the current positions (conservative law, unless singular) or the stored one.
+fn assert_matches_scalar_average(sys: &System, label: &str) {
+    let cosserat = sys.rotation.mode == RotationMode::Cosserat;
+    let spin_of = |i: usize| {
+        if cosserat {
+            sys.omega_macro.get(i)
+        } else {
+            sys.omega.get(i)
+        }
+    };
+    let scale = (0..sys.n_real)
+        .map(|i| spin_of(i).length())
+        .fold(0.0, f64::max);
+    for i in 0..sys.n_real {
+        let (mut spin, mut a) = (DVec3::ZERO, glam::DMat3::ZERO);
+        for (b, _) in sys.bonds_of(i) {
+            let [p, q] = sys.ends()[b].map(|x| x as usize);
+            let r = sys.pair_vector(b);
+            spin += r.cross(sys.vel.get(q) - sys.vel.get(p));
+            a += glam::DMat3::from_diagonal(DVec3::splat(r.length_squared()))
+                - glam::DMat3::from_cols(r * r.x, r * r.y, r * r.z);
+        }
+        let m = sys.a_inv[i];
+        let stored =
+            glam::DMat3::from_cols_array(&[m[0], m[3], m[4], m[3], m[1], m[5], m[4], m[5], m[2]]);
+        let singular = sys.a_singular.iter().any(|&(k, _)| k as usize == i);
+        if sys.rotation.has_reaction() && !singular {
+            let err = (stored * a - glam::DMat3::IDENTITY).abs().to_cols_array();
+            assert!(
+                err.iter().all(|&e| e < 1e-9),
+                "{label}: A⁻¹ of automaton {i} is not the inverse of its current A"
+            );
+        }
+        let want = stored * spin;
+        assert!(
+            (spin_of(i) - want).length() <= 1e-12 * scale,
+            "{label}: Ω of automaton {i} is {:?}, the scalar sum gives {want:?}",
+            spin_of(i)
+        );
+    }
+}

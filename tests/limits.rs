@@ -131,6 +131,8 @@ fn the_memory_limit_is_a_setting() {
 fn the_state_estimate_equals_the_built_state() {
     for (name, set) in [
         ("quick.toml", vec![]),
+        ("quick.toml", vec!["rotation.mode=\"averaged\""]),
+        ("quick_2d.toml", vec!["rotation.mode=\"averaged\""]),
         ("quick_2d.toml", vec![]),
         ("lamb_2d_square.toml", vec!["specimen.size=\"10 mm\""]),
         ("lamb_fcc.toml", vec!["specimen.size=\"20 mm\""]),
@@ -147,7 +149,10 @@ fn the_state_estimate_equals_the_built_state() {
         assert_eq!(c.bonds(), sys.n_bonds() as u64, "{name}");
         let measured = sys.bytes_per_automaton() * sys.n_real as f64
             + (sys.ghosts.len() * std::mem::size_of::<mdca::lattice::Ghost>()) as f64;
-        let ghost_bound = (c.ghosts - sys.ghosts.len() as u64) as f64 * 136.0;
+        // What an estimated ghost that the lattice did not need costs: its state and
+        // bond, and in the averaged modes its Ω-reaction and (cosserat) Ω.
+        let per_ghost = 136.0 + if sys.mode().uses_average() { 48.0 } else { 0.0 };
+        let ghost_bound = (c.ghosts - sys.ghosts.len() as u64) as f64 * per_ghost;
         let estimate = s.memory_estimate().state as f64;
         assert!(
             estimate >= measured && estimate <= measured + ghost_bound,

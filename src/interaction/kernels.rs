@@ -21,7 +21,7 @@ use super::mca_elastic::ElasticParams;
 use crate::rotation::RotationMode;
 use crate::simd::{LANES, Lane, Portable, Vec3s};
 use crate::soa::Soa3;
-use crate::system::{Phase, System, symmetric_inverse};
+use crate::system::{CONTIGUOUS_SLOT, GatherTable, NO_BOND, Phase, SECOND_END, SingularA, System};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::marker::PhantomData;
@@ -75,7 +75,10 @@ fn consecutive(idx: &[usize; LANES]) -> bool {
 #[inline(always)]
 fn lanes_of<L: Lane, const CONTIG: bool>(a: &[f64], idx: &[usize; LANES]) -> L {
     if CONTIG {
-        L::load(&a[idx[0]..])
+        debug_assert!(idx[0] + LANES <= a.len());
+        // SAFETY: a contiguous group's lanes are LANES consecutive indices, each one valid
+        // (see `ld`).
+        L::load(unsafe { a.get_unchecked(idx[0]..idx[0] + LANES) })
     } else {
         L::from_fn(|l| ld(a, idx[l]))
     }
@@ -145,8 +148,9 @@ impl<'a> Shared<'a, 1> {
     /// `self[i0 + l] += v[l]` for the lanes.
     #[inline(always)]
     fn add_lanes<L: Lane>(&self, i0: usize, v: L) {
-        assert!(i0 + LANES <= self.len);
-        // SAFETY: in range (asserted); as in `add` no other thread touches these elements.
+        debug_assert!(i0 + LANES <= self.len);
+        // SAFETY: a contiguous group's lanes are consecutive valid automata (< len); as in
+        // `add` no other thread touches these elements.
         let a = unsafe { std::slice::from_raw_parts_mut(self.ptr[0].add(i0), LANES) };
         (L::load(a) + v).store(a);
     }
@@ -184,9 +188,9 @@ impl<'a> Shared<'a, 3> {
     }
     #[inline(always)]
     fn add_lanes<L: Lane>(&self, i0: usize, v: &Vec3s<L>) {
-        assert!(i0 + LANES <= self.len);
+        debug_assert!(i0 + LANES <= self.len);
         for (k, c) in [v.x, v.y, v.z].into_iter().enumerate() {
-            // SAFETY: in range (asserted); as in `add` no other thread touches these.
+            // SAFETY: consecutive valid automata (< len), as above.
             let a = unsafe { std::slice::from_raw_parts_mut(self.ptr[k].add(i0), LANES) };
             (L::load(a) + c).store(a);
         }
@@ -196,8 +200,8 @@ impl<'a> Shared<'a, 3> {
     fn lanes<L: Lane, const CONTIG: bool>(&self, idx: &[usize; LANES]) -> Vec3s<L> {
         let get = |k: usize| {
             if CONTIG {
-                assert!(idx[0] + LANES <= self.len);
-                // SAFETY: in range (asserted); bonds of the running task, which alone
+                debug_assert!(idx[0] + LANES <= self.len);
+                // SAFETY: consecutive bonds of the running task (< len), which alone
                 // writes them.
                 L::load(unsafe { std::slice::from_raw_parts(self.ptr[k].add(idx[0]), LANES) })
             } else {
@@ -215,9 +219,9 @@ impl<'a> Shared<'a, 3> {
     #[inline(always)]
     fn store<L: Lane, const CONTIG: bool>(&self, idx: &[usize; LANES], valid: usize, v: &Vec3s<L>) {
         if CONTIG {
-            assert!(idx[0] + LANES <= self.len);
+            debug_assert!(idx[0] + LANES <= self.len);
             for (k, c) in [v.x, v.y, v.z].into_iter().enumerate() {
-                // SAFETY: in range (asserted); as in `lanes`.
+                // SAFETY: consecutive bonds of the running task, as in `lanes`.
                 c.store(unsafe { std::slice::from_raw_parts_mut(self.ptr[k].add(idx[0]), LANES) });
             }
             return;
@@ -341,50 +345,30 @@ fn rotate_about_lanes<L: Lane>(x: Vec3s<L>, n: Vec3s<L>, angle: L) -> Vec3s<L> {
     x + nx * sin + n.cross(nx) * one_minus_cos
 }
 
-/// Inputs of the stretch and averaged-rotation kernel (pass A).
+/// Inputs of the stretch kernel (pass A without averaged rotations).
 struct StrainInputs<'a> {
     geo: Geometry<'a>,
-    vel: View3<'a>,
 }
 
-/// The per-automaton sums of pass A.
-struct StrainSums<'a> {
-    eps: Shared<'a, 1>,
-    spin: Shared<'a, 3>,
-    /// A_i = Σ (r²𝟙 − r⊗r): its diagonal (xx, yy, zz) and off-diagonal (xy, xz, yz) parts;
-    /// empty for the paper's law, which keeps the A of the initial positions.
-    fabric_diag: Shared<'a, 3>,
-    fabric_off: Shared<'a, 3>,
-}
-
-/// Pass A for one task: the stretch of every bond into `eps` of both ends, and with
-/// `AVERAGE` r × (v_j − v_i) into `spin` and r²𝟙 − r⊗r into `fabric` of both ends.
-fn strain_task<const AVERAGE: bool, const FAST: bool>(
-    inp: &StrainInputs,
-    bonds: Range<usize>,
-    sums: &StrainSums,
-) {
+/// Pass A for one task: the stretch of every bond into `eps` of both ends.
+fn strain_task<const FAST: bool>(inp: &StrainInputs, bonds: Range<usize>, eps: &Shared<1>) {
     #[cfg(target_arch = "x86_64")]
     if crate::simd::use_avx2() {
         #[target_feature(enable = "avx2")]
-        unsafe fn avx2<const AVERAGE: bool, const FAST: bool>(
-            inp: &StrainInputs,
-            bonds: Range<usize>,
-            sums: &StrainSums,
-        ) {
-            strain_body::<AVERAGE, FAST, crate::simd::Avx>(inp, bonds, sums)
+        unsafe fn avx2<const FAST: bool>(inp: &StrainInputs, bonds: Range<usize>, eps: &Shared<1>) {
+            strain_body::<FAST, crate::simd::Avx>(inp, bonds, eps)
         }
         // SAFETY: the CPU has AVX2 (`use_avx2`).
-        return unsafe { avx2::<AVERAGE, FAST>(inp, bonds, sums) };
+        return unsafe { avx2::<FAST>(inp, bonds, eps) };
     }
-    strain_body::<AVERAGE, FAST, Portable>(inp, bonds, sums)
+    strain_body::<FAST, Portable>(inp, bonds, eps)
 }
 
 #[inline(always)]
-fn strain_body<const AVERAGE: bool, const FAST: bool, L: Lane>(
+fn strain_body<const FAST: bool, L: Lane>(
     inp: &StrainInputs,
     bonds: Range<usize>,
-    sums: &StrainSums,
+    eps: &Shared<1>,
 ) {
     let g = &inp.geo;
     let mut b = bonds.start;
@@ -392,32 +376,31 @@ fn strain_body<const AVERAGE: bool, const FAST: bool, L: Lane>(
         let (ids, i, j, contig) = group::<FAST>(g.ends, g.image, g.n_real, b, bonds.end);
         let valid = LANES.min(bonds.end - b);
         if contig {
-            strain_group::<AVERAGE, L, true>(inp, &ids, &i, &j, valid, sums);
+            strain_group::<L, true>(inp, &ids, &i, &j, valid, eps);
         } else {
-            strain_group::<AVERAGE, L, false>(inp, &ids, &i, &j, valid, sums);
+            strain_group::<L, false>(inp, &ids, &i, &j, valid, eps);
         }
         b += LANES;
     }
 }
 
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn strain_group<const AVERAGE: bool, L: Lane, const CONTIG: bool>(
+fn strain_group<L: Lane, const CONTIG: bool>(
     inp: &StrainInputs,
     ids: &[usize; LANES],
     i: &[usize; LANES],
     j: &[usize; LANES],
     valid: usize,
-    sums: &StrainSums,
+    eps_sum: &Shared<1>,
 ) {
-    let eps_sum = &sums.eps;
     let g = &inp.geo;
     let n_real = g.n_real;
     let r = g.pair_vectors::<L, CONTIG>(ids, i, j);
-    let length = r.length();
-    // q0 S ε with q0 = r0/2 and ε = (r − r0)/r0.
-    let stretch =
-        (lanes_of::<L, CONTIG>(g.area, ids) * 0.5) * (length - lanes_of::<L, CONTIG>(g.r0, ids));
+    let stretch = bond_stretch(
+        r,
+        lanes_of::<L, CONTIG>(g.area, ids),
+        lanes_of::<L, CONTIG>(g.r0, ids),
+    );
     if CONTIG {
         eps_sum.add_lanes(i[0], stretch);
         if j[0] < n_real {
@@ -434,26 +417,224 @@ fn strain_group<const AVERAGE: bool, L: Lane, const CONTIG: bool>(
             }
         }
     }
-    if AVERAGE {
-        // r_ij × (v_j − v_i) is the same seen from either end.
-        let spin = r.cross(inp.vel.lanes::<L, CONTIG>(j) - inp.vel.lanes::<L, CONTIG>(i));
-        scatter3::<L, CONTIG>(&sums.spin, i, j, valid, n_real, &spin, &spin);
+}
+
+/// q0 S ε with q0 = r0/2 and ε = (r − r0)/r0: a bond's share of V εv.
+#[inline(always)]
+fn bond_stretch<L: Lane>(r: Vec3s<L>, area: L, r0: L) -> L {
+    (area * 0.5) * (r.length() - r0)
+}
+
+/// Inputs of the averaged rotation (pass A, averaged modes): each automaton sums
+/// r × (v_j − v_i) (and A = Σ r²𝟙 − r⊗r) over its own bonds (`GatherTable`) in registers
+/// and finishes A⁻¹ and Ω at once. A scatter would need nine more per-automaton sums, and
+/// passes to zero and finish them; the gather computes each bond's r twice, once from each
+/// end, with the same operands.
+struct GatherInputs<'a> {
+    pos: View3<'a>,
+    vel: View3<'a>,
+    shifts: &'a [DVec3; 27],
+    table: &'a GatherTable,
+    singular: &'a [SingularA],
+}
+
+/// What the averaged rotation writes for the automata `first..first + a_inv.len()`.
+struct GatherOut<'a> {
+    first: usize,
+    spin: [&'a mut [f64]; 3],
+    a_inv: &'a mut [[f64; 6]],
+}
+
+/// The averaged rotation for one chunk of automata; `CURRENT_A` computes A⁻¹ of the
+/// current positions (the conservative law), else applies the stored A⁻¹; `FAST` allows
+/// the contiguous loads.
+fn gather_task<const CURRENT_A: bool, const FAST: bool>(inp: &GatherInputs, out: GatherOut) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::use_avx2() {
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2<const CURRENT_A: bool, const FAST: bool>(
+            inp: &GatherInputs,
+            out: GatherOut,
+        ) {
+            gather_body::<CURRENT_A, FAST, crate::simd::Avx>(inp, out)
+        }
+        // SAFETY: the CPU has AVX2 (`use_avx2`).
+        return unsafe { avx2::<CURRENT_A, FAST>(inp, out) };
     }
-    if AVERAGE && sums.fabric_diag.len > 0 {
-        let (x, y, z) = (r.x, r.y, r.z);
-        let diag = Vec3s {
-            x: y * y + z * z,
-            y: x * x + z * z,
-            z: x * x + y * y,
-        };
-        let off = -Vec3s {
-            x: x * y,
-            y: x * z,
-            z: y * z,
-        };
-        scatter3::<L, CONTIG>(&sums.fabric_diag, i, j, valid, n_real, &diag, &diag);
-        scatter3::<L, CONTIG>(&sums.fabric_off, i, j, valid, n_real, &off, &off);
+    gather_body::<CURRENT_A, FAST, Portable>(inp, out)
+}
+
+// No `Lane` method is called inside a closure here: closures do not inherit the AVX target
+// feature, and the intrinsics would become out-of-line calls.
+#[inline(always)]
+fn gather_body<const CURRENT_A: bool, const FAST: bool, L: Lane>(
+    inp: &GatherInputs,
+    mut out: GatherOut,
+) {
+    let table = inp.table;
+    let slots = table.slots;
+    let n = out.a_inv.len();
+    debug_assert!(out.first.is_multiple_of(LANES));
+    assert!(out.spin.iter().all(|c| c.len() == n));
+    let end_of_table = (out.first + n).div_ceil(LANES) * slots * LANES;
+    assert!(table.other.len() >= end_of_table && table.image.len() >= end_of_table);
+    let mut next_singular = inp
+        .singular
+        .partition_point(|&(i, _)| (i as usize) < out.first);
+    for k in (0..n).step_by(LANES) {
+        let i0 = out.first + k;
+        let valid = LANES.min(n - k);
+        let mut own = [0usize; LANES];
+        for (l, o) in own.iter_mut().enumerate() {
+            *o = i0 + l.min(valid - 1);
+        }
+        let mut spin = Vec3s::<L>::zero();
+        let mut diag = Vec3s::<L>::zero();
+        let mut off = Vec3s::<L>::zero();
+        let base = (i0 / LANES) * slots * LANES;
+        for s in 0..slots {
+            let at = base + s * LANES;
+            let image0 = ld(&table.image, at);
+            let (r, v_first, v_second);
+            if FAST && image0 & CONTIGUOUS_SLOT != 0 {
+                let o = ld(&table.other, at);
+                let other = (o & !SECOND_END) as usize;
+                let (first, second) = if o & SECOND_END == 0 {
+                    (i0, other)
+                } else {
+                    (other, i0)
+                };
+                let first = [first; LANES];
+                let second = [second; LANES];
+                let shift = Vec3s::splat(ld(inp.shifts, (image0 & !CONTIGUOUS_SLOT) as usize));
+                r = inp.pos.lanes::<L, true>(&second) + shift - inp.pos.lanes::<L, true>(&first);
+                v_first = inp.vel.lanes::<L, true>(&first);
+                v_second = inp.vel.lanes::<L, true>(&second);
+            } else {
+                // Empty slots: r = 0 and Δv = 0, whose contributions (±0) leave the sums'
+                // bits as they are.
+                let mut first = own;
+                let mut second = own;
+                let mut shift = [DVec3::ZERO; LANES];
+                let mut present = false;
+                for l in 0..LANES {
+                    let o = ld(&table.other, at + l);
+                    if o != NO_BOND {
+                        present = true;
+                        let other = (o & !SECOND_END) as usize;
+                        if o & SECOND_END == 0 {
+                            second[l] = other;
+                        } else {
+                            first[l] = other;
+                        }
+                        let m = ld(&table.image, at + l) & !CONTIGUOUS_SLOT;
+                        shift[l] = ld(inp.shifts, m as usize);
+                    }
+                }
+                if !present {
+                    continue;
+                }
+                let shift = Vec3s {
+                    x: L::from_array(shift.map(|v| v.x)),
+                    y: L::from_array(shift.map(|v| v.y)),
+                    z: L::from_array(shift.map(|v| v.z)),
+                };
+                r = inp.pos.lanes::<L, false>(&second) + shift - inp.pos.lanes::<L, false>(&first);
+                v_first = inp.vel.lanes::<L, false>(&first);
+                v_second = inp.vel.lanes::<L, false>(&second);
+            }
+            spin += r.cross(v_second - v_first);
+            if CURRENT_A {
+                let (x, y, z) = (r.x, r.y, r.z);
+                diag += Vec3s {
+                    x: y * y + z * z,
+                    y: x * x + z * z,
+                    z: x * x + y * y,
+                };
+                off += -Vec3s {
+                    x: x * y,
+                    y: x * z,
+                    z: y * z,
+                };
+            }
+        }
+        let mut m: [L; 6];
+        if CURRENT_A {
+            m = lanes_symmetric_inverse([diag.x, diag.y, diag.z, off.x, off.y, off.z]);
+            let mut cols = [[0.0; LANES]; 6];
+            for c in 0..6 {
+                cols[c] = m[c].to_array();
+            }
+            let mut packed = [[0.0; 6]; LANES];
+            for (l, p) in packed.iter_mut().enumerate() {
+                for c in 0..6 {
+                    p[c] = cols[c][l];
+                }
+            }
+            let mut patched = false;
+            while next_singular < inp.singular.len()
+                && (inp.singular[next_singular].0 as usize) < i0 + valid
+            {
+                let (i, fixed) = inp.singular[next_singular];
+                packed[i as usize - i0] = fixed;
+                patched = true;
+                next_singular += 1;
+            }
+            if patched {
+                for c in 0..6 {
+                    m[c] = L::from_array(packed.map(|p| p[c]));
+                }
+            }
+            out.a_inv[k..k + valid].copy_from_slice(&packed[..valid]);
+        } else {
+            let mut cols = [[0.0; LANES]; 6];
+            for l in 0..LANES {
+                let a = out.a_inv[k + l.min(valid - 1)];
+                for c in 0..6 {
+                    cols[c][l] = a[c];
+                }
+            }
+            m = [L::splat(0.0); 6];
+            for c in 0..6 {
+                m[c] = L::from_array(cols[c]);
+            }
+        }
+        // x ← A⁻¹ x with the arithmetic of `apply_a_inv`.
+        let (lx, ly, lz) = (spin.x, spin.y, spin.z);
+        let omega = [
+            m[0] * lx + m[3] * ly + m[4] * lz,
+            m[3] * lx + m[1] * ly + m[5] * lz,
+            m[4] * lx + m[5] * ly + m[2] * lz,
+        ];
+        if valid == LANES {
+            for (c, w) in out.spin.iter_mut().zip(omega) {
+                w.store(&mut c[k..k + LANES]);
+            }
+        } else {
+            for (c, w) in out.spin.iter_mut().zip(omega) {
+                let w = w.to_array();
+                c[k..k + valid].copy_from_slice(&w[..valid]);
+            }
+        }
     }
+}
+
+/// `symmetric_inverse` lane by lane, with the same arithmetic.
+#[inline(always)]
+fn lanes_symmetric_inverse<L: Lane>(a: [L; 6]) -> [L; 6] {
+    let [xx, yy, zz, xy, xz, yz] = a;
+    let c_xx = yy * zz - yz * yz;
+    let c_xy = xz * yz - xy * zz;
+    let c_xz = xy * yz - yy * xz;
+    let inv_det = L::splat(1.0) / (xx * c_xx + xy * c_xy + xz * c_xz);
+    [
+        c_xx * inv_det,
+        (xx * zz - xz * xz) * inv_det,
+        (xx * yy - xy * xy) * inv_det,
+        c_xy * inv_det,
+        c_xz * inv_det,
+        (xy * xz - xx * yz) * inv_det,
+    ]
 }
 
 /// Inputs of the bond kernel (pass B+C).
@@ -848,85 +1029,66 @@ impl StepKernels {
     }
 
     fn strain<const FAST: bool>(sys: &mut System) {
-        if sys.rotation.mode.uses_average() {
-            Self::strain_mode::<true, FAST>(sys)
-        } else {
-            Self::strain_mode::<false, FAST>(sys)
-        }
-    }
-
-    fn strain_mode<const AVERAGE: bool, const FAST: bool>(sys: &mut System) {
         sys.check_lengths();
         let n = sys.n_real;
-        let cosserat = sys.rotation.mode == RotationMode::Cosserat;
         let t = &sys.topology;
-        let inp = StrainInputs {
-            geo: Geometry {
-                pos: View3::of(&sys.pos),
-                ends: t.ends(),
-                image: t.image(),
-                shifts: &sys.image_shifts,
-                r0: &sys.r0,
-                area: &sys.area,
-                n_real: n,
-            },
-            vel: View3::of(&sys.vel),
+        let geo = Geometry {
+            pos: View3::of(&sys.pos),
+            ends: t.ends(),
+            image: t.image(),
+            shifts: &sys.image_shifts,
+            r0: &sys.r0,
+            area: &sys.area,
+            n_real: n,
         };
-        sys.eps_v[..n].par_iter_mut().for_each(|e| *e = 0.0);
-        let spin_target = if cosserat {
-            &mut sys.omega_macro
-        } else {
-            &mut sys.omega
-        };
-        // The conservative law uses the A of the current positions (the same A as its
-        // Ω-reaction, which makes the angular momentum balance exact).
-        let current_a = AVERAGE && sys.rotation.has_reaction();
-        let a_sum = current_a;
-        let a_inv: &mut [[f64; 6]] = if AVERAGE {
-            &mut sys.a_inv[..n]
-        } else {
-            &mut []
-        };
-        if AVERAGE {
-            par_fill(spin_target, n, DVec3::ZERO);
-        }
-        if a_sum {
-            par_fill(&mut sys.fabric_diag, n, DVec3::ZERO);
-            par_fill(&mut sys.fabric_off, n, DVec3::ZERO);
-        }
         {
-            let sums = StrainSums {
-                eps: Shared::scalars(&mut sys.eps_v[..n]),
-                spin: Shared::vectors(spin_target, n),
-                fabric_diag: Shared::vectors(&mut sys.fabric_diag, if a_sum { n } else { 0 }),
-                fabric_off: Shared::vectors(&mut sys.fabric_off, if a_sum { n } else { 0 }),
-            };
-            run_phases(t.phases(), |r| strain_task::<AVERAGE, FAST>(&inp, r, &sums));
-        }
-        let inv_v = &sys.inv_volume;
-        sys.eps_v[..n]
-            .par_iter_mut()
-            .enumerate()
-            .with_min_len(AUTOMATON_CHUNK)
-            .for_each(|(i, e)| *e *= inv_v[i]);
-        if a_sum {
-            let (dg, of) = (&sys.fabric_diag, &sys.fabric_off);
-            a_inv
-                .par_chunks_mut(AUTOMATON_CHUNK)
+            let inp = StrainInputs { geo };
+            sys.eps_v[..n].par_iter_mut().for_each(|e| *e = 0.0);
+            {
+                let eps = Shared::scalars(&mut sys.eps_v[..n]);
+                run_phases(t.phases(), |r| strain_task::<FAST>(&inp, r, &eps));
+            }
+            let inv_v = &sys.inv_volume;
+            sys.eps_v[..n]
+                .par_iter_mut()
                 .enumerate()
-                .for_each(|(c, chunk)| {
-                    for (k, a) in chunk.iter_mut().enumerate() {
-                        let i = c * AUTOMATON_CHUNK + k;
-                        let (d, o) = (dg.get(i), of.get(i));
-                        *a = symmetric_inverse([d.x, d.y, d.z, o.x, o.y, o.z]);
+                .with_min_len(AUTOMATON_CHUNK)
+                .for_each(|(i, e)| *e *= inv_v[i]);
+        }
+        if sys.rotation.mode.uses_average() {
+            // The conservative law uses the A of the current positions (the same A as its
+            // Ω-reaction, which makes the angular momentum balance exact).
+            let current_a = sys.rotation.has_reaction();
+            let inp = GatherInputs {
+                pos: View3::of(&sys.pos),
+                vel: View3::of(&sys.vel),
+                shifts: &sys.image_shifts,
+                table: t.gather(),
+                singular: &sys.a_singular,
+            };
+            let spin = if sys.rotation.mode == RotationMode::Cosserat {
+                &mut sys.omega_macro
+            } else {
+                &mut sys.omega
+            };
+            let (sx, sy, sz) = (&mut spin.x[..n], &mut spin.y[..n], &mut spin.z[..n]);
+            sx.par_chunks_mut(AUTOMATON_CHUNK)
+                .zip(sy.par_chunks_mut(AUTOMATON_CHUNK))
+                .zip(sz.par_chunks_mut(AUTOMATON_CHUNK))
+                .zip(sys.a_inv[..n].par_chunks_mut(AUTOMATON_CHUNK))
+                .enumerate()
+                .for_each(|(c, (((x, y), z), a_inv))| {
+                    let out = GatherOut {
+                        first: c * AUTOMATON_CHUNK,
+                        spin: [x, y, z],
+                        a_inv,
+                    };
+                    if current_a {
+                        gather_task::<true, FAST>(&inp, out)
+                    } else {
+                        gather_task::<false, FAST>(&inp, out)
                     }
                 });
-            for &(i, m) in &sys.a_singular {
-                a_inv[i as usize] = m;
-            }
-        }
-        if AVERAGE {
-            apply_a_inv(a_inv, spin_target, n);
         }
         if !sys.completion.is_empty() {
             crate::surface::add_strain(sys);
