@@ -119,8 +119,10 @@ pub fn traffic(sys: &System) -> f64 {
     let mut per_bond = 25.0;
     let mut per_automaton = v3 + 5.0 * 8.0;
     if average {
-        // Velocities; Ω zeroed, summed, transformed with A⁻¹ (48 bytes).
-        per_automaton += v3 + 5.0 * v3 + 48.0;
+        // The averaged rotation, gathered: positions and velocities, the gather table
+        // (5 bytes a slot, two slots a bond), Ω and A⁻¹ (48 bytes) written.
+        per_automaton += 2.0 * v3 + v3 + 48.0;
+        per_bond += 10.0;
     }
     // Passes B+C: the bond geometry again, τ (φ, τ_c) read and written; positions,
     // velocities, rotation rates, εv; forces (and moments) zeroed and summed.
