@@ -1108,6 +1108,25 @@ fn s_wave_without_rotation_is_root2_vs() {
     assert!(o.c_meas > 1.3 * vs, "c_meas = {} m/s", o.c_meas);
 }
 
+/// Without rotation the FCC S wave also travels at √2·vs. The normal and the tangential
+/// stiffness of a bond are both 2GS/r, so without rotation the lattice is a lattice of
+/// isotropic springs; for a shear wave along z (εv = 0 by the ±n_x symmetry of the
+/// neighbours) its long-wave limit is ρc² = (GSr/V) Σ n_z², and the isotropic fabric
+/// (rS/2V) Σ n⊗n = 𝟙 makes that 2G on every packing (sc: 6/3 neighbours' worth of n_z²
+/// with Sr/V = 1, FCC: 12/3 with Sr/V = 1/2).
+#[test]
+fn s_wave_fcc_without_rotation_is_root2_vs() {
+    let vs = steel().vs();
+    let o = check(&fcc(
+        "S, fcc, none",
+        RotationMode::None,
+        Wave::S,
+        SQRT_2 * vs,
+        20.0,
+    ));
+    assert!(o.c_meas > 1.3 * vs, "c_meas = {} m/s", o.c_meas);
+}
+
 #[test]
 fn s_wave_cubic_independent_rotation() {
     check(&sc(
