@@ -343,21 +343,41 @@ struct Bar {
 }
 
 fn bar(dir: &Path, name: &str, w: usize) -> Bar {
+    bar_of(dir, name, w, "cubic")
+}
+
+/// `bar` with another packing; its layer spacing h (d, or d/√2 for FCC) replaces d.
+fn bar_of(dir: &Path, name: &str, w: usize, packing: &str) -> Bar {
+    let h = if packing == "fcc" {
+        D / std::f64::consts::SQRT_2
+    } else {
+        D
+    };
     let rise = 40e-6 * w as f64 / 4.0;
     let f = run_scenario(
         dir,
         name,
         &[
+            format!("specimen.packing=\"{packing}\""),
+            // FCC: its damped stability limit is lower (the pair viscosity on 12 bonds).
+            format!("time.courant={}", if packing == "fcc" { 0.15 } else { 0.2 }),
             format!("specimen.layers=[{w},{w},{}]", 4 * w),
             format!("boundary.z_max.function.rise=\"{} us\"", rise * 1e6),
             format!("time.end=\"{} us\"", rise * 1e6 * 3.0),
         ],
     );
-    // The symmetry planes lie at 0, the outer layers at (n − ½) d.
-    let length = (4 * w) as f64 * D - 0.5 * D;
-    let width = w as f64 * D - 0.5 * D;
+    // The symmetry planes lie at 0; the first layer at ½h (cubic) or on the plane (FCC,
+    // mirrored through a layer); the outer cell faces ½h beyond the last layer.
+    let first = if packing == "fcc" { 0.0 } else { 0.5 * h };
+    let length = first + (4 * w - 1) as f64 * h;
+    let width = first + (w - 1) as f64 * h;
     let top = diagram(&f, "z_max");
-    assert!((top.area - (w as f64 * D).powi(2)).abs() < 1e-12);
+    let grip_area = (width + 0.5 * h).powi(2);
+    assert!(
+        (top.area - grip_area).abs() < 1e-12,
+        "grip area {} m², expected {grip_area} m²",
+        top.area
+    );
     let modulus = diagram_slope(&top, 2, 2, length, 1.25 * rise);
     // The roller grip exerts no lateral force.
     for v in &top.force {
@@ -470,5 +490,68 @@ fn uniaxial_tension_and_compression_give_e_and_nu() {
     assert!(
         (nu_extra - NU).abs() < 0.004,
         "extrapolated ν = {nu_extra:.4}, continuum 0.2983"
+    );
+}
+
+/// FCC bars: the bulk has the continuum E and ν (the law gives C11 = λ + 2G and C12 = λ on
+/// any packing with an isotropic fabric), and the free faces add boundary terms
+/// E_N = E (1 + c/N + b/N² + …), as on the cubic bars but larger and of the other sign
+/// (FCC bars are softer). Asserted without measured coefficients: the bars soften less as
+/// they grow, E_N − E scales as 1/N to leading order ((E_N/E − 1) N from 8 and 16 within 25 %),
+/// and the three-size extrapolation (8 E_16 − 6 E_8 + E_4)/3, which removes the c and b
+/// terms, gives E within 0.5 % and ν within 0.005. Its remainder is O(1/N³): with
+/// c ≈ −0.55 and b ≈ 0.3 (from the three sizes), a third-order term of b's size would leave
+/// 0.3/(4·8·16) ≈ 0.06 %. Measured: E_N = 175.36, 191.83, 199.22 GPa, extrapolated 206.05 GPa
+/// (−0.02 %); ν extrapolated 0.2981.
+#[test]
+fn uniaxial_tension_fcc_gives_e_and_nu() {
+    let tmp = tempdir();
+    let bars: Vec<Bar> = [4, 8, 16]
+        .iter()
+        .map(|&w| bar_of(tmp.path(), "uniaxial_tension", w, "fcc"))
+        .collect();
+    let c: Vec<f64> = bars
+        .iter()
+        .zip([4.0, 8.0, 16.0])
+        .map(|(b, n)| (b.modulus / E - 1.0) * n)
+        .collect();
+    let extrapolate = |v: [f64; 3]| (8.0 * v[2] - 6.0 * v[1] + v[0]) / 3.0;
+    let e_extra = extrapolate([bars[0].modulus, bars[1].modulus, bars[2].modulus]);
+    let nu_extra = extrapolate([bars[0].nu, bars[1].nu, bars[2].nu]);
+    eprintln!(
+        "uniaxial FCC: E {:.3}, {:.3}, {:.3} GPa (N = 4, 8, 16); (E_N/E − 1) N = {:.4}, {:.4}, \
+         {:.4}; extrapolated {:.3} GPa; ν {:.4}, {:.4}, {:.4}; extrapolated {:.4}; grip layer \
+         −ū_x/(ε x̄) {:.4}, {:.4}, {:.4}",
+        bars[0].modulus / 1e9,
+        bars[1].modulus / 1e9,
+        bars[2].modulus / 1e9,
+        c[0],
+        c[1],
+        c[2],
+        e_extra / 1e9,
+        bars[0].nu,
+        bars[1].nu,
+        bars[2].nu,
+        nu_extra,
+        bars[0].grip_nu,
+        bars[1].grip_nu,
+        bars[2].grip_nu
+    );
+    assert!(
+        bars[0].modulus < bars[1].modulus && bars[1].modulus < bars[2].modulus,
+        "the bars should stiffen towards E as they grow"
+    );
+    assert!(
+        (c[1] - c[2]).abs() < 0.25 * c[2].abs(),
+        "E_N − E does not scale as 1/N: (E_N/E − 1) N = {c:?}"
+    );
+    assert!(
+        (e_extra / E - 1.0).abs() < 0.005,
+        "extrapolated E {:.3} GPa, E = 206.10 GPa",
+        e_extra / 1e9
+    );
+    assert!(
+        (nu_extra - NU).abs() < 0.005,
+        "extrapolated ν {nu_extra:.4}, ν = 0.2983"
     );
 }
