@@ -1271,3 +1271,165 @@ fn cosserat_bloch_branches_against_the_micropolar_theory() {
         assert!((a / b - 1.0).abs() < 1e-12, "s = {s}: {a} vs {b}");
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// Standing Bloch modes off [001].
+
+/// The measured ω² of one standing Bloch mode of a periodic block, started undeformed with
+/// the velocity v = V e cos(k·x) (an initial displacement would not do: the shear stress τ
+/// is built from the motion, not from positions), from its amplitude a_n = Σ (u_i·e)
+/// cos(k·x_i) over the steps. Velocity Verlet on a single linear mode satisfies
+/// a_{n+1} + a_{n−1} = (2 − ω²Δt²) a_n exactly, so ω² = 2(1 − c)/Δt² with c the
+/// least-squares ratio (a_{n+1} + a_{n−1})/(2a_n): free of any time-step error.
+fn standing_mode_omega2(
+    packing: Packing,
+    mode: RotationMode,
+    layers: usize,
+    k: DVec3,
+    e: DVec3,
+    steps: usize,
+) -> f64 {
+    let spec = LatticeSpec {
+        packing,
+        size: D,
+        origin: DVec3::ZERO,
+        layers: [layers; 3],
+        faces: [[FaceTopology::Periodic; 2]; 3],
+    };
+    let lat = Lattice::build(&spec).expect("lattice");
+    let mut sys = System::from_lattice(&lat, steel(), rotation(packing, mode));
+    let x0: Vec<DVec3> = (0..sys.n_real).map(|i| sys.pos.get(i)).collect();
+    // Strain ~ V0/c ≈ 2e-7: the law's geometric terms stay below 1e-9.
+    for (i, x) in x0.iter().enumerate() {
+        sys.vel.set(i, e * (V0 * k.dot(*x).cos()));
+    }
+    let dt = COURANT * D / steel().vp();
+    let mut sim = Simulation::new(sys, Constraints::default(), Vec::new(), dt);
+    let amplitude = |s: &System| -> f64 {
+        x0.iter()
+            .enumerate()
+            .map(|(i, x)| (s.pos.get(i) - *x).dot(e) * k.dot(*x).cos())
+            .sum()
+    };
+    let mut a = vec![amplitude(&sim.sys)];
+    for _ in 0..steps {
+        sim.step().unwrap();
+        a.push(amplitude(&sim.sys));
+    }
+    let (mut num, mut den) = (0.0, 0.0);
+    for n in 1..steps {
+        num += a[n] * (a[n + 1] + a[n - 1]);
+        den += 2.0 * a[n] * a[n];
+    }
+    2.0 * (1.0 - num / den) / (dt * dt)
+}
+
+/// Plane waves along [110] and [111] of the cubic and FCC lattices, without rotation and with
+/// the averaged rotation (no own rotational degree of freedom, so each polarisation that the
+/// direction's symmetry makes pure is one mode): the block's standing modes oscillate at the
+/// Bloch model's frequency, whose long-wave limit is the continuum's (ρω²/k² → λ + 2G for
+/// P; G with the averaged rotation, 2G without, for S). Tolerances: 1e-8 on ω². The measured
+/// ω² has no time-step error, and the small amplitude keeps the law's nonlinear terms below
+/// 1e-9; what is left is rounding: displacements of ~1e-10 m read from positions of ~1e-2 m
+/// carry 1e-8 relative error each, averaged over 512 automata and 200 steps to ~3e-11, and
+/// 1 − c ≈ ω²Δt²/2 ≈ 0.01–0.05 amplifies that by up to 100, to ~3e-9 (measured: ≤ 2.4e-10).
+/// The long-wave limit holds to 1e-4 at k d = 1e-3, where the lattice correction is
+/// O((kd)²) = 1e-6. The modes are short (kd ≈ 1.1 to 1.6), where
+/// the lattice's frequency differs from the continuum's by several per cent, so a
+/// dispersion-free or mis-oriented lattice fails.
+#[test]
+fn standing_modes_off_001_oscillate_at_the_bloch_frequency() {
+    let m = steel();
+    let (g, lam, rho) = (m.shear_modulus, m.lambda(), m.density);
+    let mut checked = 0;
+    for packing in [Packing::Cubic, Packing::Fcc] {
+        let layers = 8;
+        let h = packing.layer_spacing(D);
+        for mode in [RotationMode::None, RotationMode::Averaged] {
+            let model = BlochModel::new(packing, D, m, rotation(packing, mode));
+            let s_modulus = if mode == RotationMode::None {
+                2.0 * g
+            } else {
+                g
+            };
+            let s3 = 1.0 / 3f64.sqrt();
+            let s2 = 1.0 / SQRT_2;
+            let directions = [
+                (
+                    "[110]",
+                    DVec3::new(1.0, 1.0, 0.0),
+                    [
+                        ("P", DVec3::new(s2, s2, 0.0), lam + 2.0 * g),
+                        ("S [1-10]", DVec3::new(s2, -s2, 0.0), s_modulus),
+                        ("S [001]", DVec3::Z, s_modulus),
+                    ],
+                ),
+                (
+                    "[111]",
+                    DVec3::ONE,
+                    [
+                        ("P", DVec3::splat(s3), lam + 2.0 * g),
+                        ("S [1-10]", DVec3::new(s2, -s2, 0.0), s_modulus),
+                        (
+                            "S [11-2]",
+                            DVec3::new(1.0, 1.0, -2.0) / 6f64.sqrt(),
+                            s_modulus,
+                        ),
+                    ],
+                ),
+            ];
+            for (dir_name, dir, pols) in directions {
+                // One wavelength across the periodic block along each axis the wave crosses.
+                let k = dir * (2.0 * PI / (layers as f64 * h));
+                let long = dir.normalize() * (1e-3 / D);
+                let km = model.matrix(k);
+                let kl = model.matrix(long);
+                for (pol_name, e, modulus) in pols {
+                    let label = format!("{packing:?} {mode:?} {dir_name} {pol_name}");
+                    // e is an eigenvector of the u block: K e = ω² m e.
+                    let ke = |km: &[[C; 6]; 6]| {
+                        DVec3::from_array(std::array::from_fn(|r| {
+                            (0..3).map(|c| km[r][c].re * e[c]).sum::<f64>()
+                        }))
+                    };
+                    let v = ke(&km);
+                    let omega2_lat = v.dot(e) / model.mass;
+                    assert!(
+                        (v - e * v.dot(e)).length() < 1e-9 * v.length(),
+                        "{label}: the polarisation is not a mode of the Bloch model"
+                    );
+                    let imag: f64 = (0..3)
+                        .flat_map(|r| (0..3).map(move |c| (r, c)))
+                        .map(|(r, c)| km[r][c].im.abs())
+                        .fold(0.0, f64::max);
+                    assert!(imag < 1e-9 * v.length(), "{label}: complex u block");
+                    // The long-wave limit is the continuum's.
+                    let c2_long = ke(&kl).dot(e) / model.mass / long.length_squared();
+                    assert!(
+                        (c2_long * rho / modulus - 1.0).abs() < 1e-4,
+                        "{label}: long-wave ρω²/k² = {:.4e} Pa, continuum {modulus:.4e} Pa",
+                        c2_long * rho
+                    );
+                    let omega2 = standing_mode_omega2(packing, mode, layers, k, e, 200);
+                    let continuum = modulus / rho * k.length_squared();
+                    println!(
+                        "{label}: ω²·Δt²/2 = {:.4e}, measured/Bloch − 1 = {:.1e}, Bloch/continuum − 1 = {:.3e}",
+                        omega2 * (COURANT * D / steel().vp()).powi(2) / 2.0,
+                        omega2 / omega2_lat - 1.0,
+                        omega2_lat / continuum - 1.0
+                    );
+                    assert!(
+                        (omega2 / omega2_lat - 1.0).abs() < 1e-8,
+                        "{label}: ω² = {omega2:.6e} against the Bloch model's {omega2_lat:.6e}"
+                    );
+                    assert!(
+                        (omega2_lat / continuum - 1.0).abs() > 1e-2,
+                        "{label}: the mode is too long to tell the lattice from the continuum"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(checked, 24);
+}
