@@ -1289,6 +1289,21 @@ fn standing_mode_omega2(
     e: DVec3,
     steps: usize,
 ) -> f64 {
+    standing_mode_with_rotation(packing, mode, layers, k, e, None, steps)
+}
+
+/// `standing_mode_omega2` for a mode whose rotation about `axis` is `ratio` times its
+/// displacement (complex Bloch amplitudes: θ = Re(ratio·U e^{ik·x})), started with the
+/// matching angular velocity.
+fn standing_mode_with_rotation(
+    packing: Packing,
+    mode: RotationMode,
+    layers: usize,
+    k: DVec3,
+    e: DVec3,
+    rotation_of_mode: Option<(DVec3, C)>,
+    steps: usize,
+) -> f64 {
     let spec = LatticeSpec {
         packing,
         size: D,
@@ -1301,7 +1316,12 @@ fn standing_mode_omega2(
     let x0: Vec<DVec3> = (0..sys.n_real).map(|i| sys.pos.get(i)).collect();
     // Strain ~ V0/c ≈ 2e-7: the law's geometric terms stay below 1e-9.
     for (i, x) in x0.iter().enumerate() {
-        sys.vel.set(i, e * (V0 * k.dot(*x).cos()));
+        let phase = k.dot(*x);
+        sys.vel.set(i, e * (V0 * phase.cos()));
+        if let Some((axis, t)) = rotation_of_mode {
+            sys.omega
+                .set(i, axis * (V0 * (t.re * phase.cos() - t.im * phase.sin())));
+        }
     }
     let dt = COURANT * D / steel().vp();
     let mut sim = Simulation::new(sys, Constraints::default(), Vec::new(), dt);
@@ -1432,4 +1452,129 @@ fn standing_modes_off_001_oscillate_at_the_bloch_frequency() {
         }
     }
     assert_eq!(checked, 24);
+}
+
+/// The same for the modes with an own rotational degree of freedom (independent, and the
+/// micro-rotation of cosserat with α_c = G/4): along [110] and [111] the P mode is pure and
+/// each S mode couples u_e with the rotation about k × e only. Each pair is the 2×2 Bloch
+/// problem [a − mω², b; b*, c − Jω²] (a, c real, b from the model's u–θ block); the
+/// block starts with the acoustic eigenvector θ/u = −(a − mω²)/b, so that only the
+/// acoustic mode rings. Long-wave limits: λ + 2G for P and G for S (the acoustic branch
+/// of both modes tends to vs). Tolerances as in the test above.
+#[test]
+fn standing_modes_off_001_with_own_rotation_oscillate_at_the_bloch_frequency() {
+    let m = steel();
+    let (g, lam, rho) = (m.shear_modulus, m.lambda(), m.density);
+    let dt = COURANT * D / m.vp();
+    let mut checked = 0;
+    for packing in [Packing::Cubic, Packing::Fcc] {
+        let layers = 8;
+        let h = packing.layer_spacing(D);
+        for mode in [RotationMode::Independent, RotationMode::Cosserat] {
+            let model = BlochModel::new(packing, D, m, rotation(packing, mode));
+            let s3 = 1.0 / 3f64.sqrt();
+            let s2 = 1.0 / SQRT_2;
+            let directions = [
+                (
+                    "[110]",
+                    DVec3::new(1.0, 1.0, 0.0),
+                    [
+                        ("P", DVec3::new(s2, s2, 0.0)),
+                        ("S [1-10]", DVec3::new(s2, -s2, 0.0)),
+                        ("S [001]", DVec3::Z),
+                    ],
+                ),
+                (
+                    "[111]",
+                    DVec3::ONE,
+                    [
+                        ("P", DVec3::splat(s3)),
+                        ("S [1-10]", DVec3::new(s2, -s2, 0.0)),
+                        ("S [11-2]", DVec3::new(1.0, 1.0, -2.0) / 6f64.sqrt()),
+                    ],
+                ),
+            ];
+            for (dir_name, dir, pols) in directions {
+                for (pol_name, e) in pols {
+                    let label = format!("{packing:?} {mode:?} {dir_name} {pol_name}");
+                    let along = k_axis_pair(dir, e);
+                    let modulus = if along.is_none() { lam + 2.0 * g } else { g };
+                    let solve = |k: DVec3| -> (f64, Option<(DVec3, C)>) {
+                        let km = model.matrix(k);
+                        let block = |r: usize, c: usize, x: DVec3, y: DVec3| -> C {
+                            let mut sum = C::default();
+                            for p in 0..3 {
+                                for q in 0..3 {
+                                    sum = sum + km[r + p][c + q] * (x[p] * y[q]);
+                                }
+                            }
+                            sum
+                        };
+                        let a = block(0, 0, e, e).re;
+                        let Some(ax) = along else {
+                            let coupling = (0..3)
+                                .map(|p| {
+                                    block(
+                                        3,
+                                        0,
+                                        DVec3::from_array(std::array::from_fn(|q| {
+                                            f64::from(u8::from(q == p))
+                                        })),
+                                        e,
+                                    )
+                                    .abs()
+                                })
+                                .fold(0.0, f64::max);
+                            assert!(coupling < 1e-9 * a, "{label}: P couples to rotation");
+                            return (a / model.mass, None);
+                        };
+                        let (b, c) = (block(0, 3, e, ax), block(3, 3, ax, ax).re);
+                        let (mass, j) = (model.mass, model.inertia);
+                        let tr = a * j + c * mass;
+                        let det = a * c - (b * b.conj()).re;
+                        let w2 = (tr - (tr * tr - 4.0 * mass * j * det).max(0.0).sqrt())
+                            / (2.0 * mass * j);
+                        // θ/u = −(a − mω²)/b.
+                        let t = b.conj() * (-(a - mass * w2) / (b * b.conj()).re);
+                        (w2, Some((ax, t)))
+                    };
+                    let k = dir * (2.0 * PI / (layers as f64 * h));
+                    let (omega2_lat, rot) = solve(k);
+                    let long = dir.normalize() * (1e-3 / D);
+                    let (w2_long, _) = solve(long);
+                    let c2_long = w2_long / long.length_squared();
+                    assert!(
+                        (c2_long * rho / modulus - 1.0).abs() < 1e-4,
+                        "{label}: long-wave ρω²/k² = {:.4e} Pa, continuum {modulus:.4e} Pa",
+                        c2_long * rho
+                    );
+                    let omega2 = standing_mode_with_rotation(packing, mode, layers, k, e, rot, 200);
+                    let continuum = modulus / rho * k.length_squared();
+                    println!(
+                        "{label}: ω²·Δt²/2 = {:.4e}, measured/Bloch − 1 = {:.1e}, Bloch/continuum − 1 = {:.3e}",
+                        omega2 * dt * dt / 2.0,
+                        omega2 / omega2_lat - 1.0,
+                        omega2_lat / continuum - 1.0
+                    );
+                    assert!(
+                        (omega2 / omega2_lat - 1.0).abs() < 1e-8,
+                        "{label}: ω² = {omega2:.6e} against the Bloch model's {omega2_lat:.6e}"
+                    );
+                    assert!(
+                        (omega2_lat / continuum - 1.0).abs() > 1e-2,
+                        "{label}: the mode is too long to tell the lattice from the continuum"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(checked, 24);
+}
+
+/// The rotation axis that a shear mode of polarisation e along dir couples to (dir × e,
+/// normalised), or None for the longitudinal mode.
+fn k_axis_pair(dir: DVec3, e: DVec3) -> Option<DVec3> {
+    let ax = dir.cross(e);
+    (ax.length() > 1e-9 * dir.length()).then(|| ax.normalize())
 }
