@@ -1363,8 +1363,6 @@ fn standing_modes_off_001_oscillate_at_the_bloch_frequency() {
     let (g, lam, rho) = (m.shear_modulus, m.lambda(), m.density);
     let mut checked = 0;
     for packing in [Packing::Cubic, Packing::Fcc] {
-        let layers = 8;
-        let h = packing.layer_spacing(D);
         for mode in [RotationMode::None, RotationMode::Averaged] {
             let model = BlochModel::new(packing, D, m, rotation(packing, mode));
             let s_modulus = if mode == RotationMode::None {
@@ -1372,86 +1370,115 @@ fn standing_modes_off_001_oscillate_at_the_bloch_frequency() {
             } else {
                 g
             };
-            let s3 = 1.0 / 3f64.sqrt();
-            let s2 = 1.0 / SQRT_2;
-            let directions = [
-                (
-                    "[110]",
-                    DVec3::new(1.0, 1.0, 0.0),
-                    [
-                        ("P", DVec3::new(s2, s2, 0.0), lam + 2.0 * g),
-                        ("S [1-10]", DVec3::new(s2, -s2, 0.0), s_modulus),
-                        ("S [001]", DVec3::Z, s_modulus),
-                    ],
-                ),
-                (
-                    "[111]",
-                    DVec3::ONE,
-                    [
-                        ("P", DVec3::splat(s3), lam + 2.0 * g),
-                        ("S [1-10]", DVec3::new(s2, -s2, 0.0), s_modulus),
-                        (
-                            "S [11-2]",
-                            DVec3::new(1.0, 1.0, -2.0) / 6f64.sqrt(),
-                            s_modulus,
-                        ),
-                    ],
-                ),
-            ];
-            for (dir_name, dir, pols) in directions {
-                // One wavelength across the periodic block along each axis the wave crosses.
-                let k = dir * (2.0 * PI / (layers as f64 * h));
-                let long = dir.normalize() * (1e-3 / D);
+            for (label, k, e) in off_axis_modes(packing, mode) {
+                let modulus = if k.cross(e).length() > 0.0 {
+                    s_modulus
+                } else {
+                    lam + 2.0 * g
+                };
+                // e is an eigenvector of the u block: K e = ω² m e.
+                let ke = |km: &[[C; 6]; 6]| {
+                    DVec3::from_array(std::array::from_fn(|r| {
+                        (0..3).map(|c| km[r][c].re * e[c]).sum::<f64>()
+                    }))
+                };
                 let km = model.matrix(k);
-                let kl = model.matrix(long);
-                for (pol_name, e, modulus) in pols {
-                    let label = format!("{packing:?} {mode:?} {dir_name} {pol_name}");
-                    // e is an eigenvector of the u block: K e = ω² m e.
-                    let ke = |km: &[[C; 6]; 6]| {
-                        DVec3::from_array(std::array::from_fn(|r| {
-                            (0..3).map(|c| km[r][c].re * e[c]).sum::<f64>()
-                        }))
-                    };
-                    let v = ke(&km);
-                    let omega2_lat = v.dot(e) / model.mass;
-                    assert!(
-                        (v - e * v.dot(e)).length() < 1e-9 * v.length(),
-                        "{label}: the polarisation is not a mode of the Bloch model"
-                    );
-                    let imag: f64 = (0..3)
-                        .flat_map(|r| (0..3).map(move |c| (r, c)))
-                        .map(|(r, c)| km[r][c].im.abs())
-                        .fold(0.0, f64::max);
-                    assert!(imag < 1e-9 * v.length(), "{label}: complex u block");
-                    // The long-wave limit is the continuum's.
-                    let c2_long = ke(&kl).dot(e) / model.mass / long.length_squared();
-                    assert!(
-                        (c2_long * rho / modulus - 1.0).abs() < 1e-4,
-                        "{label}: long-wave ρω²/k² = {:.4e} Pa, continuum {modulus:.4e} Pa",
-                        c2_long * rho
-                    );
-                    let omega2 = standing_mode_omega2(packing, mode, layers, k, e, 200);
-                    let continuum = modulus / rho * k.length_squared();
-                    println!(
-                        "{label}: ω²·Δt²/2 = {:.4e}, measured/Bloch − 1 = {:.1e}, Bloch/continuum − 1 = {:.3e}",
-                        omega2 * (COURANT * D / steel().vp()).powi(2) / 2.0,
-                        omega2 / omega2_lat - 1.0,
-                        omega2_lat / continuum - 1.0
-                    );
-                    assert!(
-                        (omega2 / omega2_lat - 1.0).abs() < 1e-8,
-                        "{label}: ω² = {omega2:.6e} against the Bloch model's {omega2_lat:.6e}"
-                    );
-                    assert!(
-                        (omega2_lat / continuum - 1.0).abs() > 1e-2,
-                        "{label}: the mode is too long to tell the lattice from the continuum"
-                    );
-                    checked += 1;
-                }
+                let v = ke(&km);
+                let omega2_lat = v.dot(e) / model.mass;
+                assert!(
+                    (v - e * v.dot(e)).length() < 1e-9 * v.length(),
+                    "{label}: the polarisation is not a mode of the Bloch model"
+                );
+                let imag: f64 = (0..3)
+                    .flat_map(|r| (0..3).map(move |c| (r, c)))
+                    .map(|(r, c)| km[r][c].im.abs())
+                    .fold(0.0, f64::max);
+                assert!(imag < 1e-9 * v.length(), "{label}: complex u block");
+                let long = k.normalize() * (1e-3 / D);
+                let c2_long = ke(&model.matrix(long)).dot(e) / model.mass / long.length_squared();
+                let omega2 = standing_mode_omega2(packing, mode, STANDING_LAYERS, k, e, 200);
+                assert_standing_mode(&label, omega2, omega2_lat, c2_long * rho, modulus, k);
+                checked += 1;
             }
         }
     }
     assert_eq!(checked, 24);
+}
+
+/// Layers per axis of the periodic blocks of the standing-mode tests.
+const STANDING_LAYERS: usize = 8;
+
+/// The pure modes along [110] and [111] (label, k, polarisation), one wavelength across
+/// the periodic block along each axis the wave crosses.
+fn off_axis_modes(packing: Packing, mode: RotationMode) -> Vec<(String, DVec3, DVec3)> {
+    let k_unit = 2.0 * PI / (STANDING_LAYERS as f64 * packing.layer_spacing(D));
+    let (s2, s3, s6) = (1.0 / SQRT_2, 1.0 / 3f64.sqrt(), 1.0 / 6f64.sqrt());
+    let modes = [
+        (
+            "[110]",
+            DVec3::new(1.0, 1.0, 0.0),
+            "P",
+            DVec3::new(s2, s2, 0.0),
+        ),
+        (
+            "[110]",
+            DVec3::new(1.0, 1.0, 0.0),
+            "S [1-10]",
+            DVec3::new(s2, -s2, 0.0),
+        ),
+        ("[110]", DVec3::new(1.0, 1.0, 0.0), "S [001]", DVec3::Z),
+        ("[111]", DVec3::ONE, "P", DVec3::splat(s3)),
+        ("[111]", DVec3::ONE, "S [1-10]", DVec3::new(s2, -s2, 0.0)),
+        (
+            "[111]",
+            DVec3::ONE,
+            "S [11-2]",
+            DVec3::new(1.0, 1.0, -2.0) * s6,
+        ),
+    ];
+    modes
+        .into_iter()
+        .map(|(dir_name, dir, pol_name, e)| {
+            (
+                format!("{packing:?} {mode:?} {dir_name} {pol_name}"),
+                dir * k_unit,
+                e,
+            )
+        })
+        .collect()
+}
+
+/// A standing mode's measured ω² against the Bloch model's (1e-8), the model's long-wave
+/// modulus ρω²/k² against the continuum's (1e-4), and the mode short enough that the lattice
+/// differs from the continuum (by more than 1 %).
+fn assert_standing_mode(
+    label: &str,
+    omega2: f64,
+    omega2_lat: f64,
+    long_wave_modulus: f64,
+    modulus: f64,
+    k: DVec3,
+) {
+    let dt = COURANT * D / steel().vp();
+    let continuum = modulus / steel().density * k.length_squared();
+    println!(
+        "{label}: ω²·Δt²/2 = {:.4e}, measured/Bloch − 1 = {:.1e}, Bloch/continuum − 1 = {:.3e}",
+        omega2 * dt * dt / 2.0,
+        omega2 / omega2_lat - 1.0,
+        omega2_lat / continuum - 1.0
+    );
+    assert!(
+        (long_wave_modulus / modulus - 1.0).abs() < 1e-4,
+        "{label}: long-wave ρω²/k² = {long_wave_modulus:.4e} Pa, continuum {modulus:.4e} Pa"
+    );
+    assert!(
+        (omega2 / omega2_lat - 1.0).abs() < 1e-8,
+        "{label}: ω² = {omega2:.6e} against the Bloch model's {omega2_lat:.6e}"
+    );
+    assert!(
+        (omega2_lat / continuum - 1.0).abs() > 1e-2,
+        "{label}: the mode is too long to tell the lattice from the continuum"
+    );
 }
 
 /// The same for the modes with an own rotational degree of freedom (independent, and the
@@ -1465,107 +1492,50 @@ fn standing_modes_off_001_oscillate_at_the_bloch_frequency() {
 fn standing_modes_off_001_with_own_rotation_oscillate_at_the_bloch_frequency() {
     let m = steel();
     let (g, lam, rho) = (m.shear_modulus, m.lambda(), m.density);
-    let dt = COURANT * D / m.vp();
     let mut checked = 0;
     for packing in [Packing::Cubic, Packing::Fcc] {
-        let layers = 8;
-        let h = packing.layer_spacing(D);
         for mode in [RotationMode::Independent, RotationMode::Cosserat] {
             let model = BlochModel::new(packing, D, m, rotation(packing, mode));
-            let s3 = 1.0 / 3f64.sqrt();
-            let s2 = 1.0 / SQRT_2;
-            let directions = [
-                (
-                    "[110]",
-                    DVec3::new(1.0, 1.0, 0.0),
-                    [
-                        ("P", DVec3::new(s2, s2, 0.0)),
-                        ("S [1-10]", DVec3::new(s2, -s2, 0.0)),
-                        ("S [001]", DVec3::Z),
-                    ],
-                ),
-                (
-                    "[111]",
-                    DVec3::ONE,
-                    [
-                        ("P", DVec3::splat(s3)),
-                        ("S [1-10]", DVec3::new(s2, -s2, 0.0)),
-                        ("S [11-2]", DVec3::new(1.0, 1.0, -2.0) / 6f64.sqrt()),
-                    ],
-                ),
-            ];
-            for (dir_name, dir, pols) in directions {
-                for (pol_name, e) in pols {
-                    let label = format!("{packing:?} {mode:?} {dir_name} {pol_name}");
-                    let along = k_axis_pair(dir, e);
-                    let modulus = if along.is_none() { lam + 2.0 * g } else { g };
-                    let solve = |k: DVec3| -> (f64, Option<(DVec3, C)>) {
-                        let km = model.matrix(k);
-                        let block = |r: usize, c: usize, x: DVec3, y: DVec3| -> C {
-                            let mut sum = C::default();
-                            for p in 0..3 {
-                                for q in 0..3 {
-                                    sum = sum + km[r + p][c + q] * (x[p] * y[q]);
-                                }
+            for (label, k, e) in off_axis_modes(packing, mode) {
+                let along = k_axis_pair(k, e);
+                let modulus = if along.is_none() { lam + 2.0 * g } else { g };
+                let solve = |k: DVec3| -> (f64, Option<(DVec3, C)>) {
+                    let km = model.matrix(k);
+                    let block = |r: usize, c: usize, x: DVec3, y: DVec3| -> C {
+                        let mut sum = C::default();
+                        for p in 0..3 {
+                            for q in 0..3 {
+                                sum = sum + km[r + p][c + q] * (x[p] * y[q]);
                             }
-                            sum
-                        };
-                        let a = block(0, 0, e, e).re;
-                        let Some(ax) = along else {
-                            let coupling = (0..3)
-                                .map(|p| {
-                                    block(
-                                        3,
-                                        0,
-                                        DVec3::from_array(std::array::from_fn(|q| {
-                                            f64::from(u8::from(q == p))
-                                        })),
-                                        e,
-                                    )
-                                    .abs()
-                                })
-                                .fold(0.0, f64::max);
-                            assert!(coupling < 1e-9 * a, "{label}: P couples to rotation");
-                            return (a / model.mass, None);
-                        };
-                        let (b, c) = (block(0, 3, e, ax), block(3, 3, ax, ax).re);
-                        let (mass, j) = (model.mass, model.inertia);
-                        let tr = a * j + c * mass;
-                        let det = a * c - (b * b.conj()).re;
-                        let w2 = (tr - (tr * tr - 4.0 * mass * j * det).max(0.0).sqrt())
-                            / (2.0 * mass * j);
-                        // θ/u = −(a − mω²)/b.
-                        let t = b.conj() * (-(a - mass * w2) / (b * b.conj()).re);
-                        (w2, Some((ax, t)))
+                        }
+                        sum
                     };
-                    let k = dir * (2.0 * PI / (layers as f64 * h));
-                    let (omega2_lat, rot) = solve(k);
-                    let long = dir.normalize() * (1e-3 / D);
-                    let (w2_long, _) = solve(long);
-                    let c2_long = w2_long / long.length_squared();
-                    assert!(
-                        (c2_long * rho / modulus - 1.0).abs() < 1e-4,
-                        "{label}: long-wave ρω²/k² = {:.4e} Pa, continuum {modulus:.4e} Pa",
-                        c2_long * rho
-                    );
-                    let omega2 = standing_mode_with_rotation(packing, mode, layers, k, e, rot, 200);
-                    let continuum = modulus / rho * k.length_squared();
-                    println!(
-                        "{label}: ω²·Δt²/2 = {:.4e}, measured/Bloch − 1 = {:.1e}, Bloch/continuum − 1 = {:.3e}",
-                        omega2 * dt * dt / 2.0,
-                        omega2 / omega2_lat - 1.0,
-                        omega2_lat / continuum - 1.0
-                    );
-                    assert!(
-                        (omega2 / omega2_lat - 1.0).abs() < 1e-8,
-                        "{label}: ω² = {omega2:.6e} against the Bloch model's {omega2_lat:.6e}"
-                    );
-                    assert!(
-                        (omega2_lat / continuum - 1.0).abs() > 1e-2,
-                        "{label}: the mode is too long to tell the lattice from the continuum"
-                    );
-                    checked += 1;
-                }
+                    let a = block(0, 0, e, e).re;
+                    let Some(ax) = along else {
+                        let coupling = [DVec3::X, DVec3::Y, DVec3::Z]
+                            .into_iter()
+                            .map(|axis| block(3, 0, axis, e).abs())
+                            .fold(0.0, f64::max);
+                        assert!(coupling < 1e-9 * a, "{label}: P couples to rotation");
+                        return (a / model.mass, None);
+                    };
+                    let (b, c) = (block(0, 3, e, ax), block(3, 3, ax, ax).re);
+                    let (mass, j) = (model.mass, model.inertia);
+                    let tr = a * j + c * mass;
+                    let det = a * c - (b * b.conj()).re;
+                    let w2 =
+                        (tr - (tr * tr - 4.0 * mass * j * det).max(0.0).sqrt()) / (2.0 * mass * j);
+                    // θ/u = −(a − mω²)/b.
+                    let t = b.conj() * (-(a - mass * w2) / (b * b.conj()).re);
+                    (w2, Some((ax, t)))
+                };
+                let (omega2_lat, rot) = solve(k);
+                let long = k.normalize() * (1e-3 / D);
+                let c2_long = solve(long).0 / long.length_squared();
+                let omega2 =
+                    standing_mode_with_rotation(packing, mode, STANDING_LAYERS, k, e, rot, 200);
+                assert_standing_mode(&label, omega2, omega2_lat, c2_long * rho, modulus, k);
+                checked += 1;
             }
         }
     }
