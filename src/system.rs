@@ -853,24 +853,6 @@ fn symmetric_det(a: [f64; 6]) -> f64 {
     xx * (yy * zz - yz * yz) - xy * (xy * zz - yz * xz) + xz * (xy * yz - yy * xz)
 }
 
-/// The inverse of a symmetric 3×3 matrix (xx, yy, zz, xy, xz, yz) by cofactors.
-#[inline]
-pub fn symmetric_inverse(a: [f64; 6]) -> [f64; 6] {
-    let [xx, yy, zz, xy, xz, yz] = a;
-    let c_xx = yy * zz - yz * yz;
-    let c_xy = xz * yz - xy * zz;
-    let c_xz = xy * yz - yy * xz;
-    let inv_det = 1.0 / (xx * c_xx + xy * c_xy + xz * c_xz);
-    [
-        c_xx * inv_det,
-        (xx * zz - xz * xz) * inv_det,
-        (xx * yy - xy * xy) * inv_det,
-        c_xy * inv_det,
-        c_xz * inv_det,
-        (xy * xz - xx * yz) * inv_det,
-    ]
-}
-
 /// Moore–Penrose pseudo-inverse of a symmetric 3×3 matrix by Jacobi eigen-decomposition;
 /// eigenvalues below 1e-10 of the largest count as zero (physics.md §3c: singular A).
 pub fn symmetric_pseudo_inverse(mut a: [[f64; 3]; 3]) -> [[f64; 3]; 3] {

@@ -619,7 +619,7 @@ fn gather_body<const CURRENT_A: bool, const FAST: bool, L: Lane>(
     }
 }
 
-/// `symmetric_inverse` lane by lane, with the same arithmetic.
+/// The inverse of symmetric 3×3 matrices (xx, yy, zz, xy, xz, yz), lane by lane, by cofactors.
 #[inline(always)]
 fn lanes_symmetric_inverse<L: Lane>(a: [L; 6]) -> [L; 6] {
     let [xx, yy, zz, xy, xz, yz] = a;
