@@ -119,21 +119,6 @@ impl Ledger {
         0.125 * dt * dt * (sum + correction)
     }
 
-    /// The largest strain amplitude of a bond, max_b √(U_b / (G S r0)): |ε| of a stretched
-    /// bond, |τ|/2G of a sheared one (one pass over the bonds, at frames).
-    pub fn max_bond_strain(&self, sys: &System) -> f64 {
-        use rayon::prelude::*;
-        let p = crate::interaction::mca_elastic::ElasticParams::of(sys);
-        // The maximum does not depend on the order of the reduction.
-        (0..sys.n_bonds())
-            .into_par_iter()
-            .map(|b| {
-                let u = crate::observables::bond_energy_of(sys, &p, b).max(0.0);
-                (u / (p.shear_modulus * sys.area[b] * sys.r0[b])).sqrt()
-            })
-            .reduce(|| 0.0, f64::max)
-    }
-
     /// Σ w (F_v·v + M_v·ω): the power of the pair-viscous forces and moments of the last
     /// force evaluation at the current (half-step) velocities, symmetry-weighted; 0 when
     /// `System::visc_force` is not kept. Constrained components have zero velocity or belong

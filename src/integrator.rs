@@ -276,11 +276,18 @@ impl Simulation {
     /// and the largest bond strain (`energy`; one pass over the automata and one over the
     /// bonds).
     pub fn books(&self) -> Books {
+        self.books_with(observables::energies_and_peak_strain(&self.sys).1)
+    }
+
+    /// `books` with the largest bond strain already measured (by
+    /// `observables::energies_and_peak_strain` of the current state, which a frame needs
+    /// anyway).
+    pub fn books_with(&self, max_bond_strain: f64) -> Books {
         Books {
             external_work: self.external_work,
             dissipated_work: self.dissipated_work,
             shadow_correction: self.ledger.shadow_correction(&self.sys, self.dt),
-            max_bond_strain: self.ledger.max_bond_strain(&self.sys),
+            max_bond_strain,
         }
     }
 

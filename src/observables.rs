@@ -48,6 +48,12 @@ fn weight_correction(weights: &[(u32, f64)], f: impl Fn(usize) -> f64) -> f64 {
 }
 
 pub fn energies(sys: &System) -> Energies {
+    energies_and_peak_strain(sys).0
+}
+
+/// `energies`, and the largest strain amplitude of a bond from the same pass over the bonds
+/// (`StepKernels::bond_energy_and_peak`).
+pub fn energies_and_peak_strain(sys: &System) -> (Energies, f64) {
     let p = ElasticParams::of(sys);
     let own = sys.rotation.mode.has_own_dof();
     let kin = |i: usize| 0.5 * sys.vel.get(i).length_squared() / sys.inv_mass[i];
@@ -80,7 +86,8 @@ pub fn energies(sys: &System) -> Energies {
     };
     let bond = |b: usize| bond_energy_of(sys, &p, b);
     let aw = &sys.automaton_weights;
-    Energies {
+    let (bond_energy, peak) = crate::interaction::StepKernels::bond_energy_and_peak(sys);
+    let e = Energies {
         kinetic: square_sum(&sys.vel, &sys.inv_mass) + weight_correction(aw, kin),
         rotational: if own {
             square_sum(&sys.omega, &sys.inv_inertia) + weight_correction(aw, rot)
@@ -89,9 +96,10 @@ pub fn energies(sys: &System) -> Energies {
         },
         elastic: deterministic_sum(n, vol)
             + weight_correction(aw, vol)
-            + crate::interaction::StepKernels::bond_energy(sys)
+            + bond_energy
             + weight_correction(&sys.bond_weights, bond),
-    }
+    };
+    (e, peak)
 }
 
 /// Elastic energy of bond b (unweighted): normal, shear and relative-rotation parts, and in

@@ -103,8 +103,18 @@ pub fn execute(
      -> Result<(), OutputError> {
         let t0 = Instant::now();
         let spare = writer.recycled_frame();
-        let books = sim.books();
-        let f = output::capture_into(&sim.sys, &setup.output, sim.step, sim.time, &books, spare);
+        // One pass over the bonds gives the elastic energy and the largest bond strain.
+        let (energies, peak_strain) = crate::observables::energies_and_peak_strain(&sim.sys);
+        let books = sim.books_with(peak_strain);
+        let f = output::capture_into(
+            &sim.sys,
+            &setup.output,
+            sim.step,
+            sim.time,
+            &books,
+            &energies,
+            spare,
+        );
         balance.record(sim.step, f.observables[3], &books);
         writer.write(f)?;
         *output_time += t0.elapsed();

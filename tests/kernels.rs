@@ -112,7 +112,7 @@ fn the_vectorised_bond_energy_is_the_sum_of_the_bond_energies() {
             StepKernels::update_bonds_and_forces(&mut sys, dt);
             let q = ElasticParams::of(&sys);
             let alpha = sys.rotation.alpha_c;
-            let reference: f64 = (0..sys.n_bonds())
+            let per_bond: Vec<f64> = (0..sys.n_bonds())
                 .map(|b| {
                     let r = sys.pair_vector(b);
                     let phi = m.has_own_dof().then(|| sys.phi.get(b));
@@ -128,11 +128,24 @@ fn the_vectorised_bond_energy_is_the_sum_of_the_bond_energies() {
                     let (len, r0, s) = (r.length(), sys.r0[b], sys.area[b]);
                     bond_energy(&q, len, r0, s, sys.shear_stress(b), phi, r / len) + excess
                 })
-                .sum();
+                .collect();
+            let reference: f64 = per_bond.iter().sum();
             let fast = StepKernels::bond_energy(&sys);
             assert!(
                 reference > 0.0 && (fast - reference).abs() < 1e-12 * reference,
                 "{p:?} {m:?}: {fast:e} against {reference:e}"
+            );
+            // The largest strain amplitude √(U/(G S r0)) from the same pass.
+            let peak = per_bond
+                .iter()
+                .enumerate()
+                .map(|(b, u)| (u / (q.shear_modulus * sys.area[b] * sys.r0[b])).sqrt())
+                .fold(0.0, f64::max);
+            let (energy, fast_peak) = StepKernels::bond_energy_and_peak(&sys);
+            assert_eq!(energy.to_bits(), fast.to_bits());
+            assert!(
+                peak > 0.0 && (fast_peak - peak).abs() < 1e-12 * peak,
+                "{p:?} {m:?}: peak strain {fast_peak:e} against {peak:e}"
             );
         }
     }

@@ -964,12 +964,13 @@ struct EnergyInputs<'a> {
     couple_excess: f64,
 }
 
-/// Elastic energy of the bonds of one range, summed lane-wise (see `bond_energy`).
-fn energy_task<const MODE: u8>(inp: &EnergyInputs, bonds: Range<usize>) -> f64 {
+/// Elastic energy of the bonds of one range, summed lane-wise, and the largest U/(G S r0)
+/// of a bond (see `bond_energy_and_peak`).
+fn energy_task<const MODE: u8>(inp: &EnergyInputs, bonds: Range<usize>) -> (f64, f64) {
     #[cfg(target_arch = "x86_64")]
     if crate::simd::use_avx2() {
         #[target_feature(enable = "avx2")]
-        unsafe fn avx2<const MODE: u8>(inp: &EnergyInputs, bonds: Range<usize>) -> f64 {
+        unsafe fn avx2<const MODE: u8>(inp: &EnergyInputs, bonds: Range<usize>) -> (f64, f64) {
             energy_body::<MODE, crate::simd::Avx>(inp, bonds)
         }
         // SAFETY: the CPU has AVX2 (`use_avx2`).
@@ -979,11 +980,12 @@ fn energy_task<const MODE: u8>(inp: &EnergyInputs, bonds: Range<usize>) -> f64 {
 }
 
 #[inline(always)]
-fn energy_body<const MODE: u8, L: Lane>(inp: &EnergyInputs, bonds: Range<usize>) -> f64 {
+fn energy_body<const MODE: u8, L: Lane>(inp: &EnergyInputs, bonds: Range<usize>) -> (f64, f64) {
     let g = &inp.geo;
     let p = &inp.p;
     let own = MODE == MODE_COSSERAT || MODE == MODE_INDEPENDENT;
     let mut sum = L::splat(0.0);
+    let mut peak: f64 = 0.0;
     let mut b = bonds.start;
     while b < bonds.end {
         let (ids, i, j, _) = group::<false>(g.ends, g.image, g.n_real, b, bonds.end);
@@ -1011,9 +1013,13 @@ fn energy_body<const MODE: u8, L: Lane>(inp: &EnergyInputs, bonds: Range<usize>)
         // Lanes past the end repeat the last bond: drop them.
         let mask = e.to_array();
         sum = sum + L::from_fn(|l| if l < valid { mask[l] } else { 0.0 });
+        let strain2 = (e / (sr0 * p.shear_modulus)).to_array();
+        for &s in &strain2[..valid] {
+            peak = peak.max(s);
+        }
         b += LANES;
     }
-    sum.to_array().iter().sum()
+    (sum.to_array().iter().sum(), peak)
 }
 
 impl StepKernels {
@@ -1269,6 +1275,12 @@ impl StepKernels {
     /// part's excess compliance in cosserat mode), unweighted: partial sums of fixed bond
     /// ranges added in order, so the result does not depend on the thread count.
     pub fn bond_energy(sys: &System) -> f64 {
+        Self::bond_energy_and_peak(sys).0
+    }
+
+    /// `bond_energy`, and from the same pass the largest strain amplitude of a bond,
+    /// max_b √(U_b / (G S r0)): |ε| of a stretched bond, |τ|/2G of a sheared one.
+    pub fn bond_energy_and_peak(sys: &System) -> (f64, f64) {
         sys.check_lengths();
         let t = &sys.topology;
         let alpha = sys.rotation.alpha_c;
@@ -1293,12 +1305,15 @@ impl StepKernels {
             },
         };
         let nb = sys.n_bonds();
-        let run = |f: fn(&EnergyInputs, Range<usize>) -> f64| -> f64 {
-            let parts: Vec<f64> = (0..nb.div_ceil(ENERGY_CHUNK))
+        let run = |f: fn(&EnergyInputs, Range<usize>) -> (f64, f64)| -> (f64, f64) {
+            let parts: Vec<(f64, f64)> = (0..nb.div_ceil(ENERGY_CHUNK))
                 .into_par_iter()
                 .map(|k| f(&inp, k * ENERGY_CHUNK..((k + 1) * ENERGY_CHUNK).min(nb)))
                 .collect();
-            parts.iter().sum()
+            // In chunk order: the sum does not depend on the thread count (nor does a max).
+            let energy = parts.iter().map(|p| p.0).sum();
+            let peak = parts.iter().map(|p| p.1).fold(0.0, f64::max);
+            (energy, peak.sqrt())
         };
         match mode_code(sys.rotation.mode) {
             MODE_NONE => run(energy_task::<MODE_NONE>),

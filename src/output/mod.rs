@@ -189,16 +189,20 @@ pub fn capture(
     time: f64,
     books: &Books,
 ) -> Frame {
-    capture_into(sys, settings, step, time, books, None)
+    let e = observables::energies(sys);
+    capture_into(sys, settings, step, time, books, &e, None)
 }
 
-/// Capture a frame, reusing the buffers of a written one.
+/// Capture a frame with the energies `e` of the current state, reusing the buffers of a
+/// written one.
+#[allow(clippy::too_many_arguments)]
 pub fn capture_into(
     sys: &System,
     settings: &OutputSettings,
     step: u64,
     time: f64,
     books: &Books,
+    e: &Energies,
     spare: Option<Frame>,
 ) -> Frame {
     let n = sys.n_real;
@@ -225,7 +229,6 @@ pub fn capture_into(
             }
         })
         .collect();
-    let e: Energies = observables::energies(sys);
     Frame {
         step,
         time,
