@@ -76,6 +76,27 @@ fn alpha_c_equal_to_g_is_the_independent_mode() {
         let dt = max_rel_diff(&total(&a.sys), &total(&b.sys));
         println!("{packing:?}: velocity {dv:e}, omega {dw:e}, tau {dt:e}");
         assert!(dv < 1e-8 && dw < 1e-8 && dt < 1e-8, "{packing:?} differs");
+        let faces_name = if faces == PERIODIC {
+            "periodic"
+        } else {
+            "free"
+        };
+        record(&Claim {
+            key: &format!(
+                "cosserat.alpha-c-g.{}",
+                slug(&format!("{packing:?} {faces_name}"))
+            ),
+            claim: &format!(
+                "Cosserat at α_c = G equals the independent mode ({packing:?}, {faces_name} block): max relative difference of v, ω, τ after 300 steps"
+            ),
+            measured: dv.max(dw).max(dt),
+            reference: 0.0,
+            reference_from: "identity of the equations at α_c = G",
+            unit: "",
+            tolerance: 1e-8,
+            note: "round-off of the split sum 2G Δl_G + 2α_c Δl_c; α_c = G/2 differs by > 1e-4 (checked)",
+            test: "tests/cosserat.rs::alpha_c_equal_to_g_is_the_independent_mode",
+        });
         // And the modes do differ when α_c ≠ G: the comparison can fail.
         let mut c = agitated_block(RotationMode::Cosserat, 0.5 * g, faces, packing);
         for _ in 0..300 {
@@ -119,6 +140,19 @@ fn alpha_c_zero_translation_is_the_averaged_mode() {
             dv < 1e-10 && dx < 1e-10,
             "{packing:?}: α_c = 0 is not mode (c)"
         );
+        record(&Claim {
+            key: &format!("cosserat.alpha-c-0.{}", slug(&format!("{packing:?}"))),
+            claim: &format!(
+                "Cosserat at α_c = 0: the translation equals the averaged mode ({packing:?}, periodic block): max relative difference of v and u after 300 steps"
+            ),
+            measured: dv.max(dx),
+            reference: 0.0,
+            reference_from: "identity of the translational equations at α_c = 0",
+            unit: "",
+            tolerance: 1e-10,
+            note: "",
+            test: "tests/cosserat.rs::alpha_c_zero_translation_is_the_averaged_mode",
+        });
         // The micro-rotation is driven (by the moments of the tangential forces) but
         // does not drive back.
         assert!(b.sys.omega.head(n).iter().any(|w| w.length() > 0.0));
@@ -213,9 +247,36 @@ fn longitudinal_rotation_wave_matches_the_micropolar_dispersion() {
             assert!(err.abs() < 1e-12, "dispersion off by {err:e}");
             // The longitudinal micro-rotation does not couple to the displacement.
             assert!(max_v < 1e-9, "translation excited: {max_v:e} m/s");
+            let case = format!("{} α_c = {:.2} G", mode.name(), alpha / g);
+            if mm == 12 {
+                record(&Claim {
+                    key: &format!("cosserat.longitudinal-rotation.{}.kd-pi", slug(&case)),
+                    claim: &format!(
+                        "longitudinal micro-rotation wave at kd = π, {case}: frequency (sc, cube inertia)"
+                    ),
+                    measured: w,
+                    reference: exact,
+                    reference_from: "Jω² = 4α_c d³ + 2c_t d³(1 − cos kd) of the sc lattice",
+                    unit: "s-1",
+                    tolerance: 1e-12,
+                    note: "fit of the Verlet recurrence, which removes the time-step shift exactly",
+                    test: "tests/cosserat.rs::longitudinal_rotation_wave_matches_the_micropolar_dispersion",
+                });
+            }
             if mm == 0 {
                 // The cutoff of the micropolar theory, ω0² = 4α/J.
                 assert!((w / omega0 - 1.0).abs() < 1e-6);
+                record(&Claim {
+                    key: &format!("cosserat.longitudinal-rotation.{}.cutoff", slug(&case)),
+                    claim: &format!("longitudinal micro-rotation, {case}: cutoff frequency ω0"),
+                    measured: w,
+                    reference: omega0,
+                    reference_from: "micropolar theory: ω0² = 4α_c/J",
+                    unit: "s-1",
+                    tolerance: 1e-6,
+                    note: "",
+                    test: "tests/cosserat.rs::longitudinal_rotation_wave_matches_the_micropolar_dispersion",
+                });
             }
             if mm == 1 {
                 // Long-wave speed: (ω² − ω0²)/k² → c4², lattice correction −s²/12.
@@ -227,6 +288,19 @@ fn longitudinal_rotation_wave_matches_the_micropolar_dispersion() {
                 );
                 // Next term of the expansion: s⁴/1440 relative, 3e-6 at s = 0.26.
                 assert!((c / predicted - 1.0).abs() < 2e-5);
+                record(&Claim {
+                    key: &format!("cosserat.longitudinal-rotation.{}.c4", slug(&case)),
+                    claim: &format!(
+                        "longitudinal micro-rotation, {case}: speed c4 from the lowest standing wave"
+                    ),
+                    measured: c,
+                    reference: predicted,
+                    reference_from: "micropolar c4 = √(c_t d²/J) with the lattice correction (1 − s²/24)",
+                    unit: "m/s",
+                    tolerance: 2e-5,
+                    note: &format!("micropolar c4 without the lattice correction: {c4:.2} m/s"),
+                    test: "tests/cosserat.rs::longitudinal_rotation_wave_matches_the_micropolar_dispersion",
+                });
             }
         }
     }

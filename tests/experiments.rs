@@ -8,14 +8,21 @@
 //! continuum value); the tolerances below say where each number comes from.
 
 mod cli_common;
+#[path = "common/record.rs"]
+mod record;
 
 use cli_common::*;
+use record::{Claim, record};
 use std::path::Path;
 
-// physics.md §6.
-const G: f64 = 79.37e9;
-const E: f64 = 206.10e9;
-const NU: f64 = 0.29830;
+// The paper's steel of the scenarios (physics.md §6): ρ, vp, vs, and the moduli from them.
+const RHO: f64 = 7800.0;
+const VP: f64 = 5950.0;
+const VS: f64 = 3190.0;
+const G: f64 = RHO * VS * VS;
+const LAMBDA: f64 = RHO * VP * VP - 2.0 * G;
+const NU: f64 = LAMBDA / (2.0 * (LAMBDA + G));
+const E: f64 = 2.0 * G * (1.0 + NU);
 const D: f64 = 2.5e-3;
 
 fn read(file: &hdf5::File, name: &str) -> Vec<f64> {
@@ -266,6 +273,24 @@ fn check_shear_with_rotation(name: &str, base: usize) {
         "{name}: extrapolated slope {:.3} GPa, G = 79.37 GPa",
         extrapolated / 1e9
     );
+    let test = format!("tests/experiments.rs::check_shear_with_rotation (\"{name}\")");
+    record(&Claim {
+        key: &format!("experiments.{name}.extrapolated"),
+        claim: &format!(
+            "{name}: slope of the loading diagram extrapolated to an unbounded column ({n1} and {n2} layers)"
+        ),
+        measured: extrapolated,
+        reference: G,
+        reference_from: "G of the material",
+        unit: "Pa",
+        tolerance: 0.005,
+        note: &format!(
+            "nominal slopes {:.2} and {:.2} GPa: the grips' boundary layers, G(1 + c/(n − 1)) with c = {c1:.3}, {c2:.3}",
+            s1.nominal / 1e9,
+            s2.nominal / 1e9
+        ),
+        test: &test,
+    });
     // Interior: homogeneous simple shear in the middle half, τ = G γ_int (the stress is the
     // same in every layer), free of the boundary layers. Taken from two frames rather than a
     // fit over the diagram, so the residual oscillation of the interior strain is not
@@ -290,6 +315,19 @@ fn check_shear_with_rotation(name: &str, base: usize) {
         "{name}: θ_y/(γ_int/2) = {:.5} (expected +1: the sign of the spin)",
         s2.rotation_ratio
     );
+    record(&Claim {
+        key: &format!("experiments.{name}.rotation"),
+        claim: &format!(
+            "{name}: rotation of the interior automata over half the interior shear, θ_y/(γ/2) ({n2} layers)"
+        ),
+        measured: s2.rotation_ratio,
+        reference: 1.0,
+        reference_from: "the continuum spin of simple shear u_x = γz: θ_y = +γ/2",
+        unit: "",
+        tolerance: 0.005,
+        note: "sign included",
+        test: &test,
+    });
     assert!(
         s1.rotation_ratio > 0.98 && s1.rotation_ratio < 1.02,
         "{name}, {n1} layers: θ_y/(γ_int/2) = {:.5}",
@@ -331,6 +369,17 @@ fn simple_shear_without_rotation_gives_2g() {
         s.nominal / 1e9
     );
     assert!((s.interior / (2.0 * G) - 1.0).abs() < 0.005);
+    record(&Claim {
+        key: "experiments.simple_shear_norotation.nominal",
+        claim: "simple_shear_norotation: slope of the loading diagram (12 layers)",
+        measured: s.nominal,
+        reference: 2.0 * G,
+        reference_from: "2G: without rotation the bonds carry the whole shear",
+        unit: "Pa",
+        tolerance: 5e-4,
+        note: "no rotational boundary layer without rotation",
+        test: "tests/experiments.rs::simple_shear_without_rotation_gives_2g",
+    });
 }
 
 /// One uniaxial run of a quarter bar with `w` layers in half the width and `4w` in half the
@@ -491,6 +540,34 @@ fn uniaxial_tension_and_compression_give_e_and_nu() {
         (nu_extra - NU).abs() < 0.004,
         "extrapolated ν = {nu_extra:.4}, continuum 0.2983"
     );
+    let test = "tests/experiments.rs::uniaxial_tension_and_compression_give_e_and_nu";
+    record(&Claim {
+        key: "experiments.uniaxial.cubic.e",
+        claim: "uniaxial tension, cubic bars: E extrapolated to an unbounded section (N = 4, 8)",
+        measured: e_extra,
+        reference: E,
+        reference_from: "E of the material",
+        unit: "Pa",
+        tolerance: 0.005,
+        note: &format!(
+            "E_N = {:.2}, {:.2} GPa: free-face layers, E(1 + c/N); compression equal to {:.0e}",
+            t4.modulus / 1e9,
+            t8.modulus / 1e9,
+            (t4.modulus / p4.modulus - 1.0).abs()
+        ),
+        test,
+    });
+    record(&Claim {
+        key: "experiments.uniaxial.cubic.nu",
+        claim: "uniaxial tension, cubic bars: ν extrapolated to an unbounded section (N = 4, 8)",
+        measured: nu_extra,
+        reference: NU,
+        reference_from: "ν of the material",
+        unit: "",
+        tolerance: 0.004 / NU,
+        note: &format!("ν_N = {:.4}, {:.4}", t4.nu, t8.nu),
+        test,
+    });
 }
 
 /// FCC bars: the bulk has the continuum E and ν (the law gives C11 = λ + 2G and C12 = λ on
@@ -554,4 +631,33 @@ fn uniaxial_tension_fcc_gives_e_and_nu() {
         (nu_extra - NU).abs() < 0.005,
         "extrapolated ν {nu_extra:.4}, ν = 0.2983"
     );
+    let test = "tests/experiments.rs::uniaxial_tension_fcc_gives_e_and_nu";
+    let sizes = format!(
+        "E_N = {:.2}, {:.2}, {:.2} GPa",
+        bars[0].modulus / 1e9,
+        bars[1].modulus / 1e9,
+        bars[2].modulus / 1e9
+    );
+    record(&Claim {
+        key: "experiments.uniaxial.fcc.e",
+        claim: "uniaxial tension, FCC bars: E extrapolated to an unbounded section (N = 4, 8, 16)",
+        measured: e_extra,
+        reference: E,
+        reference_from: "E of the material",
+        unit: "Pa",
+        tolerance: 0.005,
+        note: &sizes,
+        test,
+    });
+    record(&Claim {
+        key: "experiments.uniaxial.fcc.nu",
+        claim: "uniaxial tension, FCC bars: ν extrapolated to an unbounded section (N = 4, 8, 16)",
+        measured: nu_extra,
+        reference: NU,
+        reference_from: "ν of the material",
+        unit: "",
+        tolerance: 0.005 / NU,
+        note: "",
+        test,
+    });
 }

@@ -84,6 +84,11 @@ fn check_stress(blk: &Block, expected: [[f64; 3]; 3], scale: f64, what: &str) {
     }
 }
 
+/// The mean of f over the interior automata.
+fn mean_over(blk: &Block, f: impl Fn(usize) -> f64) -> f64 {
+    blk.interior.iter().map(|&i| f(i)).sum::<f64>() / blk.interior.len() as f64
+}
+
 fn gradient(rate: f64, entries: &[(usize, usize)]) -> DMat3 {
     // DMat3 is column-major: L[(row α, col β)] = ∂v_α/∂x_β lives in col(β)[α].
     let mut cols = [[0.0; 3]; 3];
@@ -117,6 +122,22 @@ fn uniaxial_strain_slope_is_lambda_plus_2g() {
                 c11,
                 &format!("{p:?} {mode:?} uniaxial strain"),
             );
+            record(&Claim {
+                key: &format!(
+                    "statics.uniaxial-strain.{}",
+                    slug(&format!("{p:?} {mode:?}"))
+                ),
+                claim: &format!(
+                    "uniaxial strain, {p:?}, rotation {mode:?}: slope σxx/εxx of the interior automata (mean)"
+                ),
+                measured: mean_over(&blk, |i| sigma(&blk.sys, i, 0, 0) / eps),
+                reference: m.p_wave_modulus(),
+                reference_from: "λ + 2G of the material",
+                unit: "Pa",
+                tolerance: TOL,
+                note: "every stress component of every interior automaton within 2e-3 of (λ+2G, λ, λ)ε",
+                test: "tests/statics.rs::uniaxial_strain_slope_is_lambda_plus_2g",
+            });
             let i = blk.interior[0];
             println!(
                 "{p:?} {mode:?}: σxx/ε = {:.4} GPa (λ+2G = {:.4}), σyy/ε = {:.4} GPa (λ = {:.4})",
@@ -185,6 +206,27 @@ fn simple_shear_slope_is_g_with_rotation_and_2g_without() {
                 g * gamma,
                 &format!("{p:?} {mode:?} simple shear"),
             );
+            let (reference, reference_from) = if mode == RotationMode::None {
+                (
+                    2.0 * g,
+                    "2G: without rotation the bonds carry the whole shear (docs/physics-notes.md)",
+                )
+            } else {
+                (g, "G of the material")
+            };
+            record(&Claim {
+                key: &format!("statics.simple-shear.{}", slug(&format!("{p:?} {mode:?}"))),
+                claim: &format!(
+                    "simple shear, {p:?}, rotation {mode:?}: slope σyx/γ of the interior automata (mean)"
+                ),
+                measured: mean_over(&blk, |i| sigma(&blk.sys, i, 1, 0) / gamma),
+                reference,
+                reference_from,
+                unit: "Pa",
+                tolerance: TOL,
+                note: "every stress component of every interior automaton within 2e-3 of the expected tensor",
+                test: "tests/statics.rs::simple_shear_slope_is_g_with_rotation_and_2g_without",
+            });
             let i = blk.interior[0];
             println!(
                 "{p:?} {mode:?}: σyx/γ = {:.4} GPa, σxy/γ = {:.4} GPa (G = {:.4} GPa)",

@@ -79,6 +79,9 @@
 //! one-step lag of the averaged rotation Ω (pass A after the bond update) damps the averaged
 //! S wave (∫v² −13 % over 60 layers, c_meas −0.34 % from c_lat) and fails (a), (c) and (d).
 
+mod common;
+
+use common::{Claim, record, slug};
 use glam::{DMat3, DVec3};
 use mdca::boundary::{Constraints, PrescribedMotion};
 use mdca::integrator::Simulation;
@@ -851,6 +854,27 @@ fn check(case: &Case) -> Outcome {
         case.name,
         o.energy_ratio - 1.0
     );
+    let note = format!(
+        "continuum {c:.2} m/s ({:+.2} %); lattice correction at the pulse {:.2} %{}",
+        100.0 * (c_meas - c) / c,
+        100.0 * disp,
+        if WEAKLY_DISPERSIVE.contains(&case.name) {
+            ", below the tolerance (weakly dispersive)"
+        } else {
+            ""
+        }
+    );
+    record(&Claim {
+        key: &format!("waves.{}", slug(case.name)),
+        claim: &format!("plane wave {}: centroid speed", case.name),
+        measured: c_meas,
+        reference: c_lat,
+        reference_from: "Bloch model of the lattice, spectrum-weighted group velocity",
+        unit: "m/s",
+        tolerance: MEASUREMENT_TOL,
+        note: &note,
+        test: "tests/waves.rs::check",
+    });
     o
 }
 

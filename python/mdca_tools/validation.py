@@ -34,21 +34,6 @@ E = 2 * G * (1 + NU)
 T40, TDOME = 40e-6, 5e-6
 CR = rayleigh_speed(VP, VS)
 
-# Measured by the project's Rust tests (cited, not re-run here)
-RUST_TESTS = [
-    ("uniaxial strain slope = λ+2G", "Rust tests (statics)", 276.18e9, M, "Pa"),
-    ("simple shear (homogeneous), independent rotation: slope G", "Rust tests (statics), cubic and FCC", 79.3736e9, G, "Pa"),
-    ("simple shear (homogeneous), averaged rotation: slope G", "Rust tests (statics), cubic and FCC", 79.3736e9, G, "Pa"),
-    ("simple shear (homogeneous), no rotation: slope 2G", "Rust tests (statics), cubic and FCC", 158.747e9, 2 * G, "Pa"),
-    ("plane P wave centroid speed, cubic (lattice dispersion 5893.65)", "Rust tests (waves)", 5893.57, 5893.65, "m/s"),
-    ("plane P wave centroid speed, cubic, vs continuum vp", "Rust tests (waves)", 5893.57, VP, "m/s"),
-    ("plane S wave, no rotation: √2·vs", "Rust tests (waves)", 4482.43, math.sqrt(2) * VS, "m/s"),
-    ("plane S wave, independent rotation: vs", "Rust tests (waves)", 3215.07, VS, "m/s"),
-    ("plane S wave, averaged rotation: vs", "Rust tests (waves)", 3214.26, VS, "m/s"),
-    ("plane P wave, FCC: vp", "Rust tests (waves)", 5894.62, VP, "m/s"),
-    ("plane S wave, FCC, independent rotation: vs", "Rust tests (waves)", 3221.12, VS, "m/s"),
-]
-
 # Loading tests: (scenario, claim, theory name, theory value)
 LOADING = [
     ("simple_shear", "simple shear with rotation: slope G (paper Fig. 4 curve 1)", "G", G),
@@ -61,19 +46,6 @@ LOADING = [
 
 # sc, cube inertia J = m d^2/6, c_t = G (physics.md 4.5): J w^2 = 4 G d^3 + 2 k_t (1 - cos s)
 C4_SC = math.sqrt(6.0) * VS
-
-# Cosserat numbers of the Rust tests (tests/cosserat.rs, tests/waves.rs).
-RUST_COSSERAT = [
-    ("Cosserat, α_c = G: max relative difference to own rotation (b) after 300 steps", "Rust tests (cosserat)", 2.1e-10, 0.0, ""),
-    ("Cosserat, α_c = 0: max relative difference of the translation to averaged (c)", "Rust tests (cosserat)", 0.0, 0.0, ""),
-    ("Cosserat, longitudinal micro-rotation: cutoff ω0 = √(4α_c/J), α_c = 0.01 G (sc, cube inertia)", "Rust tests (cosserat)", 6.251098e5, 6.251098e5, "s-1"),
-    ("Cosserat, longitudinal micro-rotation: c4 from the lowest standing wave (lattice correction −s²/24 included)", "Rust tests (cosserat)", 7791.58, 7791.56, "m/s"),
-    ("Cosserat, S pulse centroid speed, α_c = G/4 (lattice prediction 3215.06)", "Rust tests (waves)", 3214.644, 3215.064, "m/s"),
-    ("simple shear, cubic: slope extrapolated to an infinite column (12/24/48 layers)", "Rust tests (experiments)", 79.26e9, G, "Pa"),
-    ("simple shear, FCC: slope extrapolated to an infinite column (16/32 layers)", "Rust tests (experiments)", 79.30e9, G, "Pa"),
-    ("uniaxial tension: E extrapolated to an infinite section (N = 4, 8)", "Rust tests (experiments)", 206.27e9, E, "Pa"),
-    ("uniaxial tension: ν extrapolated to an infinite section (N = 4, 8)", "Rust tests (experiments)", 0.2959, NU, ""),
-]
 
 def _row(claim, scenario, measured, theory, unit="", source="mdca run", note="", error=None):
     if error is None and measured is not None and theory not in (None, 0) and np.isfinite(measured):
@@ -389,13 +361,107 @@ def rotation_rows(results):
     return rows
 
 
-def rust_rows():
-    return [_row(c, s, m, t, u, source="Rust test") for c, s, m, t, u in RUST_TESTS + RUST_COSSERAT]
-
-
 def build_table(results, t=T40):
     rows, _ = lamb_rows(results, t)
-    return rows + lamb2d_rows(results, t) + loading_rows(results) + rotation_rows(results) + rust_rows()
+    return rows + lamb2d_rows(results, t) + loading_rows(results) + rotation_rows(results)
+
+
+# The table of the Rust tests' records (tests/common/record.rs) in docs/validation.md.
+RUST_BEGIN = "<!-- BEGIN rust-tests"
+RUST_END = "<!-- END rust-tests -->"
+RUST_HEADER = ("<!-- BEGIN rust-tests: generated from the records of `cargo test --release` by "
+               "`python3 -m mdca_tools.validation rust-table target/validation --update docs/validation.md`; "
+               "CI fails when it differs -->")
+
+
+def read_records(directory):
+    """The records the Rust tests wrote (one JSON file per claim), sorted by key."""
+    if not os.path.isdir(directory):
+        raise SystemExit(f"validation: no records in {directory}: run `cargo test --release` first")
+    recs = []
+    for name in sorted(os.listdir(directory)):
+        if name.endswith(".json") and not name.startswith("."):
+            with open(os.path.join(directory, name)) as fh:
+                recs.append(json.load(fh))
+    if not recs:
+        raise SystemExit(f"validation: no records in {directory}: run `cargo test --release` first")
+    return sorted(recs, key=lambda r: r["key"])
+
+
+def _order(x):
+    """< 10^k for a round-off-sized |x| (its exact digits vary with the CPU and libm)."""
+    return "0" if x == 0 else f"< 1e{math.floor(math.log10(abs(x))) + 1:+03d}"
+
+
+def _fmt_rel(x):
+    if abs(x) < 1e-12:
+        return _order(x)
+    return f"{x:+.1e}" if abs(x) < 1e-3 else f"{x * 100:+.2f} %"
+
+
+def _fmt6(v, unit):
+    if unit == "Pa":
+        return f"{v / 1e9:.6g} GPa"
+    return f"{v:.6g} {unit}".rstrip()
+
+
+def _fmt_tol(x):
+    return f"{x:.0e}" if x < 1e-3 else f"{x * 100:.2g} %"
+
+
+def rust_table(recs):
+    """Markdown rows of the records: every figure with its reference, error and tolerance."""
+    out = ["| claim | measured | reference | error | tolerance | reference from | test | note |",
+           "|---|---|---|---|---|---|---|---|"]
+    for r in recs:
+        m, ref, unit = r["measured"], r["reference"], r["unit"]
+        if ref == 0:
+            measured, reference, err, tol = _order(m), "0", "", f"≤ {r['tolerance']:.0e}"
+        else:
+            measured, reference = _fmt6(m, unit), _fmt6(ref, unit)
+            err, tol = _fmt_rel((m - ref) / ref), _fmt_tol(r["tolerance"])
+        out.append(f"| {r['claim']} | {measured} | {reference} | {err} | {tol} | {r['reference_from']} | "
+                   f"`{r['test']}` | {r['note']} |")
+    return "\n".join(out) + "\n"
+
+
+def replace_rust_block(doc, table):
+    """doc with the block between the rust-tests markers replaced by table."""
+    a = doc.find(RUST_BEGIN)
+    b = doc.find(RUST_END)
+    if a < 0 or b < a:
+        raise SystemExit("validation: docs/validation.md has no rust-tests block (its BEGIN and END markers)")
+    return doc[:a] + RUST_HEADER + "\n" + table + doc[b:]
+
+
+def rust_table_main(argv):
+    ap = argparse.ArgumentParser(prog="python3 -m mdca_tools.validation rust-table",
+                                 description="The table of the Rust tests' records in docs/validation.md.")
+    ap.add_argument("records", help="the directory the tests wrote (target/validation)")
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--update", metavar="DOC", help="rewrite the block of DOC")
+    g.add_argument("--check", metavar="DOC", help="exit 1 when the block of DOC differs")
+    a = ap.parse_args(argv)
+    table = rust_table(read_records(a.records))
+    if not (a.update or a.check):
+        print(table, end="")
+        return 0
+    path = a.update or a.check
+    with open(path) as fh:
+        doc = fh.read()
+    new = replace_rust_block(doc, table)
+    if a.update:
+        with open(path, "w") as fh:
+            fh.write(new)
+        return 0
+    if new != doc:
+        import difflib
+        sys.stderr.writelines(difflib.unified_diff(doc.splitlines(True), new.splitlines(True),
+                                                   path, "generated from " + a.records))
+        print(f"validation: {path} differs from the records of the tests: run "
+              f"`python3 -m mdca_tools.validation rust-table {a.records} --update {path}`", file=sys.stderr)
+        return 1
+    return 0
 
 
 def _fmt(v, unit):
@@ -421,6 +487,9 @@ def to_markdown(rows):
 
 
 def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["rust-table"]:
+        return rust_table_main(argv[1:])
     ap = argparse.ArgumentParser(prog="python3 -m mdca_tools.validation", description=__doc__.split("\n")[0])
     ap.add_argument("results")
     ap.add_argument("--json")

@@ -137,13 +137,8 @@ def test_validation_table_rows(tmp_path):
     pend = [r for r in rows if r["source"] == "pending"]
     assert any(r["scenario"] == "simple_shear" and r["theory"] == pytest.approx(G) for r in pend)
     assert any(r["scenario"] == "lamb_norotation" and r["theory"] == pytest.approx(math.sqrt(2) * 3190) for r in pend)
-    # the cited Rust-test numbers agree with theory to their known accuracy
-    for r in rows:
-        if r["source"] == "Rust test" and "√2" not in r["claim"] and "continuum" not in r["claim"]:
-            if r["theory"] == 0:  # identities (Cosserat limits): differences at round-off
-                assert abs(r["measured"]) < 1e-9, r
-            else:
-                assert abs(r["error"]) < 0.011, r
+    # the Rust tests' figures are no longer typed in here (they come from their records)
+    assert not any(r["source"] == "Rust test" for r in rows)
     md = validation.to_markdown(rows)
     assert md.count("\n") == len(rows) + 2 and "pending" in md
     json.dumps(rows, default=float)
@@ -249,3 +244,29 @@ def test_line_source_peak_delay():
     assert ts == pytest.approx(ref, abs=0.01 * T)
     assert T / 2 < ts < T
     assert validation.line_source_peak_delay(2 * T) == pytest.approx(2 * ts, rel=0.01)
+
+
+def test_rust_table_from_records(tmp_path):
+    """The Rust tests' records become the block of docs/validation.md; --check fails on a
+    stale block and passes on a fresh one."""
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    for key, m, ref, tol in [("b.speed", 5893.57, 5893.65, 3e-3), ("a.identity", 2.1e-10, 0.0, 1e-8)]:
+        (rec / f"{key}.json").write_text(json.dumps({
+            "key": key, "claim": f"claim {key}", "measured": m, "reference": ref, "unit": "m/s" if ref else "",
+            "reference_from": "theory", "tolerance": tol, "note": "", "test": "tests/x.rs::t"}))
+    (rec / ".b.speed.json.tmp").write_text("{")  # a write in progress is ignored
+    table = validation.rust_table(validation.read_records(str(rec)))
+    lines = table.splitlines()
+    assert lines[2].startswith("| claim a.identity | < 1e-09 | 0 |  | ≤ 1e-08 |")  # sorted by key
+    assert lines[3].startswith("| claim b.speed | 5893.57 m/s | 5893.65 m/s | -1.4e-05 | 0.3 % |")
+    doc = tmp_path / "doc.md"
+    doc.write_text("intro\n<!-- BEGIN rust-tests -->\nold rows\n<!-- END rust-tests -->\nrest\n")
+    assert validation.main(["rust-table", str(rec), "--check", str(doc)]) == 1
+    assert validation.main(["rust-table", str(rec), "--update", str(doc)]) == 0
+    text = doc.read_text()
+    assert text.startswith("intro\n<!-- BEGIN rust-tests: generated") and text.endswith("<!-- END rust-tests -->\nrest\n")
+    assert "old rows" not in text and "claim b.speed" in text
+    assert validation.main(["rust-table", str(rec), "--check", str(doc)]) == 0
+    with pytest.raises(SystemExit):
+        validation.read_records(str(tmp_path / "missing"))

@@ -9,6 +9,10 @@ use mdca::material::{self, Material};
 use mdca::rotation::{Inertia, Rotation, RotationMode};
 use mdca::system::System;
 
+mod record;
+#[allow(unused_imports)]
+pub use record::{Claim, record, slug};
+
 pub const D: f64 = 2.5e-3;
 
 pub fn steel() -> Material {
