@@ -1,11 +1,16 @@
 """The paper's claims, measured from mdca output files and compared with theory.
 
     python3 -m mdca_tools.validation RESULTS_DIR [--json out.json] [--md out.md] [--time 40e-6]
+                                     [--record full-size.json]
+    python3 -m mdca_tools.validation rust-table target/validation [--update|--check DOC]
+    python3 -m mdca_tools.validation full-table validation/full-size.json (--update|--check) DOC
 
 One row per claim: claim, scenario, measured, theory, error. Rows whose output
 file is missing are kept as "pending" with the theory filled in, so the table
 always lists every claim. Lamb numbers come from mdca_tools.lamb_analysis;
-loading-diagram slopes from mdca_tools.loading.
+loading-diagram slopes from mdca_tools.loading. `rust-table` and `full-table` generate the
+tables of docs/validation.md from the Rust tests' records and from the committed record of the
+full-size runs; CI checks both.
 """
 
 import argparse
@@ -13,6 +18,7 @@ import json
 import math
 import os
 import sys
+import tomllib
 import warnings
 
 import h5py
@@ -21,7 +27,7 @@ from scipy.integrate import IntegrationWarning
 
 from . import loading
 from .lamb import lamb_sine_dome_surface_w
-from .lamb_analysis import LambRun, _jsonable, analyse, fit_peak
+from .lamb_analysis import LambRun, _jsonable, _text, analyse, fit_peak
 from .rayleigh import rayleigh_speed
 
 # paper steel (physics.md 6)
@@ -46,6 +52,31 @@ LOADING = [
 
 # sc, cube inertia J = m d^2/6, c_t = G (physics.md 4.5): J w^2 = 4 G d^3 + 2 k_t (1 - cos s)
 C4_SC = math.sqrt(6.0) * VS
+
+_PRESSURE = {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "GPa": 1e9}
+
+
+def c4_of_scenario(scen):
+    """The micropolar speed c4 = √(c_t d²/(J/V)) along a cubic axis (docs/physics-notes.md),
+    from the scenario's own keys and the paper's steel: the reference does not read what
+    mdca derived (/parameters/derived)."""
+    if scen.get("specimen", {}).get("packing") != "cubic":
+        raise ValueError("c4 along an axis: a cubic packing")
+    mat = scen.get("material", {})
+    if mat != {"preset": "steel"}:
+        raise ValueError(f"c4 reference: only the steel preset is known here, not {mat}")
+    rot = scen.get("rotation", {})
+    if "c_t" in rot:
+        v = rot["c_t"]
+        if isinstance(v, (int, float)):
+            c_t = float(v)
+        else:
+            num, unit = str(v).split()
+            c_t = float(num) * _PRESSURE[unit]
+    else:
+        c_t = G if rot.get("moduli", "disc") == "disc" else 0.1406 * G
+    per_volume = {"cube": 1 / 6, "sphere": 1 / 10}[rot.get("inertia", "cube")]  # J/(V ρ d²)
+    return math.sqrt(c_t / (per_volume * RHO))
 
 def _row(claim, scenario, measured, theory, unit="", source="mdca run", note="", error=None):
     if error is None and measured is not None and theory not in (None, 0) and np.isfinite(measured):
@@ -327,7 +358,9 @@ def rotation_rows(results):
             t = o["angular_velocity/time"][:]
             x = o["initial_position"][:, 0]
             d = float(f["particles/automata"].attrs["size"])
-            c4 = float(f["parameters/derived/cosserat_c4_axis"][()])
+            par = f["parameters"]
+            key = "scenario_effective" if "scenario_effective" in par else "scenario"
+            c4 = c4_of_scenario(tomllib.loads(_text(par[key][()])))
 
             def peak(v):
                 i = min(max(int(np.argmax(v)), 1), len(v) - 2)
@@ -425,13 +458,121 @@ def rust_table(recs):
     return "\n".join(out) + "\n"
 
 
+def replace_block(doc, name, header, table):
+    """doc with the block between the markers `<!-- BEGIN name` and `<!-- END name -->`
+    replaced by header and table."""
+    begin, end = f"<!-- BEGIN {name}", f"<!-- END {name} -->"
+    a = doc.find(begin + ":")
+    a = doc.find(begin + " ") if a < 0 else a
+    b = doc.find(end)
+    if a < 0 or b < a:
+        raise SystemExit(f"validation: the document has no {name} block (its BEGIN and END markers)")
+    return doc[:a] + header + "\n" + table + doc[b:]
+
+
 def replace_rust_block(doc, table):
     """doc with the block between the rust-tests markers replaced by table."""
-    a = doc.find(RUST_BEGIN)
-    b = doc.find(RUST_END)
-    if a < 0 or b < a:
-        raise SystemExit("validation: docs/validation.md has no rust-tests block (its BEGIN and END markers)")
-    return doc[:a] + RUST_HEADER + "\n" + table + doc[b:]
+    return replace_block(doc, "rust-tests", RUST_HEADER, table)
+
+
+def _check_or_update(path, new, source, fix):
+    """Write new to path (update) or compare (check); 1 with a diff when they differ."""
+    with open(path) as fh:
+        doc = fh.read()
+    if new != doc:
+        import difflib
+        sys.stderr.writelines(difflib.unified_diff(doc.splitlines(True), new.splitlines(True),
+                                                   path, "generated from " + source))
+        print(f"validation: {path} differs from {source}: run `{fix}`", file=sys.stderr)
+        return 1
+    return 0
+
+
+# The full-size runs of scripts/reproduce-paper: their rows, committed with the commit and
+# date of the run (validation/full-size.json), and the blocks of docs/validation.md made
+# from them.
+FULL_HEADER = ("<!-- BEGIN full-size: generated from validation/full-size.json (scripts/reproduce-paper "
+               "--update-docs) by `python3 -m mdca_tools.validation full-table validation/full-size.json "
+               "--update docs/validation.md`; CI fails when it differs -->")
+RUNS_HEADER = "<!-- BEGIN full-size-runs: generated from validation/full-size.json, as the table of claims -->"
+
+
+def _git(*args):
+    import subprocess
+    try:
+        return subprocess.run(["git", *args], capture_output=True, text=True, check=True,
+                              cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+
+
+def record_runs(results, rows, path):
+    """The envelope of a reproduce-paper run: commit, date, the timings and the rows."""
+    import datetime
+    timings = []
+    tsv = os.path.join(results, "timings.tsv")
+    if os.path.exists(tsv):
+        with open(tsv) as fh:
+            lines = [ln.rstrip("\n").split("\t") for ln in fh if ln.strip()]
+        latest = {}
+        for name, size, wall, status in lines[1:]:
+            latest[name] = (size, float(wall), status)  # a re-run replaces the earlier line
+        for name, (size, wall, status) in latest.items():
+            automata = None
+            h5 = os.path.join(results, f"{name}.h5")
+            if os.path.exists(h5):
+                try:
+                    with h5py.File(h5, "r") as f:
+                        automata = int(f["particles/automata/position/value"].shape[1])
+                except (OSError, KeyError):
+                    pass
+            timings.append({"scenario": name, "size": size, "wall_s": wall, "status": status,
+                            "automata": automata})
+    commit = _git("rev-parse", "HEAD")
+    if _git("status", "--porcelain", "--untracked-files=no"):
+        commit += " (with uncommitted changes)"
+    env = {"commit": commit,
+           "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+           "timings": timings, "rows": rows}
+    with open(path, "w") as fh:
+        json.dump(env, fh, indent=1, default=float, ensure_ascii=False)
+        fh.write("\n")
+    return env
+
+
+def runs_table(env):
+    out = [f"Run at commit `{env['commit']}` on {env['date']}.", "",
+           "| scenario | size | automata | wall time |", "|---|---|---|---|"]
+    total = 0.0
+    for t in env["timings"]:
+        n = "—" if t["automata"] is None else f"{t['automata']:,}"
+        out.append(f"| {t['scenario']} | {t['size']} | {n} | {t['wall_s']:.1f} s ({t['status']}) |")
+        total += t["wall_s"]
+    out.append(f"| **total of the runs** | | | **{total:.0f} s = {total / 60:.1f} min** |")
+    return "\n".join(out) + "\n"
+
+
+def full_table_main(argv):
+    ap = argparse.ArgumentParser(prog="python3 -m mdca_tools.validation full-table",
+                                 description="The tables of the full-size runs in docs/validation.md.")
+    ap.add_argument("envelope", help="validation/full-size.json")
+    g = ap.add_mutually_exclusive_group(required=True)
+    g.add_argument("--update", metavar="DOC")
+    g.add_argument("--check", metavar="DOC")
+    a = ap.parse_args(argv)
+    with open(a.envelope) as fh:
+        env = json.load(fh)
+    path = a.update or a.check
+    with open(path) as fh:
+        doc = fh.read()
+    new = replace_block(doc, "full-size", FULL_HEADER, to_markdown(env["rows"]))
+    new = replace_block(new, "full-size-runs", RUNS_HEADER, runs_table(env))
+    if a.update:
+        with open(path, "w") as fh:
+            fh.write(new)
+        return 0
+    return _check_or_update(path, new, a.envelope,
+                            f"python3 -m mdca_tools.validation full-table {a.envelope} --update {path}")
 
 
 def rust_table_main(argv):
@@ -454,14 +595,8 @@ def rust_table_main(argv):
         with open(path, "w") as fh:
             fh.write(new)
         return 0
-    if new != doc:
-        import difflib
-        sys.stderr.writelines(difflib.unified_diff(doc.splitlines(True), new.splitlines(True),
-                                                   path, "generated from " + a.records))
-        print(f"validation: {path} differs from the records of the tests: run "
-              f"`python3 -m mdca_tools.validation rust-table {a.records} --update {path}`", file=sys.stderr)
-        return 1
-    return 0
+    return _check_or_update(path, new, "the records of the tests in " + a.records,
+                            f"python3 -m mdca_tools.validation rust-table {a.records} --update {path}")
 
 
 def _fmt(v, unit):
@@ -490,13 +625,19 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["rust-table"]:
         return rust_table_main(argv[1:])
+    if argv[:1] == ["full-table"]:
+        return full_table_main(argv[1:])
     ap = argparse.ArgumentParser(prog="python3 -m mdca_tools.validation", description=__doc__.split("\n")[0])
     ap.add_argument("results")
     ap.add_argument("--json")
     ap.add_argument("--md")
     ap.add_argument("--time", type=float, default=T40)
+    ap.add_argument("--record", metavar="FILE",
+                    help="also write the rows with the commit, date and timings of the run (validation/full-size.json)")
     a = ap.parse_args(argv)
     rows = build_table(a.results, a.time)
+    if a.record:
+        record_runs(a.results, json.loads(json.dumps(rows, default=float)), a.record)
     md = to_markdown(rows)
     print(md)
     if a.json:

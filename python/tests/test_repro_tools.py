@@ -270,3 +270,43 @@ def test_rust_table_from_records(tmp_path):
     assert validation.main(["rust-table", str(rec), "--check", str(doc)]) == 0
     with pytest.raises(SystemExit):
         validation.read_records(str(tmp_path / "missing"))
+
+
+def test_full_table_from_the_record_of_the_runs(tmp_path):
+    """The committed record of the full-size runs generates the tables of the claims and of
+    the runs; --check fails on a document that no longer matches it."""
+    res = tmp_path / "res"
+    res.mkdir()
+    (res / "timings.tsv").write_text("scenario\tsize\twall_s\tstatus\nlamb\tfull\t40.0\tok\nlamb\tfull\t39.0\tok\n")
+    rows = [validation._row("P peak on the axis", "lamb", 0.2179, 0.2231, "m"),
+            validation._pending("S at 45°", "lamb_norotation", 4511.3, "m/s")]
+    env = validation.record_runs(str(res), rows, str(tmp_path / "full-size.json"))
+    assert env["timings"] == [{"scenario": "lamb", "size": "full", "wall_s": 39.0, "status": "ok", "automata": None}]
+    assert env["commit"] and env["date"].endswith("UTC")
+    doc = tmp_path / "doc.md"
+    doc.write_text("a\n<!-- BEGIN full-size-runs -->\nold\n<!-- END full-size-runs -->\nb\n"
+                   "<!-- BEGIN full-size -->\nold\n<!-- END full-size -->\nc\n")
+    args = ["full-table", str(tmp_path / "full-size.json")]
+    assert validation.main(args + ["--check", str(doc)]) == 1
+    assert validation.main(args + ["--update", str(doc)]) == 0
+    text = doc.read_text()
+    assert "old" not in text and "| lamb | full | — | 39.0 s (ok) |" in text
+    assert "| P peak on the axis | lamb | 217.9 mm | 223.1 mm | -2.33 % |" in text and "pending" in text
+    assert validation.main(args + ["--check", str(doc)]) == 0
+    doc.write_text(text.replace("217.9 mm", "218.0 mm"))  # a hand edit of a generated number
+    assert validation.main(args + ["--check", str(doc)]) == 1
+
+
+def test_c4_reference_from_the_scenario_keys():
+    """c4 of the rotation-wave row comes from the scenario text and theory, not from the file's
+    /parameters/derived: √(6 c_t/ρ) for cube inertia, √(10 c_t/ρ) for sphere inertia."""
+    base = {"specimen": {"packing": "cubic"}, "material": {"preset": "steel"}, "rotation": {"mode": "cosserat"}}
+    G = 7800.0 * 3190.0**2
+    assert validation.c4_of_scenario(base) == pytest.approx(math.sqrt(6 * G / 7800.0), rel=1e-14)
+    bar = {**base, "rotation": {"mode": "cosserat", "moduli": "bar"}}
+    assert validation.c4_of_scenario(bar) == pytest.approx(math.sqrt(6 * 0.1406 * G / 7800.0), rel=1e-14)
+    own = {**base, "rotation": {"mode": "cosserat", "c_t": "10 GPa", "inertia": "sphere"}}
+    assert validation.c4_of_scenario(own) == pytest.approx(math.sqrt(10 * 10e9 / 7800.0), rel=1e-14)
+    for bad in [{**base, "specimen": {"packing": "fcc"}}, {**base, "material": {"preset": "steel", "density": 7000}}]:
+        with pytest.raises(ValueError):
+            validation.c4_of_scenario(bad)
