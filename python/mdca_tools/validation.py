@@ -168,20 +168,25 @@ def lamb_rows(results, t=T40):
                      _pending(f"Rayleigh pulse peak on the surface, {lab}", n, None, "m")]
             continue
         p, s, su = r["p_axis"], r["s_ray"], r["surface"]
+        # Only the sc lattice has a dispersion model (mdca_tools.lattice_dispersion); for the
+        # other packings the "prediction" would be the continuum value, so it is not quoted.
+        model = r.get("packing", "cubic") == "cubic"
+        none = "no lattice dispersion model for this packing"
         rows += [
             _row(f"P front at {tn * 1e6:.0f} µs, {lab}, own rotation (leading edge 5 %, axis)", n,
                  p["leading_edge"], p["leading_edge_theory"], "m",
-                 note=f"lattice prediction {p['leading_edge_predicted']:.4f} m (Airy precursor)"),
+                 note=f"lattice prediction {p['leading_edge_predicted']:.4f} m (Airy precursor)" if model else none),
             _row(f"P peak on the axis, {lab}: vp(t − T/2)", n, p["peak_radius"], p["peak_theory"], "m",
-                 note=f"exact half-space {p['peak_exact_continuum']:.4f}, with lattice dispersion {p['peak_predicted']:.4f}"),
+                 note=f"exact half-space {p['peak_exact_continuum']:.4f}, "
+                      + (f"with lattice dispersion {p['peak_predicted']:.4f}" if model else none)),
             _row(f"S peak at 45°, {lab}, own rotation: speed vs", n, s["speed_measured"], VS, "m/s",
-                 note=f"peak {s['peak_radius']:.4f} m vs vs(t − T/2) = {s['peak_theory']:.4f} m; "
-                      f"lattice prediction {s['peak_predicted']:.4f} m"),
+                 note=f"peak {s['peak_radius']:.4f} m vs vs(t − T/2) = {s['peak_theory']:.4f} m"
+                      + (f"; lattice prediction {s['peak_predicted']:.4f} m" if model else "")),
             _row(f"Rayleigh pulse: peak x on the surface, {lab}", n, su["peak_x"], su["peak_x_exact"], "m",
                  note=f"c_R(t − T/2) = {su['peak_x_theory_cR']:.4f} m"),
             _row(f"Rayleigh pulse: peak u_z on the surface, {lab}", n, su["peak_value"], su["peak_value_exact"], "m",
                  note=f"ratio {su['amplitude_ratio']:.3f}; vs exact at depth d/2: {su['amplitude_ratio_depth']:.3f}"
-                      + (f"; vs lattice prediction {su['amplitude_ratio_predicted']:.3f}"
+                      + (f"; vs the sc lattice model (surface branch, no fitted parameter) {su['amplitude_ratio_predicted']:.3f}"
                          if su.get("amplitude_ratio_predicted") else "")),
         ]
     # surface receivers (probe every step; exact solution convolved with the sine dome)
