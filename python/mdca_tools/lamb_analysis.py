@@ -40,6 +40,7 @@ import numpy as np
 from scipy.integrate import IntegrationWarning
 from scipy.interpolate import CloughTocher2DInterpolator
 
+from . import material
 from .lamb import _convolve, lamb_constants, lamb_sine_dome_surface_w
 from .lamb_axis import lamb_axis_response, lamb_sine_dome_axis_w
 from .lattice_dispersion import dispersed_peak_radius, dispersed_source, sc_branch, sc_surface_branch
@@ -77,10 +78,11 @@ class LambRun:
         self.g = g
         self.x0 = g["initial_position"][:]
         der = self.f["parameters/derived"]
-        val = lambda k: float(der[k][()])
-        self.d = val("automaton_size")
-        self.vp, self.vs, self.rho = val("vp"), val("vs"), val("density")
-        self.G, self.lam = val("shear_modulus"), val("lambda")
+        self.d = float(der["automaton_size"][()])
+        # The constants of the exact solution from the scenario text (checked against what
+        # mdca derived), not from mdca's derivation alone.
+        c = material.from_file(self.f)
+        self.vp, self.vs, self.rho, self.G, self.lam = c["vp"], c["vs"], c["rho"], c["G"], c["lam"]
         self.c_R = rayleigh_speed(self.vp, self.vs)
         self.times = g["position/time"][:]
         par = self.f["parameters"]

@@ -10,6 +10,8 @@ strain (Poisson's ratio)."""
 
 import numpy as np
 
+from . import material
+
 _AX = {"x": 0, "y": 1, "z": 2}
 _OPP = {"min": "max", "max": "min"}
 
@@ -86,11 +88,11 @@ def fit_slope(x, y, start=0.3):
 
 
 def theory_modulus(f, dg):
-    """(name, value) of the continuum slope of this test."""
-    der = f["parameters/derived"]
-    G, lam = float(der["shear_modulus"][()]), float(der["lambda"][()])
-    E = float(der["young_modulus"][()]) if "young_modulus" in der else G * (3 * lam + 2 * G) / (lam + G)
-    mode = _attr(der, "rotation_mode")
+    """(name, value) of the continuum slope of this test, from the scenario's material
+    (mdca_tools.material: derived from the scenario text, checked against mdca's)."""
+    c = material.from_file(f)
+    G, lam, E = c["G"], c["lam"], c["E"]
+    mode = material.scenario_of(f)["rotation"]["mode"]
     if dg["kind"] == "shear":
         return ("2G", 2 * G) if mode == "none" else ("G", G)
     if dg["lateral"] is not None:  # free lateral faces: uniaxial stress
@@ -99,9 +101,7 @@ def theory_modulus(f, dg):
 
 
 def poisson_theory(f):
-    der = f["parameters/derived"]
-    G, lam = float(der["shear_modulus"][()]), float(der["lambda"][()])
-    return lam / (2 * (lam + G))
+    return material.from_file(f)["nu"]
 
 
 def interior_shear(f, dg, skip=2):

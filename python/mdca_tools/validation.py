@@ -25,7 +25,7 @@ import h5py
 import numpy as np
 from scipy.integrate import IntegrationWarning
 
-from . import loading
+from . import loading, material
 from .lamb import lamb_sine_dome_surface_w
 from .lamb_analysis import LambRun, _jsonable, _text, analyse, fit_peak
 from .rayleigh import rayleigh_speed
@@ -274,9 +274,9 @@ def lamb2d_s_peak(path, t=T40, angle_deg=45.0):
         x0 = g["initial_position"][:, :2]
         u = g["position/value"][k][:, :2] - x0
         der = f["parameters/derived"]
-        vp, vs = float(der["vp"][()]), float(der["vs"][()])
-        mode = der.attrs.get("rotation_mode", "")
-        mode = mode.decode() if isinstance(mode, bytes) else str(mode)
+        c = material.from_file(f)
+        vp, vs = c["vp"], c["vs"]
+        mode = material.scenario_of(f)["rotation"]["mode"]
         d = float(der["automaton_size"][()])
         tk = float(times[k])
     th = math.radians(angle_deg)
