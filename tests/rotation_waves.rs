@@ -4,8 +4,11 @@
 //! Needs python3 with h5py and numpy, like tests/cli.rs.
 
 mod cli_common;
+#[path = "common/record.rs"]
+mod record;
 
 use cli_common::*;
+use record::{Claim, record};
 
 /// The plane wave against the exact semi-discrete chain of the sc lattice along [100]
 /// (every layer rotates as one, and the longitudinal micro-rotation does not couple to the
@@ -155,6 +158,33 @@ fn plane_rotation_wave_matches_the_lattice_chain_and_keeps_its_sign() {
         r[2]
     );
     assert!(r[4] > 0.9, "peak amplitude {}", r[4]);
+    let test =
+        "tests/rotation_waves.rs::plane_rotation_wave_matches_the_lattice_chain_and_keeps_its_sign";
+    record(&Claim {
+        key: "rotation-waves.plane.peak-speed",
+        claim: "plane longitudinal rotation wave (cosserat, α_c = 1e-5 G): peak speed over c4",
+        measured: r[1],
+        reference: r[5],
+        reference_from: "the exact lattice chain (RK4, constants from theory and the scenario text)",
+        unit: "",
+        tolerance: 2e-3 / r[5],
+        note: "velocity Verlet's phase error (ωΔt)²/24 ≤ 7e-4 of the speed",
+        test,
+    });
+    record(&Claim {
+        key: "rotation-waves.plane.trace",
+        claim: "plane longitudinal rotation wave: largest difference from the exact lattice chain over the amplitude",
+        measured: r[0],
+        reference: 0.0,
+        reference_from: "the exact lattice chain",
+        unit: "",
+        tolerance: 0.03,
+        note: &format!(
+            "falls as Δt^{:.2} (Verlet's phase error; a model error would not fall)",
+            (r[0] / fine[0]).log2()
+        ),
+        test,
+    });
 }
 
 /// Largest opposite-sign value over the largest value of ω_x in the plane through the source

@@ -41,6 +41,9 @@
 
 #![allow(clippy::needless_range_loop)]
 
+#[path = "common/record.rs"]
+mod record;
+
 use glam::DVec3;
 use mdca::boundary::{Constraints, PrescribedMotion};
 use mdca::integrator::{Simulation, stability_estimate};
@@ -53,6 +56,8 @@ use std::f64::consts::{PI, SQRT_2};
 use std::fmt::Write;
 use std::ops::{Add, Mul, Sub};
 use std::time::Instant;
+
+use record::{Claim, record, slug};
 
 const D: f64 = 2.5e-3;
 const COURANT: f64 = 0.2;
@@ -917,6 +922,21 @@ fn check(case: &Case) -> Outcome {
         case.name,
         e2 / e1 - 1.0
     );
+    record(&Claim {
+        key: &format!("twod-waves.{}", slug(case.name)),
+        claim: &format!("2D plane wave {}: centroid speed", case.name),
+        measured: c_meas,
+        reference: c_lat,
+        reference_from: "Bloch model of the 2D lattice, spectrum-weighted group velocity",
+        unit: "m/s",
+        tolerance: MEASUREMENT_TOL,
+        note: &format!(
+            "continuum {c:.2} m/s ({:+.2} %); lattice correction at the pulse {:.2} %",
+            100.0 * (c_meas - c) / c,
+            100.0 * disp
+        ),
+        test: "tests/twod_waves.rs::check",
+    });
     Outcome { c_meas }
 }
 

@@ -433,7 +433,7 @@ def _order(x):
 
 def _fmt_rel(x):
     if abs(x) < 1e-12:
-        return _order(x)
+        return "< 1e-12"  # round-off: its digits depend on the libm of the reference
     return f"{x:+.1e}" if abs(x) < 1e-3 else f"{x * 100:+.2f} %"
 
 
@@ -454,7 +454,9 @@ def rust_table(recs):
     for r in recs:
         m, ref, unit = r["measured"], r["reference"], r["unit"]
         if ref == 0:
-            measured, reference, err, tol = _order(m), "0", "", f"≤ {r['tolerance']:.0e}"
+            # Round-off-sized differences by their order only (their digits vary with the CPU).
+            shown = _order(m) if abs(m) < 1e-6 else f"{m:.3g}"
+            measured, reference, err, tol = shown, "0", "", f"≤ {r['tolerance']:.2g}"
         else:
             measured, reference = _fmt6(m, unit), _fmt6(ref, unit)
             err, tol = _fmt_rel((m - ref) / ref), _fmt_tol(r["tolerance"])

@@ -23,7 +23,7 @@ E, NU = validation.E, validation.NU
 D = 2.5e-3
 
 
-def _base(f, n_layers=(4, 4, 12), mode="independent", dim=3):
+def _base(f, n_layers=(4, 4, 12), mode="independent", dim=3, scenario=None):
     nx, ny, nz = n_layers
     g = np.stack(np.meshgrid(*(np.arange(k) for k in n_layers), indexing="ij"), -1).reshape(-1, 3)
     x0 = (g + 0.5) * D
@@ -39,6 +39,8 @@ def _base(f, n_layers=(4, 4, 12), mode="independent", dim=3):
                  "vp": validation.VP, "vs": validation.VS, "density": validation.RHO}.items():
         der[k] = v
     der.attrs["rotation_mode"] = mode
+    # The references are derived from the scenario text (mdca_tools.material).
+    f["parameters/scenario_effective"] = scenario or f'[material]\npreset = "steel"\n[rotation]\nmode = "{mode}"\n'
     return x0
 
 
@@ -191,13 +193,13 @@ def test_probe_receivers_against_exact(tmp_path):
     vp, vs, rho, F0, T = 5950.0, 3190.0, 7800.0, 1e4, 5e-6
     ts = np.arange(0, 40e-6, 0.084e-6)
     xs = [0.05, 0.10]
-    scen = ('version = 1\n[specimen]\npacking = "cubic"\n[rotation]\nmode = "independent"\n'
+    scen = ('version = 1\n[specimen]\npacking = "cubic"\n[material]\npreset = "steel"\n'
+            '[rotation]\nmode = "independent"\n'
             '[[load]]\namplitude = "10 kN"\nfunction = { type = "sine_dome", duration = "5 us" }\n')
     p = tmp_path / "lamb.h5"
     with h5py.File(p, "w") as f:
-        _base(f, (2, 2, 2))
+        _base(f, (2, 2, 2), scenario=scen)
         f["particles/automata/position/time"] = ts[:2]
-        f["parameters/scenario"] = scen
         o = f.create_group("observables/surface_receivers")
         o["initial_position"] = np.array([[x, 0.0, 0.0] for x in xs])
         u = np.zeros((len(ts), len(xs), 3))
