@@ -225,8 +225,17 @@ def test_uniaxial_strain_run_slope(tmp_path):
         name, val = loading.theory_modulus(f, dg)
         k = loading.fit_slope(dg["strain"], dg["stress"])
     assert name == "λ+2G" and val == pytest.approx(276.14e9, rel=1e-3)
-    # 270.20 GPa: the exact static slope of the 12-layer lattice column (docs/output.md)
-    assert k == pytest.approx(270.20e9, rel=0.01)
+    # The exact static slope of the 12-layer lattice column, from the law: every axial bond
+    # carries the same stress σ_b = 2G e_b + (λ/2)(εv_i + εv_j), with εv of an automaton the
+    # mean strain of its two axial bonds, and half the strain of its one bond at the ends
+    # (docs/output.md): 270.2002 GPa against λ + 2G = 276.14 GPa.
+    n = 11  # bonds between the 12 layers
+    a = np.diag(np.full(n, 2 * G + LAM / 2)) + np.diag(np.full(n - 1, LAM / 4), 1) + np.diag(np.full(n - 1, LAM / 4), -1)
+    exact = n / np.linalg.solve(a, np.ones(n)).sum()
+    assert exact == pytest.approx(270.2002e9, rel=1e-6)
+    # The quasi-static error of the run is not derived (measured 6e-6); 1e-4 still fails for
+    # a law whose end layers were 0.5 % off, as the end layers soften the column by 2 %.
+    assert k == pytest.approx(exact, rel=1e-4)
 
 
 def test_line_source_peak_delay():
