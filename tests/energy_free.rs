@@ -163,8 +163,8 @@ fn every_mode_conserves_energy_on_free_blocks() {
                 "{packing:?} {mode:?} ({automata} automata, {steps} steps): E0 = {:.4e} J, max |E−E0|/E0 {:.2e}, max B/E0 {:.2e}, max |H̃−H̃0|/E0 {:.2e}, drift {:+.2e}",
                 r.e0, r.max_dev, r.max_bound, r.shadow_dev, r.drift
             );
-            // No growth: the shadow energy holds to the nonlinearity (measured ≤ 5e-5; the
-            // paper's law leaves 5e-2 after 10⁴ steps, below).
+            // No growth: the shadow energy holds to the nonlinearity (SHADOW_TOL; the paper's
+            // law leaves 5e-2 after 10⁴ steps, below).
             assert!(
                 r.shadow_dev < SHADOW_TOL,
                 "{packing:?} {mode:?}: the shadow energy moved by {:.2e} of E0",
@@ -179,12 +179,38 @@ fn every_mode_conserves_energy_on_free_blocks() {
             );
             // The bound is not vacuous: random velocities excite the grid-scale modes.
             assert!(r.max_bound > 1e-3 && r.max_bound < 0.1);
+            let case = format!("{packing:?} {mode:?}");
+            common::record(&common::Claim {
+                key: &format!("energy-free.{}", common::slug(&case)),
+                claim: &format!(
+                    "free undamped block, {case} ({automata} automata, {steps} steps): largest change of the shadow energy over E0"
+                ),
+                measured: r.shadow_dev,
+                reference: 0.0,
+                reference_from: "velocity Verlet conserves the shadow energy of a linear system exactly",
+                unit: "",
+                tolerance: SHADOW_TOL,
+                note: &format!(
+                    "|E − E0| ≤ {:.1e} E0 within the Verlet bound B ≤ {:.1e} E0{}",
+                    r.max_dev,
+                    r.max_bound,
+                    if mode == RotationMode::Cosserat {
+                        "; α_c = G/4, translation and micro-rotation coupled"
+                    } else {
+                        ""
+                    }
+                ),
+                test: "tests/energy_free.rs::every_mode_conserves_energy_on_free_blocks",
+            });
         }
     }
 }
 
 /// The nonlinearity budget of the shadow energy: strains are about v/vp ≈ 2e-4, and the
-/// geometric and hypoelastic terms are of that order relative to the (Δt-small) correction.
+/// geometric and hypoelastic terms of the law are of that order relative to the energy
+/// (docs/physics-notes.md, "R is not O(Δt²)"); 1e-3 allows five times that. Measured over
+/// 10⁵ steps: 1.5e-5 … 1.7e-4, and 4.5e-4 for FCC averaged; the paper's averaged law leaves
+/// 5e-2 (the negative control below).
 const SHADOW_TOL: f64 = 1e-3;
 
 #[test]
