@@ -90,6 +90,19 @@ fn momentum_and_angular_momentum_are_conserved() {
                 dp < 1e-12 * scale_p,
                 "{p:?} {m:?}: Δp = {dp:e} (scale {scale_p:e})"
             );
+            let case = format!("{p:?} {m:?}");
+            let test = "tests/invariants.rs::momentum_and_angular_momentum_are_conserved";
+            record(&Claim {
+                key: &format!("invariants.momentum.{}", slug(&case)),
+                claim: &format!("free block, {case}, 500 steps: |Δp| over Σ m|v|"),
+                measured: dp / scale_p,
+                reference: 0.0,
+                reference_from: "Newton's third law per bond (the second end takes the negated force)",
+                unit: "",
+                tolerance: 1e-12,
+                note: "",
+                test,
+            });
             if m != RotationMode::None {
                 // Exact for velocity Verlet: kicks add Σ(R×F + M)Δt = 0, drifts add Σ v×mv Δt = 0.
                 let dl = (angular_momentum(&sim.sys) - l0).length();
@@ -97,6 +110,17 @@ fn momentum_and_angular_momentum_are_conserved() {
                     dl < 1e-11 * scale_l,
                     "{p:?}: ΔL = {dl:e} (scale {scale_l:e})"
                 );
+                record(&Claim {
+                    key: &format!("invariants.angular-momentum.{}", slug(&case)),
+                    claim: &format!("free block, {case}, 500 steps: |ΔL| over Σ m|R||v|"),
+                    measured: dl / scale_l,
+                    reference: 0.0,
+                    reference_from: "velocity Verlet with moments (r/2) × F on both ends: Σ(R × F + M) = 0 per kick",
+                    unit: "",
+                    tolerance: 1e-11,
+                    note: "",
+                    test,
+                });
             }
         }
     }
@@ -178,6 +202,20 @@ fn energy_drift_of_an_undamped_free_block() {
                 excess < 2e-4,
                 "{p:?} {m:?}: |E − E0| exceeds B by {excess:.2e} of E0"
             );
+            let case = format!("{p:?} {m:?}");
+            record(&Claim {
+                key: &format!("invariants.energy-drift.{}", slug(&case)),
+                claim: &format!(
+                    "free undamped block, {case}, 10⁴ steps at 0.2 d/vp: largest change of the shadow energy over E0"
+                ),
+                measured: shadow,
+                reference: 0.0,
+                reference_from: "velocity Verlet conserves the shadow energy of a linear system exactly",
+                unit: "",
+                tolerance: 2e-4,
+                note: "|E − E0| stays within the Verlet bound B to the same tolerance",
+                test: "tests/invariants.rs::energy_drift_of_an_undamped_free_block",
+            });
         }
     }
 }

@@ -456,7 +456,8 @@ def rust_table(recs):
         if ref == 0:
             # Round-off-sized differences by their order only (their digits vary with the CPU).
             shown = _order(m) if abs(m) < 1e-6 else f"{m:.3g}"
-            measured, reference, err, tol = shown, "0", "", f"≤ {r['tolerance']:.2g}"
+            t = r["tolerance"]
+            measured, reference, err, tol = shown, "0", "", f"≤ {t:.0e}" if t < 1e-2 else f"≤ {t:.2g}"
         else:
             measured, reference = _fmt6(m, unit), _fmt6(ref, unit)
             err, tol = _fmt_rel((m - ref) / ref), _fmt_tol(r["tolerance"])
