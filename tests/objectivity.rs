@@ -133,6 +133,23 @@ fn a_finite_rotation_of_a_strained_body_rotates_its_stress() {
                     worst < allowance,
                     "{p:?} {mode:?}: {worst:.3e} Pa off the rotated stress, allowed {allowance:.3e}"
                 );
+                let case = format!("{p:?} {mode:?}");
+                record(&Claim {
+                    key: &format!("objectivity.finite-rotation.{}", slug(&case)),
+                    claim: &format!(
+                        "pre-strained block ({case}) turned rigidly by {angle} rad in {steps} steps: largest |σ1 − R σ0 Rᵀ| of the interior automata, in units of 2Gθδ²/12"
+                    ),
+                    measured: worst / (allowance / 4.0),
+                    reference: 0.0,
+                    reference_from: "objectivity: the stress of a rigidly rotated body is the rotated stress",
+                    unit: "",
+                    tolerance: 4.0,
+                    note: &format!(
+                        "{:.1e} of max|σ0|; the mode without rotation is off by more than 0.1 (checked)",
+                        worst / scale
+                    ),
+                    test: "tests/objectivity.rs::a_finite_rotation_of_a_strained_body_rotates_its_stress",
+                });
             }
         }
     }
