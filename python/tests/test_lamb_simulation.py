@@ -71,78 +71,22 @@ mdca_tools.lamb_analysis computes):
 """
 
 import math
-import os
-import subprocess
-import time
-from functools import lru_cache
-from pathlib import Path
 
 import pytest
 
-from mdca_tools.lamb_analysis import LambRun, analyse
+from lamb_runs import MDCA, reduced_lamb
 
-REPO = Path(__file__).resolve().parents[2]
-MDCA = Path(os.environ.get("MDCA_BIN", REPO / "target" / "release" / "mdca"))
 D = 2.5e-3
-
-SCENARIO = """version = 1
-title = "reduced Lamb problem, cubic, rotation {mode}"
-[specimen]
-packing = "cubic"
-size = "2.5 mm"
-layers = [56, 56, 56]
-[material]
-density = "7800 kg/m^3"
-vp = "5.95 km/s"
-vs = "3.19 km/s"
-[rotation]
-mode = "{mode}"
-[boundary]
-x_min = "symmetry"
-y_min = "symmetry"
-[[load]]
-type = "force"
-at = [0, 0, 0]
-amplitude = "10 kN"
-direction = [0, 0, 1]
-function = {{ type = "sine_dome", duration = "5 us" }}
-[time]
-end = "20 us"
-courant = 0.2
-[output]
-file = "lamb_{mode}.h5"
-frames = 1
-fields = ["position"]
-"""
-
-_TMP = None
 
 
 @pytest.fixture(scope="module", autouse=True)
-def _workdir(tmp_path_factory):
-    global _TMP
+def _binary():
     if not MDCA.is_file():
         pytest.skip(f"mdca binary not found at {MDCA}: run `cargo build --release` or set MDCA_BIN")
-    _TMP = tmp_path_factory.mktemp("lamb")
-    yield
-    _result.cache_clear()
 
 
-@lru_cache(maxsize=None)
 def _result(mode):
-    scen = _TMP / f"lamb_{mode}.toml"
-    scen.write_text(SCENARIO.format(mode=mode))
-    out = _TMP / f"lamb_{mode}.h5"
-    t0 = time.perf_counter()
-    p = subprocess.run([str(MDCA), "run", str(scen), "-o", str(out), "--quiet", "--force"],
-                       capture_output=True, text=True, timeout=600)
-    assert p.returncode == 0, f"mdca run failed ({p.returncode}):\n{p.stdout}\n{p.stderr}"
-    wall = time.perf_counter() - t0
-    with LambRun(str(out)) as run:
-        res = analyse(run, -1, receivers=False)
-    out.unlink()
-    res["run_seconds"] = wall
-    return res
+    return reduced_lamb(mode)
 
 
 def _report(res, *keys):
