@@ -174,7 +174,8 @@ pub fn execute(
     // The balance at the last step (an interrupted run may end between frames); an unstable
     // state is not worth it: its last frame stands.
     if balance.step != sim.step && !matches!(outcome, Outcome::Unstable(_)) {
-        balance.record(sim.step, sim.energies().total(), &sim.books());
+        let (energies, peak_strain) = crate::observables::energies_and_peak_strain(&sim.sys);
+        balance.record(sim.step, energies.total(), &sim.books_with(peak_strain));
     }
     // Whatever was sampled after the last frame (an interrupted or unstable run).
     flush_samples(&mut sampling, &mut writer, false)?;

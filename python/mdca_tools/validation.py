@@ -53,9 +53,6 @@ LOADING = [
 # sc, cube inertia J = m d^2/6, c_t = G (physics.md 4.5): J w^2 = 4 G d^3 + 2 k_t (1 - cos s)
 C4_SC = math.sqrt(6.0) * VS
 
-_PRESSURE = {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "GPa": 1e9}
-
-
 def c4_of_scenario(scen):
     """The micropolar speed c4 = √(c_t d²/(J/V)) along a cubic axis (docs/physics-notes.md),
     from the scenario's own keys and the paper's steel: the reference does not read what
@@ -67,12 +64,7 @@ def c4_of_scenario(scen):
         raise ValueError(f"c4 reference: only the steel preset is known here, not {mat}")
     rot = scen.get("rotation", {})
     if "c_t" in rot:
-        v = rot["c_t"]
-        if isinstance(v, (int, float)):
-            c_t = float(v)
-        else:
-            num, unit = str(v).split()
-            c_t = float(num) * _PRESSURE[unit]
+        c_t = material.quantity(rot["c_t"])
     else:
         c_t = G if rot.get("moduli", "disc") == "disc" else 0.1406 * G
     per_volume = {"cube": 1 / 6, "sphere": 1 / 10}[rot.get("inertia", "cube")]  # J/(V ρ d²)
@@ -483,10 +475,16 @@ def replace_rust_block(doc, table):
     return replace_block(doc, "rust-tests", RUST_HEADER, table)
 
 
-def _check_or_update(path, new, source, fix):
-    """Write new to path (update) or compare (check); 1 with a diff when they differ."""
+def _update_or_check(path, transform, update, source, fix):
+    """Rewrite the document at path with transform(text) (update), or compare with it and
+    return 1 with a diff when they differ (check)."""
     with open(path) as fh:
         doc = fh.read()
+    new = transform(doc)
+    if update:
+        with open(path, "w") as fh:
+            fh.write(new)
+        return 0
     if new != doc:
         import difflib
         sys.stderr.writelines(difflib.unified_diff(doc.splitlines(True), new.splitlines(True),
@@ -571,15 +569,11 @@ def full_table_main(argv):
     with open(a.envelope) as fh:
         env = json.load(fh)
     path = a.update or a.check
-    with open(path) as fh:
-        doc = fh.read()
-    new = replace_block(doc, "full-size", FULL_HEADER, to_markdown(env["rows"]))
-    new = replace_block(new, "full-size-runs", RUNS_HEADER, runs_table(env))
-    if a.update:
-        with open(path, "w") as fh:
-            fh.write(new)
-        return 0
-    return _check_or_update(path, new, a.envelope,
+
+    def transform(doc):
+        doc = replace_block(doc, "full-size", FULL_HEADER, to_markdown(env["rows"]))
+        return replace_block(doc, "full-size-runs", RUNS_HEADER, runs_table(env))
+    return _update_or_check(path, transform, bool(a.update), a.envelope,
                             f"python3 -m mdca_tools.validation full-table {a.envelope} --update {path}")
 
 
@@ -596,14 +590,8 @@ def rust_table_main(argv):
         print(table, end="")
         return 0
     path = a.update or a.check
-    with open(path) as fh:
-        doc = fh.read()
-    new = replace_rust_block(doc, table)
-    if a.update:
-        with open(path, "w") as fh:
-            fh.write(new)
-        return 0
-    return _check_or_update(path, new, "the records of the tests in " + a.records,
+    return _update_or_check(path, lambda doc: replace_rust_block(doc, table), bool(a.update),
+                            "the records of the tests in " + a.records,
                             f"python3 -m mdca_tools.validation rust-table {a.records} --update {path}")
 
 
