@@ -927,11 +927,28 @@ def markdown_compact(summary, effects_sizes=None):
     """The tables of docs/validation.md: the figures of every run with the fitted orders, the
     effects (references against the exact trace, the run against the lattice prediction) and
     the lattice prediction continued to small d."""
-    res, orders, runs = summary["results"], summary["orders"], summary["runs"]
-    L = []
-    kinds = [k for k in KINDS if k in res]
+    parts = [runs_table(summary)]
+    parts += [effects_table(summary, kind, effects_sizes) for kind in ("point", "slab") if kind in summary["results"]]
+    parts += [prediction_table(summary, kind) for kind in summary.get("prediction", {})]
+    return "\n".join(parts)
+
+
+def _common_keys(summary, kinds):
+    res = summary["results"]
     rk = sorted(set.intersection(*(set(x["receivers"]) for k in kinds for x in res[k])), key=float)
     pk = sorted(set.intersection(*(set(x["pulse_speed"]) for k in kinds for x in res[k])))
+    return rk, pk
+
+
+def runs_table(summary, kinds=None, receivers=None, speeds=None):
+    """Every run of the study against the exact trace, with the fitted orders, and the
+    pulse-to-pulse speed of the exact traces."""
+    res, orders, runs = summary["results"], summary["orders"], summary["runs"]
+    kinds = [k for k in (kinds or KINDS) if k in res]
+    rk, pk = _common_keys(summary, kinds)
+    rk = [k for k in rk if receivers is None or k in receivers]
+    pk = [k for k in pk if speeds is None or k in speeds]
+    L = []
     head = ["run", "d [mm]", "automata", "steps", "wall [s]", "peak RSS [MB]"]
     head += [f"corr {k} cm" for k in rk] + [f"amp {k} cm" for k in rk] + [f"Δt {k} cm [µs]" for k in rk]
     for k in pk:
@@ -968,70 +985,121 @@ def markdown_compact(summary, effects_sizes=None):
     L.append("")
     ex = {k: res[k][0]["pulse_speed"] for k in kinds}
     for k in pk:
-        L.append(f"Pulse to pulse on the exact traces ({k} cm): "
+        L.append(f"Pulse to pulse on the exact traces ({k} cm), against c_R = {summary['c_R']:.1f} m/s: "
                  + "; ".join(f"{kind} c_ex = {ex[kind][k]['exact']['speed']:.1f} m/s "
-                             f"({ex[kind][k]['exact_measure_vs_cR'] * 100:+.2f} % against c_R)"
+                             f"({ex[kind][k]['exact_measure_vs_cR'] * 100:+.2f} %)"
                              for kind in kinds if kind != "buried") + ".")
     L.append("")
-    # effects
-    for kind in ("point", "slab"):
-        if kind not in res:
-            continue
+    return "\n".join(L)
+
+
+def effects_table(summary, kind, sizes=None):
+    """Each reference (exact trace at the automata, at depth, the lattice filters) against the
+    exact trace, the run, and the run against the lattice prediction."""
+    res = summary["results"]
+    rk, pk = _common_keys(summary, [kind])
+    rows = sorted(res[kind], key=lambda x: -x["d"])
+    if sizes:
+        rows = [x for x in rows if any(abs(x["d"] - e) < 1e-9 for e in sizes)]
+    L = []
+    head = ["d [mm]", f"{kind}: trace"]
+    head += [f"corr {k}" for k in rk] + [f"amp {k}" for k in rk] + [f"Δt {k} [µs]" for k in rk]
+    head += [f"c({k})/c_ex − 1" for k in pk]
+    L.append("| " + " | ".join(head) + " |")
+    L.append("|" + "---|" * len(head))
+    for x in rows:
+        rec = x["receivers"]
+        items = [(REF_LABEL[n], f"{n}_vs_exact", n) for n in REFERENCES if f"{n}_vs_exact" in rec[rk[0]]]
+        items += [("**run**", "vs_exact", "sim"), ("run against the lattice prediction", "vs_lattice", None)]
+        for label, key, psk in items:
+            if key not in rec[rk[0]]:
+                continue
+            row = [f"{x['d'] * 1e3:.4g}", label]
+            row += [f"{rec[k][key]['corr']:.3f}" for k in rk]
+            row += [f"{rec[k][key]['amplitude_ratio']:.3f}" for k in rk]
+            row += [f"{rec[k][key]['arrival_error'] * 1e6:+.2f}" for k in rk]
+            for k in pk:
+                ps = x["pulse_speed"][k]
+                if psk is None:
+                    val = ps["sim"]["speed"] / ps["lattice"]["speed"] - 1 if "lattice" in ps else None
+                else:
+                    val = ps[psk]["speed"] / ps["exact"]["speed"] - 1 if psk in ps else None
+                row += ["—" if val is None else f"{val * 100:+.2f} %"]
+            L.append("| " + " | ".join(row) + " |")
+    L.append("")
+    return "\n".join(L)
+
+
+def prediction_table(summary, kind):
+    """The lattice prediction (the exact trace filtered by the lattice Rayleigh branch)
+    continued to small d, against the exact trace, with its orders."""
+    pr = summary["prediction"][kind]
+    prow = pr["rows"]
+    prk = sorted(prow[0]["receivers"], key=float)
+    ppk = sorted(prow[0]["pulse_speed"])
+    L = []
+    head = ["d [mm]", f"{kind}: lattice prediction"]
+    head += [f"corr {k}" for k in prk] + [f"amp {k}" for k in prk] + [f"Δt {k} [µs]" for k in prk]
+    head += [f"c({k})/c_ex − 1" for k in ppk]
+    L.append("| " + " | ".join(head) + " |")
+    L.append("|" + "---|" * len(head))
+    for x in prow:
+        rec = x["receivers"]
+        row = [f"{x['d'] * 1e3:.4g}", ""]
+        row += [f"{rec[k]['vs_exact']['corr']:.3f}" for k in prk]
+        row += [f"{rec[k]['vs_exact']['amplitude_ratio']:.3f}" for k in prk]
+        row += [f"{rec[k]['vs_exact']['arrival_error'] * 1e6:+.2f}" for k in prk]
+        row += [f"{x['pulse_speed'][k]['error_vs_exact_measure'] * 100:+.2f} %" for k in ppk]
+        L.append("| " + " | ".join(row) + " |")
+    o = pr["orders"]
+    for pkey, label in (("p", "order p, all"), ("p_smallest3", "order p, 3 smallest d")):
+        row = ["", label]
+        row += [_f(o[f"corr@{k}cm"][pkey], ".2f") for k in prk]
+        row += [_f(o[f"amplitude@{k}cm"][pkey], ".2f") for k in prk]
+        row += [_f(o[f"arrival@{k}cm"][pkey], ".2f") for k in prk]
+        row += [_f(o[f"speed@{k}cm"][pkey], ".2f") for k in ppk]
+        L.append("| " + " | ".join(row) + " |")
+    L.append("")
+    return "\n".join(L)
+
+
+def far_table(summary, r="15"):
+    """The larger box: the receiver at r cm against the exact trace and against the lattice
+    prediction, the pulse-to-pulse speeds that end there, and the orders."""
+    res, orders, runs = summary["results"], summary["orders"], summary["runs"]
+    kinds = [k for k in KINDS if k in res]
+    _, pk = _common_keys(summary, kinds)
+    pk = [k for k in pk if k.endswith(f"-{r}")]
+    head = ["run", "d [mm]", "automata", "steps", "wall [s]", "peak RSS [MB]", f"corr {r} cm", f"amp {r} cm",
+            f"Δt {r} cm [µs]"] + [f"c({k} cm)/c_ex − 1" for k in pk]
+    head += [f"run against the lattice prediction at {r} cm: corr, amp, Δt [µs]"]
+    L = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for kind in kinds:
         rows = sorted(res[kind], key=lambda x: -x["d"])
-        if effects_sizes:
-            rows = [x for x in rows if any(abs(x["d"] - e) < 1e-9 for e in effects_sizes)]
-        head = ["d [mm]", f"{kind}: trace"]
-        head += [f"corr {k}" for k in rk] + [f"amp {k}" for k in rk] + [f"Δt {k} [µs]" for k in rk]
-        head += [f"c({k})/c_ex − 1" for k in pk]
-        L.append("| " + " | ".join(head) + " |")
-        L.append("|" + "---|" * len(head))
         for x in rows:
-            rec = x["receivers"]
-            items = [(REF_LABEL[n], f"{n}_vs_exact", n) for n in REFERENCES if f"{n}_vs_exact" in rec[rk[0]]]
-            items += [("**run**", "vs_exact", "sim"), ("run against the lattice prediction", "vs_lattice", None)]
-            for label, key, psk in items:
-                if key not in rec[rk[0]]:
-                    continue
-                row = [f"{x['d'] * 1e3:.4g}", label]
-                row += [f"{rec[k][key]['corr']:.3f}" for k in rk]
-                row += [f"{rec[k][key]['amplitude_ratio']:.3f}" for k in rk]
-                row += [f"{rec[k][key]['arrival_error'] * 1e6:+.2f}" for k in rk]
-                for k in pk:
-                    ps = x["pulse_speed"][k]
-                    if psk is None:
-                        val = ps["sim"]["speed"] / ps["lattice"]["speed"] - 1 if "lattice" in ps else None
-                    else:
-                        val = ps[psk]["speed"] / ps["exact"]["speed"] - 1 if psk in ps else None
-                    row += ["—" if val is None else f"{val * 100:+.2f} %"]
-                L.append("| " + " | ".join(row) + " |")
-        L.append("")
-    # the prediction continued
-    for kind, pr in summary.get("prediction", {}).items():
-        prow = pr["rows"]
-        prk = sorted(prow[0]["receivers"], key=float)
-        ppk = sorted(prow[0]["pulse_speed"])
-        head = ["d [mm]", f"{kind}: lattice prediction"]
-        head += [f"corr {k}" for k in prk] + [f"amp {k}" for k in prk] + [f"Δt {k} [µs]" for k in prk]
-        head += [f"c({k})/c_ex − 1" for k in ppk]
-        L.append("| " + " | ".join(head) + " |")
-        L.append("|" + "---|" * len(head))
-        for x in prow:
-            rec = x["receivers"]
-            row = [f"{x['d'] * 1e3:.4g}", ""]
-            row += [f"{rec[k]['vs_exact']['corr']:.3f}" for k in prk]
-            row += [f"{rec[k]['vs_exact']['amplitude_ratio']:.3f}" for k in prk]
-            row += [f"{rec[k]['vs_exact']['arrival_error'] * 1e6:+.2f}" for k in prk]
-            row += [f"{x['pulse_speed'][k]['error_vs_exact_measure'] * 100:+.2f} %" for k in ppk]
+            m = runs.get(f"{kind}:{x['d'] * 1e3:.4f}", {})
+            v = x["receivers"][r]["vs_exact"]
+            lat = x["receivers"][r].get("vs_lattice")
+            row = [kind, f"{x['d'] * 1e3:.4g}", f"{x['automata']:,}", str(x["steps"]), m.get("wall_s", "—"),
+                   m.get("max_rss_mb", "—"), f"{v['corr']:.3f}", f"{v['amplitude_ratio']:.3f}",
+                   f"{v['arrival_error'] * 1e6:+.2f}"]
+            row += [f"{x['pulse_speed'][k]['error_vs_exact_measure'] * 100:+.2f} %" for k in pk]
+            row += ["—" if lat is None else
+                    f"{lat['corr']:.4f}, {lat['amplitude_ratio']:.3f}, {lat['arrival_error'] * 1e6:+.2f}"]
             L.append("| " + " | ".join(row) + " |")
-        o = pr["orders"]
-        for pkey, label in (("p", "order p, all"), ("p_smallest3", "order p, 3 smallest d")):
-            row = ["", label]
-            row += [_f(o[f"corr@{k}cm"][pkey], ".2f") for k in prk]
-            row += [_f(o[f"amplitude@{k}cm"][pkey], ".2f") for k in prk]
-            row += [_f(o[f"arrival@{k}cm"][pkey], ".2f") for k in prk]
-            row += [_f(o[f"speed@{k}cm"][pkey], ".2f") for k in ppk]
-            L.append("| " + " | ".join(row) + " |")
-        L.append("")
+        o = orders[kind]
+        row = [kind, f"order p, {rows[0]['d'] * 1e3:.3g}–{rows[min(2, len(rows) - 1)]['d'] * 1e3:.3g} mm",
+               "", "", "", "", _f(o[f"corr@{r}cm"]["p"], ".2f"), _f(o[f"amplitude@{r}cm"]["p"], ".2f"),
+               _f(o[f"arrival@{r}cm"]["p"], ".2f")]
+        row += [_f(o[f"speed@{k}cm"]["p"], ".2f") for k in pk] + [""]
+        L.append("| " + " | ".join(row) + " |")
+    L.append("")
+    ex = {k: res[k][0]["pulse_speed"] for k in kinds}
+    L.append(f"Pulse to pulse on the exact traces, against c_R = {summary['c_R']:.1f} m/s: "
+             + "; ".join(f"{kind} ({k} cm) c_ex = {ex[kind][k]['exact']['speed']:.1f} m/s "
+                         f"({ex[kind][k]['exact_measure_vs_cR'] * 100:+.2f} %)"
+                         for kind in kinds if kind != "buried" for k in pk) + ".")
+    L.append("")
     return "\n".join(L)
 
 
@@ -1136,9 +1204,10 @@ def read_manifest(results):
 
 
 def analyse_all(results, manifest=None, radii=None, with_lattice=True, cache_name="exact_cache.npz",
-                branch=None):
+                branch=None, predict=True):
     """Analyse every run of the manifest (default RESULTS/runs.tsv; the last row per kind and
-    size wins). Returns (summary, traces)."""
+    size wins). Returns (summary, traces). predict=False skips the lattice prediction continued
+    to small d (the runs' own lattice references are kept)."""
     rows = manifest if manifest is not None else read_manifest(results)
     latest = {}
     for m in rows:
@@ -1164,7 +1233,7 @@ def analyse_all(results, manifest=None, radii=None, with_lattice=True, cache_nam
         traces[(kind, run.d)] = tr
         cache.save()
     prediction = {}
-    if branch is not None and mat is not None:
+    if predict and branch is not None and mat is not None:
         for kind, line in (("point", False), ("slab", True)):
             if kind in out:
                 rr = sorted({float(k) / 100 for x in out[kind] for k in x["receivers"]})

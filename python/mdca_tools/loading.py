@@ -100,6 +100,17 @@ def theory_modulus(f, dg):
     return "λ+2G", lam + 2 * G
 
 
+def column_slope(G, lam, layers):
+    """The exact static slope σ/ε of a cubic lattice column of `layers` layers in uniaxial
+    strain, from the law: every axial bond carries σ_b = 2G e_b + (λ/2)(εv_i + εv_j), with εv
+    of an automaton the mean strain of its two axial bonds, and half the strain of its one
+    bond in an end layer (docs/output.md). The end layers soften it below λ + 2G."""
+    n = layers - 1
+    a = np.diag(np.full(n, 2 * G + lam / 2)) + np.diag(np.full(n - 1, lam / 4), 1) \
+        + np.diag(np.full(n - 1, lam / 4), -1)
+    return float(n / np.linalg.solve(a, np.ones(n)).sum())
+
+
 def poisson_theory(f):
     return material.from_file(f)["nu"]
 

@@ -323,9 +323,12 @@ def loading_rows(results):
             k = loading.fit_slope(dg["strain"], dg["stress"])
             note = f"{name} of the file's material; gauge {dg['gauge_length'] * 1e3:.2f} mm between layer centres"
             if n == "uniaxial_strain":
-                note += "; the 12-layer lattice column's exact static slope is 270.20 GPa (end layers, docs/output.md)"
+                c = material.from_file(f)
+                layers = round(dg["gauge_length"] / float(f["particles/automata"].attrs["size"])) + 1
+                note += (f"; the {layers}-layer lattice column's exact static slope is "
+                         f"{loading.column_slope(c['G'], c['lam'], layers) / 1e9:.2f} GPa (end layers, docs/output.md)")
             if dg["kind"] == "shear" and name != "2G":
-                note += "; the grips' boundary layers stiffen the diagram by about G·0.6/(layers − 1)"
+                note += "; the grips' boundary layers stiffen the diagram by G·c/(layers − 1) (tests/experiments.rs)"
             rows.append(_row(claim, n, k, val, "Pa", note=note))
             inner = loading.interior_shear(f, dg)
             if inner is not None:
@@ -366,10 +369,10 @@ def rotation_rows(results):
             k0, k1 = len(t) // 4, len(t) - 1
             speed = (peak(w[k1]) - peak(w[k0])) / (t[k1] - t[k0])
             rows.append(_row(claim, "rotation_wave_plane", speed, c4, "m/s",
-                             note="lattice group velocity of the 12.5 d pulse: 0.97–1 c4"))
+                             note="the pulse runs at the lattice group velocity, below c4 (tests/rotation_waves.rs)"))
             rows.append(_row("plane rotation wave keeps its sign: opposite lobe / peak at the last sample",
                              "rotation_wave_plane", float(-w[k1].min() / w[k1].max()), 0.0,
-                             note="the exact lattice chain gives 0.121 (lattice dispersion); tests/rotation_waves.rs"))
+                             note="lattice dispersion: the exact lattice chain has the same lobe (tests/rotation_waves.rs)"))
     fn = os.path.join(results, "rotation_wave_spherical.h5")
     claim = "spherical rotation wave: zones of alternating sign (opposite zone / peak)"
     if not os.path.exists(fn):
@@ -387,7 +390,7 @@ def rotation_rows(results):
             rows.append(_row(claim, "rotation_wave_spherical", float(-w.min() / w.max()), None,
                              note=f"FCC, c_b = G/100; {changes} sign changes along the rotation axis (|ω| > 10 % of the peak); "
                                   "NOT REPRODUCED as the paper's effect: the dispersion-only case (cubic, c_t = c_b) "
-                                  "also has such zones, and the 2 µs pulse (6 d) cannot separate them"))
+                                  "also has such zones, and the 2 µs pulse, a few automata long, cannot separate them"))
     return rows
 
 
@@ -558,6 +561,22 @@ def runs_table(env):
     return "\n".join(out) + "\n"
 
 
+STEEL_HEADER = ("<!-- BEGIN paper-steel: generated from the material of scenarios/lamb.toml "
+                "(mdca_tools.material, mdca_tools.rayleigh) by the full-table command -->")
+
+
+def paper_steel(scenario=None):
+    """The paper's material and its derived constants, from the scenario text."""
+    scenario = scenario or os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
+                                        "scenarios", "lamb.toml")
+    with open(scenario, "rb") as fh:
+        c = material.constants(tomllib.load(fh)["material"])
+    cr = rayleigh_speed(c["vp"], c["vs"])
+    return (f"ρ = {c['rho']:g} kg/m³, vp = {c['vp']:g} m/s, vs = {c['vs']:g} m/s, so G = {c['G'] / 1e9:.2f} GPa, "
+            f"λ + 2G = {(c['lam'] + 2 * c['G']) / 1e9:.2f} GPa, E = {c['E'] / 1e9:.2f} GPa, ν = {c['nu']:.4f}, "
+            f"c_R = {cr:.1f} m/s.\n")
+
+
 def full_table_main(argv):
     ap = argparse.ArgumentParser(prog="python3 -m mdca_tools.validation full-table",
                                  description="The tables of the full-size runs in docs/validation.md.")
@@ -572,6 +591,7 @@ def full_table_main(argv):
 
     def transform(doc):
         doc = replace_block(doc, "full-size", FULL_HEADER, to_markdown(env["rows"]))
+        doc = replace_block(doc, "paper-steel", STEEL_HEADER, paper_steel())
         return replace_block(doc, "full-size-runs", RUNS_HEADER, runs_table(env))
     return _update_or_check(path, transform, bool(a.update), a.envelope,
                             f"python3 -m mdca_tools.validation full-table {a.envelope} --update {path}")

@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from mdca_tools import material, validation
+from record import record
 
 REPO = Path(__file__).resolve().parents[2]
 MDCA = Path(os.environ.get("MDCA_BIN", REPO / "target" / "release" / "mdca"))
@@ -38,3 +39,6 @@ def test_2d_lamb_shear_speed(tmp_path, name, factor, other):
     c = factor * VS
     assert abs(r["speed"] / c - 1) < 0.02, f"{name}: S at 45° {r['speed']:.1f} m/s, theory {c:.1f} m/s"
     assert abs(r["speed"] / (other * VS) - 1) > 0.2, f"{name}: S at 45° {r['speed']:.1f} m/s"
+    record(f"lamb-2d.{name}", f"2D Lamb ({name}): S speed at 45°, line-source pulse delay",
+           r["speed"], c, "vs with rotation, √2·vs without (long-wave limit)", "m/s", 0.02,
+           "a bound, not derived: no dispersion model of the 2D close packing at this pulse")

@@ -27,6 +27,7 @@ from scipy.integrate import quad
 
 from mdca_tools import lamb_convergence as lc
 from mdca_tools.lamb import lamb_sine_dome_surface_w
+from record import record
 
 REPO = Path(__file__).resolve().parents[2]
 MDCA = Path(os.environ.get("MDCA_BIN", REPO / "target" / "release" / "mdca"))
@@ -187,6 +188,15 @@ def test_coarse_runs_give_every_figure(coarse):
     assert o["p"] > 0 and o["p"] == pytest.approx(o["pairwise"][0])
 
 
+def test_the_report_tables_of_the_coarse_runs(coarse):
+    # the tables of docs/validation.md (mdca_tools.convergence_record) from the same summary
+    compact = lc.markdown_compact(coarse)
+    assert "| point | 5 | " in compact and "| point | 3.333 | " in compact
+    assert "| 5 | **run** | " in compact and "run against the lattice prediction" in compact
+    assert "order p, all" in compact   # the prediction continued to small d
+    assert lc.markdown(coarse).count("\n") > 10
+
+
 # ------------------------------------------- the law at the surface (slab) ---
 
 LAWS = {"paper": [],
@@ -202,40 +212,53 @@ def slab_laws(tmp_path_factory):
         folder = tmp_path_factory.mktemp(name)
         rows = [lc.run_case(MDCA, REPO / "scenarios", "slab", 2.5e-3, str(folder / "slab.h5"), lc.BOXES["near"],
                             extra=sets)]
-        summary, _ = lc.analyse_all(str(folder), manifest=rows, radii=[0.05, 0.10], with_lattice=False)
+        summary, _ = lc.analyse_all(str(folder), manifest=rows, radii=[0.05, 0.10], predict=False)
         out[name] = summary
     return out
 
 
 def test_completed_surface_and_bar_moduli_cut_the_rayleigh_error(slab_laws):
     # The plane Rayleigh pulse of the slab at d = 2.5 mm against Lamb's exact 2D solution. The
-    # Bloch model of the half-space (lattice_dispersion.sc_surface_branch, an independent model)
-    # predicts, for the paper's law -> completed surface with bar moduli, 1 - corr at 5 cm
-    # 0.156 -> 0.028 (5.5x), at 10 cm 0.382 -> 0.097 (3.9x) and the pulse-speed excess 5.1 ->
-    # 1.4 % (3.6x) (docs/validation.md); the runs must show at least 70 % of each factor.
+    # Bloch model of the half-space (lattice_dispersion.sc_surface_branch, an independent model:
+    # the exact trace filtered by the surface branch of each law) predicts by how much the
+    # completed surface with bar moduli cuts 1 - corr at 5 and 10 cm and the pulse-speed excess;
+    # the runs must show at least 70 % of each predicted factor. The 30 %: the model leaves out
+    # the coupling to bulk modes at kd >~ 1, which it cannot bound; each 1 - corr of a run may
+    # differ from its model by up to about 15 % at this d, so a ratio of two by about 30 % (a
+    # bound, not derived). A law that did not change the branch would give a factor of 1.
     res = {k: v["results"]["slab"][0] for k, v in slab_laws.items()}
     assert slab_laws["completed_bar"]["law"]["surface"] == "completed"
     assert slab_laws["completed_bar"]["law"]["c_b"] == pytest.approx(
         MAT.G * (3 * MAT.lam + 2 * MAT.G) / (MAT.lam + MAT.G) / 12, rel=1e-9)
 
-    def err(name, r):
-        return 1 - res[name]["receivers"][r]["vs_exact"]["corr"]
+    def err(name, r, key="vs_exact"):
+        return 1 - res[name]["receivers"][r][key]["corr"]
 
-    def speed(name):
-        return next(iter(res[name]["pulse_speed"].values()))["error_vs_exact_measure"]
+    def speed(name, trace="sim"):
+        ps = next(iter(res[name]["pulse_speed"].values()))
+        return ps[trace]["speed"] / ps["exact"]["speed"] - 1
 
-    assert err("paper", "5") / err("completed_bar", "5") > 0.7 * 5.5
-    assert err("paper", "10") / err("completed_bar", "10") > 0.7 * 3.9
-    assert speed("paper") / speed("completed_bar") > 0.7 * 3.6
+    for what, run, model in (
+            ("1 − corr at 5 cm", err("paper", "5") / err("completed_bar", "5"),
+             err("paper", "5", "lattice_vs_exact") / err("completed_bar", "5", "lattice_vs_exact")),
+            ("1 − corr at 10 cm", err("paper", "10") / err("completed_bar", "10"),
+             err("paper", "10", "lattice_vs_exact") / err("completed_bar", "10", "lattice_vs_exact")),
+            ("pulse-speed excess", speed("paper") / speed("completed_bar"),
+             speed("paper", "lattice") / speed("completed_bar", "lattice"))):
+        assert model > 2 and run > 0.7 * model, (what, run, model)
+        record(f"lamb-convergence.slab-law-gain.{what.split(' at ')[-1].replace(' ', '-').replace('−', '')}",
+               f"slab, d = 2.5 mm: paper law over completed surface with bar moduli, {what}",
+               run, model, "Bloch model of each law's surface branch (the exact 2D trace filtered)", "", 0.3,
+               "the run must show at least 70 % of the predicted factor")
     assert speed("completed_bar") > 0   # still fast: the residual dispersion of the lattice
 
 
 def test_the_lamb_trace_converges_in_dt_at_second_order(tmp_path):
     # Velocity Verlet is second order in Δt: the slab's surface trace at 5 cm (d = 2.5 mm)
     # at courant 0.2 and 0.1 against courant 0.05 must differ in the ratio
-    # (0.2² − 0.05²)/(0.1² − 0.05²) = 5 (allow 3.5-6.5), and the Δt error at the default
+    # (0.2² − 0.05²)/(0.1² − 0.05²) = 5 (allow 3.5-6.5: the reference at 0.05 is itself in error), and the Δt error at the default
     # courant 0.2 must be small against the spatial error of this d (1 - corr = 0.18 at 5 cm,
-    # docs/validation.md): below 2 % of the peak. Measured: ratio 4.74, 0.24 % of the peak.
+    # docs/validation.md): below 2 % of the peak.
     if not MDCA.is_file():
         pytest.skip(f"mdca binary not found at {MDCA}")
     traces = {}
@@ -253,3 +276,6 @@ def test_the_lamb_trace_converges_in_dt_at_second_order(tmp_path):
     ratio = err[0.2] / err[0.1]
     assert 3.5 < ratio < 6.5, (err, ratio)
     assert err[0.2] / peak < 0.02, err[0.2] / peak
+    record("lamb-convergence.dt-order", "slab surface trace at 5 cm: Δt error ratio, courant 0.2 over 0.1",
+           ratio, 5.0, "second-order integrator: (0.2² − 0.05²)/(0.1² − 0.05²)", "", 0.3,
+           f"Δt error at courant 0.2: {err[0.2] / peak * 100:.2f} % of the peak (bound 2 %)")

@@ -22,6 +22,7 @@ What is asserted, and why:
 import pytest
 
 from lamb_runs import MDCA, reduced_lamb
+from record import record
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -46,3 +47,7 @@ def test_fcc_and_cubic_converge_to_the_same_response(what, factor):
     assert abs(fine) * factor < abs(coarse), (
         f"{what}: FCC − cubic is {coarse:.3e} at d = 5 mm and {fine:.3e} at 2.5 mm "
         f"(must shrink by {factor})")
+    record(f"lamb-packing.{what.replace(' ', '-').replace('_', '')}",
+           f"reduced Lamb, FCC − cubic ({what}): the difference at d = 2.5 mm over that at 5 mm",
+           abs(fine / coarse), 0.0, "the same isotropic long-wave limit (the difference must vanish)", "",
+           1 / factor, "second order in kd would give 0.25")

@@ -75,6 +75,7 @@ import math
 import pytest
 
 from lamb_runs import MDCA, reduced_lamb
+from record import record
 
 D = 2.5e-3
 
@@ -101,26 +102,42 @@ def test_p_peak_on_axis():
         p, "peak_radius", "peak_predicted", "peak_exact_continuum", "peak_theory")
     assert abs(p["peak_amplitude"] / p["peak_amplitude_predicted"] - 1) <= 0.03, _report(
         p, "peak_amplitude", "peak_amplitude_predicted")
+    record("lamb-reduced.p-peak-radius", "reduced Lamb (cubic, d = 2.5 mm, 20 µs): P peak radius on the axis",
+           p["peak_radius"], p["peak_predicted"], "exact half-space axis solution with the sc P-branch dispersion",
+           "m", 0.2 * D / p["peak_predicted"],
+           f"continuum far field vp(t − T/2) = {p['peak_theory'] * 1e3:.2f} mm; tolerance 0.2 d")
+    record("lamb-reduced.p-peak-amplitude", "reduced Lamb: P peak amplitude on the axis",
+           p["peak_amplitude"], p["peak_amplitude_predicted"],
+           "exact half-space axis solution with the sc P-branch dispersion", "m", 0.03,
+           "parabola through a 12 d pulse sampled at d: about 1 %")
 
 
 def test_p_leading_edge():
     p = _result("independent")["p_axis"]
     assert abs(p["leading_edge"] - p["leading_edge_predicted"]) <= 0.2 * D, _report(
         p, "leading_edge", "leading_edge_predicted", "leading_edge_theory")
+    record("lamb-reduced.p-leading-edge", "reduced Lamb: P front (5 % leading edge) on the axis",
+           p["leading_edge"], p["leading_edge_predicted"],
+           "exact half-space axis solution with the sc P-branch dispersion (Airy precursor)", "m",
+           0.2 * D / p["leading_edge_predicted"], f"continuum vp·t = {p['leading_edge_theory'] * 1e3:.2f} mm")
 
 
-def _check_s(res, c_expected):
+def _check_s(res, c_expected, case):
     s = res["s_ray"]
     assert abs(s["lattice_speed"] / c_expected - 1) < 1e-3, _report(s, "lattice_speed")
     tol = 0.2 * D + 2 * abs(s["near_field_shift_fullspace"])
     assert abs(s["peak_radius"] - s["peak_predicted"]) <= tol, _report(
         s, "peak_radius", "peak_predicted", "peak_theory", "near_field_shift_fullspace")
+    record(f"lamb-reduced.s-peak-radius-{case}", f"reduced Lamb, {case}: S peak radius at 45°",
+           s["peak_radius"], s["peak_predicted"], "lattice long-wave speed with the sc SV-branch dispersion",
+           "m", tol / s["peak_predicted"],
+           f"continuum c(t − T/2) = {s['peak_theory'] * 1e3:.2f} mm; tolerance 0.2 d + twice the Stokes near field")
     return s
 
 
 def test_s_peak_at_45_degrees():
     res = _result("independent")
-    _check_s(res, res["vs"])
+    _check_s(res, res["vs"], "own rotation")
 
 
 def test_rayleigh_peak_position():
@@ -128,24 +145,36 @@ def test_rayleigh_peak_position():
     lo, hi = su["peak_band_predicted"]
     assert lo <= su["peak_x"] <= hi, _report(
         su, "peak_x", "peak_x_predicted", "peak_band_predicted", "peak_x_exact")
+    record("lamb-reduced.rayleigh-peak-x", "reduced Lamb: Rayleigh peak position on the surface",
+           su["peak_x"], su["peak_x_predicted"], "exact Lamb trace filtered by the sc surface branch (Bloch model)",
+           "m", max(hi - su["peak_x_predicted"], su["peak_x_predicted"] - lo) / su["peak_x_predicted"],
+           f"exact continuum {su['peak_x_exact'] * 1e3:.2f} mm; band: the prediction within 10 % of its maximum")
 
 
 def test_rayleigh_amplitude():
     su = _result("independent")["surface"]
     assert abs(su["amplitude_ratio_predicted"] - 1) <= 0.2, _report(
         su, "peak_value", "peak_value_predicted", "peak_value_exact")
+    record("lamb-reduced.rayleigh-amplitude", "reduced Lamb: Rayleigh peak u_z on the surface",
+           su["peak_value"], su["peak_value_predicted"],
+           "exact Lamb trace filtered by the sc surface branch (Bloch model)", "m", 0.2,
+           f"a bound, not derived (bulk-mode coupling is not modelled); exact continuum "
+           f"{su['peak_value_exact'] * 1e9:.1f} nm")
 
 
 def test_surface_trace_shape():
     su = _result("independent")["surface"]
     assert su["rms_norm_predicted"] <= 0.1, _report(su, "rms_norm_predicted", "rms_norm", "rms_exact_norm")
+    record("lamb-reduced.rayleigh-rms", "reduced Lamb: RMS of run − prediction on the surface / predicted peak",
+           su["rms_norm_predicted"], 0.0, "exact Lamb trace filtered by the sc surface branch (Bloch model)", "",
+           0.1, f"a bound, not derived; against the exact continuum trace {su['rms_norm']:.3f}")
 
 
 # ------------------------------------------------------------- no rotation ---
 
 def test_no_rotation_s_at_sqrt2_vs():
     res = _result("none")
-    s = _check_s(res, math.sqrt(2) * res["vs"])
+    s = _check_s(res, math.sqrt(2) * res["vs"], "no rotation")
     # and clearly not at vs: the paper's finding
     assert s["speed_measured"] / res["vs"] > 1.35, _report(s, "speed_measured")
 
@@ -156,3 +185,7 @@ def test_no_rotation_no_rayleigh_pulse():
     assert su["max_abs_in_rayleigh_support"] <= 0.1 * peak, _report(
         su, "max_abs_in_rayleigh_support", "peak_value_exact")
     assert su["rms_norm"] >= 0.9 * su["rms_exact_norm"], _report(su, "rms_norm", "rms_exact_norm")
+    record("lamb-reduced.no-rotation-no-rayleigh", "reduced Lamb, no rotation: max |u_z| on the Rayleigh support / exact peak",
+           su["max_abs_in_rayleigh_support"] / peak, 0.0,
+           "secular equation of the no-rotation continuum: no real root (no Rayleigh wave)", "", 0.1,
+           "body waves only")

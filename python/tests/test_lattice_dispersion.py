@@ -8,6 +8,7 @@ import pytest
 from mdca_tools import rayleigh_speed
 from mdca_tools.lattice_dispersion import (
     dispersed_pulse, dispersed_source, sc_branch, sc_stiffness, sc_surface_branch, sine_dome_spectrum)
+from record import record
 
 VP, VS, RHO = 5950.0, 3190.0, 7800.0
 G = RHO * VS**2
@@ -93,6 +94,9 @@ def test_surface_branch():
     w, uz = sc_surface_branch(s, D, RHO, G, LAM, "independent", top_uz=True)
     c = w / (s / D) / cR
     assert abs(c[0] - 1) < 3e-3  # the lattice free surface has the continuum Rayleigh speed
+    record("lattice-dispersion.surface-branch-long-waves", "Bloch model, sc surface branch at kd = 0.05: c/c_R",
+           c[0], 1.0, "Rayleigh speed of the continuum (secular equation)", "", 3e-3,
+           f"c/c_R = {c[1]:.4f} at kd = 0.52, {c[2]:.4f} at kd = 1")
     assert c[1] > 1.04 and c[2] > 1.1  # faster short waves, like the shear branch
     # mass-normalised mode: |phi_z|^2 m ~ kd at long waves (depth extent ~ 1/k)
     assert abs(uz[0] * RHO * D**3 / s[0] - 0.29) < 0.01
@@ -116,6 +120,10 @@ def test_completed_surface_makes_the_rayleigh_branch_second_order():
         fit[surface] = np.linalg.lstsq(np.vstack([s, s**2, s**3]).T, err[surface], rcond=None)[0]
     assert 0.012 < fit["paper"][0] < 0.025
     assert abs(fit["completed"][0]) < 0.02 * fit["paper"][0]
+    record("lattice-dispersion.completed-surface-first-order-term",
+           "Bloch model, sc surface branch, completed surface: first-order term a of c/c_R − 1",
+           fit["completed"][0], 0.0, "a second-order branch has a = 0", "", 0.02 * fit["paper"][0],
+           f"paper surface: a = {fit['paper'][0]:.4f}; fit a s + b s² + c s³ over kd = 0.025–0.2")
     # the relative error of the completed branch falls like s^2: (c/c_R - 1)/s halves with s
     e = err["completed"] / s
     assert e[1] / e[0] == pytest.approx(2.0, rel=0.05) and e[2] / e[1] == pytest.approx(2.0, rel=0.05)
@@ -136,3 +144,8 @@ def test_bar_moduli_remove_most_of_the_second_order_rayleigh_term():
     assert 0.1 < fit["disc"][1] < 0.25
     assert abs(fit["bar"][1]) < 0.1 * fit["disc"][1]
     assert fit["bar"][0] > 0.5 * fit["disc"][0]
+    record("lattice-dispersion.bar-moduli-second-order-term",
+           "Bloch model, sc surface branch, bar moduli: second-order term b of c/c_R − 1",
+           fit["bar"][1], 0.0, "a branch without the curvature stiffness has b = 0", "", 0.1 * fit["disc"][1],
+           f"disc moduli (c_b = G): b = {fit['disc'][1]:.3f}; a = {fit['disc'][0]:.4f} (disc), "
+           f"{fit['bar'][0]:.4f} (bar); fit a s + b s² over kd = 0.1–0.4")

@@ -12,9 +12,10 @@ import h5py
 import numpy as np
 import pytest
 
-from mdca_tools import figures, loading, validation
+from mdca_tools import figures, loading, material, validation
 from mdca_tools.lamb import lamb_sine_dome_surface_w
 from mdca_tools.rayleigh import rayleigh_speed
+from record import record
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("MDCA_BIN", ROOT / "target/release/mdca"))
@@ -224,18 +225,22 @@ def test_uniaxial_strain_run_slope(tmp_path):
         dg = loading.diagram(f)
         name, val = loading.theory_modulus(f, dg)
         k = loading.fit_slope(dg["strain"], dg["stress"])
-    assert name == "λ+2G" and val == pytest.approx(276.14e9, rel=1e-3)
-    # The exact static slope of the 12-layer lattice column, from the law: every axial bond
-    # carries the same stress σ_b = 2G e_b + (λ/2)(εv_i + εv_j), with εv of an automaton the
-    # mean strain of its two axial bonds, and half the strain of its one bond at the ends
-    # (docs/output.md): 270.2002 GPa against λ + 2G = 276.14 GPa.
-    n = 11  # bonds between the 12 layers
-    a = np.diag(np.full(n, 2 * G + LAM / 2)) + np.diag(np.full(n - 1, LAM / 4), 1) + np.diag(np.full(n - 1, LAM / 4), -1)
-    exact = n / np.linalg.solve(a, np.ones(n)).sum()
-    assert exact == pytest.approx(270.2002e9, rel=1e-6)
+        mat = material.from_file(f)
+    assert name == "λ+2G" and val == pytest.approx(mat["lam"] + 2 * mat["G"], rel=1e-12)
+    G, LAM = mat["G"], mat["lam"]
+    # The exact static slope of the 12-layer lattice column, from the law (loading.column_slope):
+    # a tridiagonal system over the 11 axial bonds, solved here once more by hand for the first
+    # and last bonds' share: an end layer has one bond, so the column is softer than λ + 2G.
+    exact = loading.column_slope(G, LAM, 12)
+    assert exact < (LAM + 2 * G) * (1 - 0.01)
+    two = loading.column_slope(G, LAM, 2)   # one bond, εv = e/2 at both ends: σ = (2G + λ/2) e
+    assert two == pytest.approx(2 * G + LAM / 2, rel=1e-12)
     # The quasi-static error of the run is not derived (measured 6e-6); 1e-4 still fails for
     # a law whose end layers were 0.5 % off, as the end layers soften the column by 2 %.
     assert k == pytest.approx(exact, rel=1e-4)
+    record("loading.uniaxial-strain-column", "uniaxial strain run (12 layers): slope of the loading diagram",
+           k, exact, "exact static slope of the 12-layer lattice column (loading.column_slope)", "Pa", 1e-4,
+           f"continuum λ + 2G = {(LAM + 2 * G) / 1e9:.2f} GPa: the end layers have one bond each")
 
 
 def test_line_source_peak_delay():
@@ -296,13 +301,15 @@ def test_full_table_from_the_record_of_the_runs(tmp_path):
     assert env["commit"] and env["date"].endswith("UTC")
     doc = tmp_path / "doc.md"
     doc.write_text("a\n<!-- BEGIN full-size-runs -->\nold\n<!-- END full-size-runs -->\nb\n"
-                   "<!-- BEGIN full-size -->\nold\n<!-- END full-size -->\nc\n")
+                   "<!-- BEGIN full-size -->\nold\n<!-- END full-size -->\nc\n"
+                   "<!-- BEGIN paper-steel -->\nold\n<!-- END paper-steel -->\n")
     args = ["full-table", str(tmp_path / "full-size.json")]
     assert validation.main(args + ["--check", str(doc)]) == 1
     assert validation.main(args + ["--update", str(doc)]) == 0
     text = doc.read_text()
     assert "old" not in text and "| lamb | full | — | 39.0 s (ok) |" in text
     assert "| P peak on the axis | lamb | 217.9 mm | 223.1 mm | -2.33 % |" in text and "pending" in text
+    assert "vs = 3190 m/s, so G = 79.37 GPa" in text and "c_R = 2957.6 m/s" in text   # scenarios/lamb.toml
     assert validation.main(args + ["--check", str(doc)]) == 0
     doc.write_text(text.replace("217.9 mm", "218.0 mm"))  # a hand edit of a generated number
     assert validation.main(args + ["--check", str(doc)]) == 1
