@@ -18,6 +18,7 @@ pub mod messages;
 pub mod observables;
 pub mod output;
 pub mod probes;
+pub mod provenance;
 pub mod report;
 pub mod rotation;
 pub mod run;

@@ -21,7 +21,9 @@ use std::time::Instant;
 macro_rules! say {
     ($($arg:tt)*) => {{
         use std::io::Write as _;
-        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+        let line = format!($($arg)*);
+        let _ = writeln!(std::io::stdout().lock(), "{line}");
+        log_line(&line);
     }};
 }
 
@@ -29,8 +31,32 @@ macro_rules! say {
 macro_rules! warn {
     ($($arg:tt)*) => {{
         use std::io::Write as _;
-        let _ = writeln!(std::io::stderr().lock(), $($arg)*);
+        let line = format!($($arg)*);
+        let _ = writeln!(std::io::stderr().lock(), "{line}");
+        log_line(&line);
     }};
+}
+
+/// The file of `--log`: every line of `say!` and `warn!` is appended to it as well.
+static LOG_FILE: std::sync::OnceLock<std::sync::Mutex<std::fs::File>> = std::sync::OnceLock::new();
+
+fn log_line(line: &str) {
+    use std::io::Write as _;
+    if let Some(f) = LOG_FILE.get()
+        && let Ok(mut f) = f.lock()
+    {
+        let _ = writeln!(f, "{line}");
+    }
+}
+
+fn open_log(path: &Path) -> Result<(), Failure> {
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(|e| Failure::BadInput(format!("--log `{}`: {e}", path.display())))?;
+    let _ = LOG_FILE.set(std::sync::Mutex::new(f));
+    Ok(())
 }
 
 /// Largest scenario file read (a TOML text of this size is far beyond any real scenario).
@@ -70,6 +96,9 @@ enum Command {
         /// No progress output.
         #[arg(short, long)]
         quiet: bool,
+        /// Append the log lines (start, progress, summary, errors) to this file as well.
+        #[arg(long, value_name = "FILE")]
+        log: Option<PathBuf>,
     },
     /// Validate a scenario and print everything derived from it; writes nothing.
     Check {
@@ -291,6 +320,10 @@ fn cmd_run(
     }
     if !quiet {
         warn!(
+            "mdca: {}",
+            mdca::provenance::Provenance::now(rayon::current_num_threads()).line()
+        );
+        warn!(
             "mdca: {} automata, {} bonds, {} steps of {:.4e} s, {} threads -> {}",
             built.sim.sys.n_real,
             built.sim.sys.n_bonds(),
@@ -328,7 +361,12 @@ fn cmd_run(
     if !quiet {
         say!("{}", report.performance_line());
         say!("{}", report.counters);
-        say!("wrote {} frames to {}", report.frames, file.display());
+        say!(
+            "wrote {} frames to {}; ended {}",
+            report.frames,
+            file.display(),
+            mdca::provenance::utc_now()
+        );
         if !matches!(report.outcome, Outcome::Unstable(_)) {
             say!("{}", report.balance.line(report.dimension == 2));
         }
@@ -470,7 +508,11 @@ fn main() -> ExitCode {
             set,
             force,
             quiet,
-        } => cmd_run(&scenario, output, threads, &set, force, quiet),
+            log,
+        } => match log.as_deref().map(open_log).transpose() {
+            Ok(_) => cmd_run(&scenario, output, threads, &set, force, quiet),
+            Err(e) => Err(e),
+        },
         Command::Check { scenario, set } => cmd_check(&scenario, &set),
         Command::Bench {
             quick,

@@ -66,17 +66,10 @@ pub fn derived_constants(setup: &Setup, built: &Built) -> Vec<(String, f64, Stri
         ("dt", setup.dt, "s"),
         ("dt_stability_limit", built.stability.dt_limit(), "s"),
         ("dt_stability_limit_damped", built.dt_limit_damped, "s"),
-        ("observables_every", setup.observables_every as f64, ""),
         ("end_time", setup.end_time(), "s"),
-        ("steps", setup.steps as f64, ""),
-        ("output_every", setup.output.every as f64, ""),
-        ("automata", sys.n_real as f64, ""),
-        ("bonds", sys.n_bonds() as f64, ""),
-        ("ghosts", sys.ghosts.len() as f64, ""),
     ];
     if let Some(plane) = setup.plane {
         let lam = m.normal_law_lambda(Some(plane));
-        v.push(("dimension_of_model", 2.0, ""));
         v.push(("normal_law_lambda", lam, "Pa"));
         v.push(("in_plane_p_wave_modulus", lam + 2.0 * m.shear_modulus, "Pa"));
         v.push((
@@ -423,6 +416,23 @@ pub fn frame_count(setup: &Setup) -> u64 {
     setup.steps / every + 1 + u64::from(!setup.steps.is_multiple_of(every))
 }
 
+/// The counts of /parameters/derived, stored as integers.
+pub fn derived_counts(setup: &Setup, built: &Built) -> Vec<(String, i64)> {
+    let sys = &built.sim.sys;
+    let mut v = vec![
+        ("observables_every", setup.observables_every as i64),
+        ("steps", setup.steps as i64),
+        ("output_every", setup.output.every as i64),
+        ("automata", sys.n_real as i64),
+        ("bonds", sys.n_bonds() as i64),
+        ("ghosts", sys.ghosts.len() as i64),
+    ];
+    if setup.plane.is_some() {
+        v.push(("dimension_of_model", 2));
+    }
+    v.into_iter().map(|(k, n)| (k.to_string(), n)).collect()
+}
+
 /// The metadata written once into the output file.
 pub fn run_metadata(text: &ScenarioText, setup: &Setup, built: &Built) -> RunMetadata {
     let sys = &built.sim.sys;
@@ -450,6 +460,8 @@ pub fn run_metadata(text: &ScenarioText, setup: &Setup, built: &Built) -> RunMet
         scenario_effective: text.effective.clone(),
         overrides: text.overrides.clone(),
         constants: derived_constants(setup, built),
+        counts: derived_counts(setup, built),
+        provenance: crate::provenance::Provenance::now(rayon::current_num_threads()),
         settings: settings(setup, built),
         series: built.samplers.iter().map(|s| s.layout.clone()).collect(),
     }

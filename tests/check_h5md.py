@@ -12,6 +12,7 @@ Prints a short summary and exits 0 when everything holds; prints every failed ch
 exits 1 otherwise (2 when the arguments or imports are wrong).
 """
 
+import re
 import sys
 
 try:
@@ -161,6 +162,30 @@ def validate(c, f, path, scenario_path, scenario_text):
         f"/parameters@status is {status!r} ({as_str(params.attrs.get('status_message', ''))}), "
         "expected 'completed'",
     )
+    # counts are integers
+    for name in ("automata", "bonds", "steps", "output_every", "observables_every", "ghosts"):
+        c.check(np.issubdtype(derived[name].dtype, np.integer),
+                f"/parameters/derived/{name} is {derived[name].dtype}, expected an integer")
+    # provenance (docs/output.md)
+    prov = params.get("provenance")
+    if c.check(prov is not None, "/parameters/provenance is missing"):
+        a = prov.attrs
+        for name in ("mdca_version", "git_commit", "command_line", "host", "start_utc", "end_utc",
+                     "hdf5_version"):
+            c.check(name in a, f"/parameters/provenance@{name} is missing")
+        iso = re.compile(r"^\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ$")
+        c.check(bool(iso.match(as_str(a.get("start_utc", "")))), f"start_utc is {a.get('start_utc')!r}")
+        c.check(bool(iso.match(as_str(a.get("end_utc", "")))), f"end_utc of a finished run is {a.get('end_utc')!r}")
+        c.check(as_str(a.get("start_utc", "")) <= as_str(a.get("end_utc", "")), "end_utc is before start_utc")
+        c.check(int(a.get("threads", 0)) >= 1, f"threads is {a.get('threads')!r}")
+        c.check(float(a.get("wall_seconds", -1)) > 0, f"wall_seconds is {a.get('wall_seconds')!r}")
+        c.check(" run " in f" {as_str(a.get('command_line', ''))} ", f"command_line is {a.get('command_line')!r}")
+        commit = as_str(a.get("git_commit", ""))
+        c.check(commit == "unknown" or re.match(r"^[0-9a-f]{40}(-dirty)?$", commit) is not None,
+                f"git_commit is {commit!r}")
+        # the library mdca linked (h5py may bring its own)
+        c.check(re.match(r"^\d+\.\d+\.\d+$", as_str(a.get("hdf5_version", ""))) is not None,
+                f"hdf5_version is {a.get('hdf5_version')!r}")
     stored = as_str(params["scenario"][()])
     c.check(
         stored == scenario_text,

@@ -494,3 +494,52 @@ fn h5md_end_to_end_2d() {
     );
     assert_eq!(attrs.trim(), "2 3 3 kg m-1", "{attrs}");
 }
+
+#[test]
+fn the_log_file_and_the_provenance_record_how_the_run_was_made() {
+    let tmp = tempdir();
+    let out = tmp.path().join("run.h5");
+    let log = tmp.path().join("run.log");
+    let o = run(mdca()
+        .arg("run")
+        .arg(scenario("quick_2d.toml"))
+        .arg("-o")
+        .arg(&out)
+        .arg("-j")
+        .arg("1")
+        .arg("--log")
+        .arg(&log));
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let text = fs::read_to_string(&log).expect("the --log file");
+    for fragment in ["mdca: mdca ", "automata", "performance:", "wrote "] {
+        assert!(
+            text.contains(fragment),
+            "{fragment:?} not in the log:\n{text}"
+        );
+    }
+    let attrs = python(
+        "import h5py, sys; a = h5py.File(sys.argv[1])['parameters/provenance'].attrs; \
+         print(int(a['threads'])); print(a['command_line'])",
+        &[out.to_str().unwrap()],
+    );
+    let mut lines = attrs.lines();
+    assert_eq!(lines.next(), Some("1"), "{attrs}");
+    let cmd = lines.next().unwrap_or("");
+    assert!(
+        cmd.contains(" run ") && cmd.contains("quick_2d.toml") && cmd.contains("--log"),
+        "{cmd}"
+    );
+    // A log that cannot be opened is bad input: exit 2, nothing written.
+    let bad = tmp.path().join("missing").join("x.log");
+    let out2 = tmp.path().join("run2.h5");
+    let o = run(mdca()
+        .arg("run")
+        .arg(scenario("quick_2d.toml"))
+        .arg("-o")
+        .arg(&out2)
+        .arg("--log")
+        .arg(&bad));
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--log"));
+    assert!(!out2.exists());
+}

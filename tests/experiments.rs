@@ -295,7 +295,9 @@ fn check_shear_with_rotation(name: &str, base: usize) {
     // same in every layer), free of the boundary layers. Taken from two frames rather than a
     // fit over the diagram, so the residual oscillation of the interior strain is not
     // averaged out: measured 79.52, 79.36, 79.54 GPa (cubic, 12, 24, 48 layers), 79.37,
-    // 79.42 (FCC); 0.5 %, twice the largest deviation.
+    // 79.42 (FCC). 0.5 % is a bound from these measurements (twice the largest deviation),
+    // not derived: the oscillation left by the ramp has no model here. A modulus off by 10 %
+    // (the negative control of the issue) fails it twentyfold.
     for (s, n) in [(&s1, n1), (&s2, n2)] {
         assert!(
             (s.interior / G - 1.0).abs() < 0.005,

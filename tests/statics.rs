@@ -398,6 +398,33 @@ fn cosserat_simple_shear_carries_the_skew_stress_of_the_relative_rotation() {
                 g * gamma,
                 &format!("{p:?} cosserat simple shear, {label}"),
             );
+            for (key, (a, b), reference, what) in [
+                ("yx", (1, 0), g + alpha * (1.0 - spin_share), "σyx/γ"),
+                ("xy", (0, 1), g - alpha * (1.0 - spin_share), "σxy/γ"),
+            ] {
+                let share = if spin_share == 0.0 {
+                    "phi-0"
+                } else {
+                    "phi-omega"
+                };
+                record(&Claim {
+                    key: &format!(
+                        "statics.cosserat-simple-shear.{}.{share}.{key}",
+                        slug(&format!("{p:?}"))
+                    ),
+                    claim: &format!(
+                        "cosserat simple shear (α_c = G/4), {p:?}, {label}: {what} of the interior automata (mean)"
+                    ),
+                    measured: mean_over(&blk, |i| sigma(&blk.sys, i, a, b) / gamma),
+                    reference,
+                    reference_from: "micropolar elasticity: σ = 2μ ε + 2α (skew ∇u − φ)",
+                    unit: "Pa",
+                    // check_stress: within TOL of G γ
+                    tolerance: TOL * g / reference,
+                    note: "every stress component of every interior automaton within 2e-3 of G γ of the expected tensor",
+                    test: "tests/statics.rs::cosserat_simple_shear_carries_the_skew_stress_of_the_relative_rotation",
+                });
+            }
             let i = blk.interior[0];
             println!(
                 "{p:?} cosserat, {label}: σyx/γ = {:.4} GPa, σxy/γ = {:.4} GPa (G ± α_c = {:.4} / {:.4} GPa)",

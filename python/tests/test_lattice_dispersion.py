@@ -118,6 +118,9 @@ def test_completed_surface_makes_the_rayleigh_branch_second_order():
         c = sc_surface_branch(s, D, RHO, G, LAM, "independent", surface=surface) / (s / D)
         err[surface] = c / cR - 1
         fit[surface] = np.linalg.lstsq(np.vstack([s, s**2, s**3]).T, err[surface], rcond=None)[0]
+    # The range of the paper surface's a is a consistency bound on the model (no independent
+    # theory gives a; it only has to be clearly non-zero); the claim with a reference is that
+    # the completed surface has a = 0, to 2 % of the paper surface's a.
     assert 0.012 < fit["paper"][0] < 0.025
     assert abs(fit["completed"][0]) < 0.02 * fit["paper"][0]
     record("lattice-dispersion.completed-surface-first-order-term",

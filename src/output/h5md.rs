@@ -40,6 +40,10 @@ pub struct RunMetadata {
     pub overrides: Vec<String>,
     /// Derived constants: (name, value, unit).
     pub constants: Vec<(String, f64, String)>,
+    /// Derived counts (automata, bonds, steps, ...), stored as integers.
+    pub counts: Vec<(String, i64)>,
+    /// How the file was made (/parameters/provenance).
+    pub provenance: crate::provenance::Provenance,
     /// Derived settings as text: (name, value).
     pub settings: Vec<(String, String)>,
     /// Probes and loading diagrams, each written to /observables/<name>.
@@ -183,6 +187,8 @@ struct State {
     fields: Vec<Series>,
     observables: Vec<Dataset>,
     parameters: Group,
+    provenance: Group,
+    started: std::time::Instant,
     series: Vec<SampledSeries>,
     scratch: Vec<f32>,
 }
@@ -196,6 +202,8 @@ struct Parts {
     fields: Vec<Series>,
     observables: Vec<Dataset>,
     parameters: Group,
+    provenance: Group,
+    started: std::time::Instant,
     series: Vec<SampledSeries>,
 }
 
@@ -213,6 +221,8 @@ impl Parts {
             fields: self.fields,
             observables: self.observables,
             parameters: self.parameters,
+            provenance: self.provenance,
+            started: self.started,
             series: self.series,
             scratch: Vec::new(),
         }
@@ -460,9 +470,39 @@ impl State {
                 str_attr(&ds, "unit", unit)?;
             }
         }
+        for (name, value) in &meta.counts {
+            derived
+                .new_dataset::<i64>()
+                .shape(())
+                .create(name.as_str())?
+                .write_scalar(value)?;
+        }
         for (name, value) in &meta.settings {
             str_attr(&derived, name, value)?;
         }
+        let provenance = parameters.create_group("provenance")?;
+        let p = &meta.provenance;
+        for (name, value) in [
+            ("mdca_version", p.version.as_str()),
+            ("git_commit", &p.commit),
+            ("command_line", &p.command_line),
+            ("host", &p.host),
+            ("start_utc", &p.start_utc),
+            ("end_utc", ""),
+            ("hdf5_version", &p.hdf5_version),
+        ] {
+            str_attr(&provenance, name, value)?;
+        }
+        provenance
+            .new_attr::<i64>()
+            .shape(())
+            .create("threads")?
+            .write_scalar(&(p.threads as i64))?;
+        provenance
+            .new_attr::<f64>()
+            .shape(())
+            .create("wall_seconds")?
+            .write_scalar(&0.0)?;
         file.flush()?;
         Ok(Parts {
             file,
@@ -472,6 +512,8 @@ impl State {
             fields,
             observables,
             parameters,
+            provenance,
+            started: meta.provenance.started(),
             series,
         })
     }
@@ -593,6 +635,12 @@ impl State {
     }
 
     fn finish(&mut self, status: &str, message: &str) -> hdf5::Result<()> {
+        self.provenance
+            .attr("end_utc")?
+            .write_scalar(&vlu(&crate::provenance::utc_now()))?;
+        self.provenance
+            .attr("wall_seconds")?
+            .write_scalar(&self.started.elapsed().as_secs_f64())?;
         self.parameters.attr("status")?.write_scalar(&vlu(status))?;
         self.parameters
             .attr("status_message")?
