@@ -12,7 +12,6 @@ use mdca::scenario::{ScenarioError, ScenarioText};
 use std::io::{IsTerminal, Read};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -297,12 +296,8 @@ fn cmd_run(
         setup.output.file = o;
     }
     let file = setup.output.file.clone();
-    // Installed before the temporary file exists, so that Ctrl-C during the build removes it.
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed));
-    }
+    // Installed before the temporary file exists, so that a signal during the build removes it.
+    let stop = stop_on_signals();
     // Before the lattice is built: a path that cannot be written costs nothing.
     let target = Target::prepare(&file, force).map_err(|e| match e {
         PathError::Io(m) => Failure::Run(m),
@@ -314,9 +309,13 @@ fn cmd_run(
         PathError::Bad(m) => bad(&text, scenario, ScenarioError::at("output.file", m)),
     })?;
     let built = setup.build().map_err(|e| bad(&text, scenario, e))?;
-    if stop.load(Ordering::Relaxed) {
-        warn!("mdca: interrupted before the run started; nothing was written");
-        return Ok(ExitCode::from(130));
+    if stop.requested() {
+        warn!(
+            "mdca: interrupted by {} before the run started; nothing was written",
+            stop.signal()
+                .map_or_else(|| "a request".into(), run::signal_name)
+        );
+        return Ok(interrupted_code(stop.signal()));
     }
     if !quiet {
         warn!(
@@ -381,16 +380,37 @@ fn cmd_run(
             );
             ExitCode::from(1)
         }
-        Outcome::Interrupted => {
+        Outcome::Interrupted(signal) => {
             warn!(
-                "mdca: interrupted at step {}; the {} frames written so far are kept in {}",
+                "mdca: interrupted by {} at step {}; the {} frames written so far are kept in {}",
+                signal.map_or_else(|| "a request".into(), run::signal_name),
                 report.steps,
                 report.frames,
                 file.display()
             );
-            ExitCode::from(130)
+            interrupted_code(signal)
         }
     })
+}
+
+/// SIGINT, SIGTERM, SIGUSR1 (what SLURM's `--signal` sends before the time limit) and SIGHUP
+/// ask the run to stop after the current step; a second one ends the process at once.
+fn stop_on_signals() -> run::StopRequest {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM, SIGUSR1};
+    use signal_hook::flag;
+    let stop = run::StopRequest::default();
+    for sig in [SIGINT, SIGTERM, SIGUSR1, SIGHUP] {
+        // The shutdown must be registered first: it acts only once the flag is set.
+        let _ = flag::register_conditional_shutdown(sig, 128 + sig, stop.flag.clone());
+        let _ = flag::register_usize(sig, stop.signal.clone(), sig as usize);
+        let _ = flag::register(sig, stop.flag.clone());
+    }
+    stop
+}
+
+/// 128 + the signal number, as a shell reports a process ended by it (130 for Ctrl-C).
+fn interrupted_code(signal: Option<i32>) -> ExitCode {
+    ExitCode::from(signal.map_or(130, |s| (128 + s).clamp(0, 255) as u8))
 }
 
 fn cmd_check(scenario: &Path, set: &[String]) -> Result<ExitCode, Failure> {

@@ -9,14 +9,49 @@ use crate::output::{self};
 use crate::probes::Sampling;
 use crate::report;
 use crate::scenario::{Built, ScenarioText, Setup};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 #[derive(Debug)]
 pub enum Outcome {
     Completed,
     Unstable(Instability),
-    Interrupted,
+    /// Stopped between two steps at a request, by the signal named if there was one.
+    Interrupted(Option<i32>),
+}
+
+/// A request to stop the run, set from a signal handler (or a test): the flag, and the
+/// number of the last signal that set it (0 if none).
+#[derive(Clone, Debug, Default)]
+pub struct StopRequest {
+    pub flag: Arc<AtomicBool>,
+    pub signal: Arc<AtomicUsize>,
+}
+
+impl StopRequest {
+    pub fn requested(&self) -> bool {
+        self.flag.load(Ordering::Relaxed)
+    }
+
+    pub fn signal(&self) -> Option<i32> {
+        match self.signal.load(Ordering::Relaxed) {
+            0 => None,
+            s => Some(s as i32),
+        }
+    }
+}
+
+/// "SIGTERM" for 15; the number for a signal without a name here.
+pub fn signal_name(signal: i32) -> String {
+    match signal {
+        1 => "SIGHUP".into(),
+        2 => "SIGINT".into(),
+        10 => "SIGUSR1".into(),
+        12 => "SIGUSR2".into(),
+        15 => "SIGTERM".into(),
+        s => format!("signal {s}"),
+    }
 }
 
 /// What a run did and how fast.
@@ -77,7 +112,7 @@ pub fn execute(
     mut built: Built,
     target: Target,
     progress: &mut dyn Progress,
-    stop: &AtomicBool,
+    stop: &StopRequest,
 ) -> Result<RunReport, OutputError> {
     let meta = report::run_metadata(text, setup, &built);
     let mut writer = H5mdWriter::create(target, &setup.output, meta)?;
@@ -130,8 +165,8 @@ pub fn execute(
     let mut outcome = Outcome::Completed;
     let mut last_update = Instant::now();
     while sim.step < setup.steps {
-        if stop.load(Ordering::Relaxed) {
-            outcome = Outcome::Interrupted;
+        if stop.requested() {
+            outcome = Outcome::Interrupted(stop.signal());
             break;
         }
         if let Err(e) = sim.step() {
@@ -162,11 +197,13 @@ pub fn execute(
             format!("reached t = {:e} s in {} steps", sim.time, sim.step),
         ),
         Outcome::Unstable(e) => ("unstable", e.to_string()),
-        Outcome::Interrupted => (
+        Outcome::Interrupted(signal) => (
             "interrupted",
             format!(
-                "stopped by a signal at step {} (t = {:e} s)",
-                sim.step, sim.time
+                "stopped by {} at step {} (t = {:e} s)",
+                signal.map_or_else(|| "a request".to_string(), signal_name),
+                sim.step,
+                sim.time
             ),
         ),
     };

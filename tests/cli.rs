@@ -278,29 +278,36 @@ fn interrupted_run_keeps_frames() {
     require_h5py();
     let tmp = tempdir();
 
-    // SIGINT: the run stops at the next step, records "interrupted" and exits 130.
-    let out = tmp.path().join("int.h5");
-    let r = start_long_run_of("quick.toml", &out, &[]);
-    kill("-INT", r.pid());
-    let o = r.wait();
-    assert_eq!(o.status.code(), Some(130), "{}", describe(&o));
-    let err = text(&o.stderr);
-    assert!(err.contains("interrupted at step"), "{err}");
-    eprintln!(
-        "{}",
-        python(CHECK_STOPPED, &[out.to_str().unwrap(), "interrupted"])
-    );
-
-    // SIGTERM (a batch system's wall-time limit) and SIGHUP: the same as SIGINT.
-    for sig in ["-TERM", "-HUP"] {
-        let out = tmp.path().join(format!("{sig}.h5"));
+    // SIGINT, SIGTERM (a batch system's wall-time limit or scancel), SIGUSR1 (SLURM's
+    // `--signal` before the limit) and SIGHUP: the run stops after the current step, records
+    // "interrupted" with the signal's name and exits 128 + the signal number.
+    for (sig, name, code) in [
+        ("-INT", "SIGINT", 130),
+        ("-TERM", "SIGTERM", 143),
+        ("-USR1", "SIGUSR1", 138),
+        ("-HUP", "SIGHUP", 129),
+    ] {
+        let out = tmp.path().join(format!("{name}.h5"));
         let r = start_long_run_of("quick.toml", &out, &[]);
         kill(sig, r.pid());
         let o = r.wait();
-        assert_eq!(o.status.code(), Some(130), "{sig}: {}", describe(&o));
+        assert_eq!(o.status.code(), Some(code), "{sig}: {}", describe(&o));
+        let err = text(&o.stderr);
+        assert!(
+            err.contains(&format!("interrupted by {name} at step")),
+            "{err}"
+        );
         eprintln!(
             "{}",
             python(CHECK_STOPPED, &[out.to_str().unwrap(), "interrupted"])
+        );
+        let message = python(
+            "import h5py, sys; print(h5py.File(sys.argv[1])['parameters'].attrs['status_message'])",
+            &[out.to_str().unwrap()],
+        );
+        assert!(
+            message.starts_with(&format!("stopped by {name} at step")),
+            "{message}"
         );
     }
 
