@@ -295,6 +295,14 @@ fn cmd_run(
     if let Some(o) = output {
         setup.output.file = o;
     }
+    // Sweeps: {key} and {index} in the name (output/template.rs).
+    let name = setup.output.file.to_string_lossy().into_owned();
+    let env = |k: &str| std::env::var(k).ok();
+    match mdca::output::template::expand(&name, &text.effective, &env) {
+        Ok(expanded) => setup.output.file = PathBuf::from(expanded),
+        Err(m) if from_option => return Err(Failure::BadInput(format!("-o/--output: {m}"))),
+        Err(m) => return Err(bad(&text, scenario, ScenarioError::at("output.file", m))),
+    }
     let file = setup.output.file.clone();
     // Installed before the temporary file exists, so that a signal during the build removes it.
     let stop = stop_on_signals();

@@ -550,3 +550,43 @@ fn the_log_file_and_the_provenance_record_how_the_run_was_made() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--log"));
     assert!(!out2.exists());
 }
+
+#[test]
+fn output_names_of_a_sweep_come_from_the_scenario_and_the_job_index() {
+    let tmp = tempdir();
+    let o = run(mdca()
+        .current_dir(tmp.path())
+        .env("SLURM_ARRAY_TASK_ID", "4")
+        .arg("run")
+        .arg(scenario("quick_2d.toml"))
+        .arg("--set")
+        .arg("material.density=\"7850 kg/m^3\"")
+        .arg("-o")
+        .arg("run_{specimen.packing}_{material.density}_{index}.h5")
+        .arg("--quiet"));
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    assert!(
+        tmp.path().join("run_hexagonal_7850_kg_m_3_4.h5").is_file(),
+        "{:?}",
+        entries(tmp.path())
+    );
+    // A key the scenario does not have, or {index} outside a job array: exit 2, nothing written.
+    for (name, fragment) in [
+        ("run_{material.rho}.h5", "no key `material.rho`"),
+        ("run_{index}.h5", "SLURM_ARRAY_TASK_ID"),
+    ] {
+        let dir = tempdir();
+        let o = run(mdca()
+            .current_dir(dir.path())
+            .env_remove("SLURM_ARRAY_TASK_ID")
+            .env_remove("MDCA_INDEX")
+            .arg("run")
+            .arg(scenario("quick_2d.toml"))
+            .arg("-o")
+            .arg(name));
+        assert_eq!(o.status.code(), Some(2), "{name}: {}", describe(&o));
+        let err = text(&o.stderr);
+        assert!(err.contains(fragment) && err.contains("-o/--output"), "{err}");
+        assert!(entries(dir.path()).is_empty(), "{:?}", entries(dir.path()));
+    }
+}

@@ -3,6 +3,7 @@
 
 pub mod h5md;
 pub mod target;
+pub mod template;
 
 use crate::energy::Books;
 use crate::observables::{self, Energies};
