@@ -993,6 +993,19 @@ def runs_table(summary, kinds=None, receivers=None, speeds=None):
     return "\n".join(L)
 
 
+def _figure_head(label, rk, pk):
+    head = ["d [mm]", label]
+    head += [f"corr {k}" for k in rk] + [f"amp {k}" for k in rk] + [f"Δt {k} [µs]" for k in rk]
+    head += [f"c({k})/c_ex − 1" for k in pk]
+    return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+
+
+def _figure_cells(rec, rk, key):
+    """corr, amp and Δt of the comparison `key` at every receiver."""
+    return ([f"{rec[k][key]['corr']:.3f}" for k in rk] + [f"{rec[k][key]['amplitude_ratio']:.3f}" for k in rk]
+            + [f"{rec[k][key]['arrival_error'] * 1e6:+.2f}" for k in rk])
+
+
 def effects_table(summary, kind, sizes=None):
     """Each reference (exact trace at the automata, at depth, the lattice filters) against the
     exact trace, the run, and the run against the lattice prediction."""
@@ -1001,12 +1014,7 @@ def effects_table(summary, kind, sizes=None):
     rows = sorted(res[kind], key=lambda x: -x["d"])
     if sizes:
         rows = [x for x in rows if any(abs(x["d"] - e) < 1e-9 for e in sizes)]
-    L = []
-    head = ["d [mm]", f"{kind}: trace"]
-    head += [f"corr {k}" for k in rk] + [f"amp {k}" for k in rk] + [f"Δt {k} [µs]" for k in rk]
-    head += [f"c({k})/c_ex − 1" for k in pk]
-    L.append("| " + " | ".join(head) + " |")
-    L.append("|" + "---|" * len(head))
+    L = _figure_head(f"{kind}: trace", rk, pk)
     for x in rows:
         rec = x["receivers"]
         items = [(REF_LABEL[n], f"{n}_vs_exact", n) for n in REFERENCES if f"{n}_vs_exact" in rec[rk[0]]]
@@ -1014,10 +1022,7 @@ def effects_table(summary, kind, sizes=None):
         for label, key, psk in items:
             if key not in rec[rk[0]]:
                 continue
-            row = [f"{x['d'] * 1e3:.4g}", label]
-            row += [f"{rec[k][key]['corr']:.3f}" for k in rk]
-            row += [f"{rec[k][key]['amplitude_ratio']:.3f}" for k in rk]
-            row += [f"{rec[k][key]['arrival_error'] * 1e6:+.2f}" for k in rk]
+            row = [f"{x['d'] * 1e3:.4g}", label] + _figure_cells(rec, rk, key)
             for k in pk:
                 ps = x["pulse_speed"][k]
                 if psk is None:
@@ -1037,18 +1042,9 @@ def prediction_table(summary, kind):
     prow = pr["rows"]
     prk = sorted(prow[0]["receivers"], key=float)
     ppk = sorted(prow[0]["pulse_speed"])
-    L = []
-    head = ["d [mm]", f"{kind}: lattice prediction"]
-    head += [f"corr {k}" for k in prk] + [f"amp {k}" for k in prk] + [f"Δt {k} [µs]" for k in prk]
-    head += [f"c({k})/c_ex − 1" for k in ppk]
-    L.append("| " + " | ".join(head) + " |")
-    L.append("|" + "---|" * len(head))
+    L = _figure_head(f"{kind}: lattice prediction", prk, ppk)
     for x in prow:
-        rec = x["receivers"]
-        row = [f"{x['d'] * 1e3:.4g}", ""]
-        row += [f"{rec[k]['vs_exact']['corr']:.3f}" for k in prk]
-        row += [f"{rec[k]['vs_exact']['amplitude_ratio']:.3f}" for k in prk]
-        row += [f"{rec[k]['vs_exact']['arrival_error'] * 1e6:+.2f}" for k in prk]
+        row = [f"{x['d'] * 1e3:.4g}", ""] + _figure_cells(x["receivers"], prk, "vs_exact")
         row += [f"{x['pulse_speed'][k]['error_vs_exact_measure'] * 100:+.2f} %" for k in ppk]
         L.append("| " + " | ".join(row) + " |")
     o = pr["orders"]

@@ -55,20 +55,19 @@ C4_SC = math.sqrt(6.0) * VS
 
 def c4_of_scenario(scen):
     """The micropolar speed c4 = √(c_t d²/(J/V)) along a cubic axis (docs/physics-notes.md),
-    from the scenario's own keys and the paper's steel: the reference does not read what
+    from the scenario's own keys (mdca_tools.material): the reference does not read what
     mdca derived (/parameters/derived)."""
     if scen.get("specimen", {}).get("packing") != "cubic":
         raise ValueError("c4 along an axis: a cubic packing")
-    mat = scen.get("material", {})
-    if mat != {"preset": "steel"}:
-        raise ValueError(f"c4 reference: only the steel preset is known here, not {mat}")
+    c = material.constants(scen.get("material", {}))
     rot = scen.get("rotation", {})
     if "c_t" in rot:
         c_t = material.quantity(rot["c_t"])
     else:
-        c_t = G if rot.get("moduli", "disc") == "disc" else 0.1406 * G
+        # the bar analogy: Saint-Venant torsion of a square section, J_t = 0.1406 a⁴
+        c_t = c["G"] if rot.get("moduli", "disc") == "disc" else 0.1406 * c["G"]
     per_volume = {"cube": 1 / 6, "sphere": 1 / 10}[rot.get("inertia", "cube")]  # J/(V ρ d²)
-    return math.sqrt(c_t / (per_volume * RHO))
+    return math.sqrt(c_t / (per_volume * c["rho"]))
 
 def _row(claim, scenario, measured, theory, unit="", source="mdca run", note="", error=None):
     if error is None and measured is not None and theory not in (None, 0) and np.isfinite(measured):
@@ -171,7 +170,7 @@ def lamb_rows(results, t=T40):
             _row(f"P peak on the axis, {lab}: vp(t − T/2)", n, p["peak_radius"], p["peak_theory"], "m",
                  note=f"exact half-space {p['peak_exact_continuum']:.4f}, "
                       + (f"with lattice dispersion {p['peak_predicted']:.4f}" if model else none)),
-            _row(f"S peak at 45°, {lab}, own rotation: speed vs", n, s["speed_measured"], VS, "m/s",
+            _row(f"S peak at 45°, {lab}, own rotation: speed vs", n, s["speed_measured"], r["vs"], "m/s",
                  note=f"peak {s['peak_radius']:.4f} m vs vs(t − T/2) = {s['peak_theory']:.4f} m"
                       + (f"; lattice prediction {s['peak_predicted']:.4f} m" if model else "")),
             _row(f"Rayleigh pulse: peak x on the surface, {lab}", n, su["peak_x"], su["peak_x_exact"], "m",
@@ -218,7 +217,8 @@ def lamb_rows(results, t=T40):
                      _pending(f"no Rayleigh pulse without rotation, {lab}", n, 0.0)]
             continue
         s, su = r["s_ray"], r["surface"]
-        rows.append(_row(f"S at 45° without rotation at √2·vs, {lab}", n, s["speed_measured"], math.sqrt(2) * VS, "m/s",
+        rows.append(_row(f"S at 45° without rotation at √2·vs, {lab}", n, s["speed_measured"], math.sqrt(2) * r["vs"],
+                         "m/s",
                          note=f"peak {s['peak_radius']:.4f} m"))
         ratio = su["max_abs_in_rayleigh_support"] / abs(su["peak_value_exact"])
         ref = None
@@ -292,8 +292,12 @@ def lamb2d_s_peak(path, t=T40, angle_deg=45.0):
 def lamb2d_rows(results, t=T40):
     rows = []
     for n, lab in (("lamb_2d_hex_norotation", "no rotation: √2·vs"), ("lamb_2d_hex", "own rotation: vs")):
-        th = math.sqrt(2) * VS if "norotation" in n else VS
         fn = os.path.join(results, n + ".h5")
+        vs = VS
+        if os.path.exists(fn):
+            with h5py.File(fn, "r") as f:
+                vs = material.from_file(f)["vs"]
+        th = math.sqrt(2) * vs if "norotation" in n else vs
         r = lamb2d_s_peak(fn, t) if os.path.exists(fn) else None
         claim = f"2D close packing, {lab} (S peak at 45°, line-source pulse delay)"
         if r is None:

@@ -325,6 +325,8 @@ def test_c4_reference_from_the_scenario_keys():
     assert validation.c4_of_scenario(bar) == pytest.approx(math.sqrt(6 * 0.1406 * G / 7800.0), rel=1e-14)
     own = {**base, "rotation": {"mode": "cosserat", "c_t": "10 GPa", "inertia": "sphere"}}
     assert validation.c4_of_scenario(own) == pytest.approx(math.sqrt(10 * 10e9 / 7800.0), rel=1e-14)
-    for bad in [{**base, "specimen": {"packing": "fcc"}}, {**base, "material": {"preset": "steel", "density": 7000}}]:
-        with pytest.raises(ValueError):
-            validation.c4_of_scenario(bad)
+    # another material: its own G and density (the preset's moduli under a density override)
+    light = {**base, "material": {"preset": "steel", "density": "7000 kg/m^3"}}
+    assert validation.c4_of_scenario(light) == pytest.approx(math.sqrt(6 * G / 7000.0), rel=1e-14)
+    with pytest.raises(ValueError):
+        validation.c4_of_scenario({**base, "specimen": {"packing": "fcc"}})
