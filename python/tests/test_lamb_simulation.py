@@ -128,7 +128,7 @@ def _check_s(res, c_expected, case):
     tol = 0.2 * D + 2 * abs(s["near_field_shift_fullspace"])
     assert abs(s["peak_radius"] - s["peak_predicted"]) <= tol, _report(
         s, "peak_radius", "peak_predicted", "peak_theory", "near_field_shift_fullspace")
-    record(f"lamb-reduced.s-peak-radius-{case}", f"reduced Lamb, {case}: S peak radius at 45°",
+    record(f"lamb-reduced.s-peak-radius-{case.replace(' ', '-')}", f"reduced Lamb, {case}: S peak radius at 45°",
            s["peak_radius"], s["peak_predicted"], "lattice long-wave speed with the sc SV-branch dispersion",
            "m", tol / s["peak_predicted"],
            f"continuum c(t − T/2) = {s['peak_theory'] * 1e3:.2f} mm; tolerance 0.2 d + twice the Stokes near field")
