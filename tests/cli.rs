@@ -586,7 +586,10 @@ fn output_names_of_a_sweep_come_from_the_scenario_and_the_job_index() {
             .arg(name));
         assert_eq!(o.status.code(), Some(2), "{name}: {}", describe(&o));
         let err = text(&o.stderr);
-        assert!(err.contains(fragment) && err.contains("-o/--output"), "{err}");
+        assert!(
+            err.contains(fragment) && err.contains("-o/--output"),
+            "{err}"
+        );
         assert!(entries(dir.path()).is_empty(), "{:?}", entries(dir.path()));
     }
 }

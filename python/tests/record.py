@@ -18,7 +18,8 @@ def _dir():
 def _test_name():
     # "python/tests/test_x.py::test_y (call)" while a test runs
     current = os.environ.get("PYTEST_CURRENT_TEST", "")
-    return current.split(" ")[0] if current else "python/tests"
+    # without the parameters' id ("[case-1.0-1.414...]"): the key names the case
+    return current.split(" ")[0].split("[")[0] if current else "python/tests"
 
 
 def record(key, claim, measured, reference, reference_from, unit, tolerance, note=""):
