@@ -537,10 +537,11 @@ fn main() -> ExitCode {
             force,
             quiet,
             log,
-        } => match log.as_deref().map(open_log).transpose() {
-            Ok(_) => cmd_run(&scenario, output, threads, &set, force, quiet),
-            Err(e) => Err(e),
-        },
+        } => log
+            .as_deref()
+            .map(open_log)
+            .transpose()
+            .and_then(|_| cmd_run(&scenario, output, threads, &set, force, quiet)),
         Command::Check { scenario, set } => cmd_check(&scenario, &set),
         Command::Bench {
             quick,

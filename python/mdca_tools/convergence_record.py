@@ -135,17 +135,17 @@ def facts(env):
     rows = pr["rows"]
 
     def first_d(pred):
-        ok = [x["d"] for x in rows if pred(x)]
-        # the largest d from which on every smaller d meets the target
+        """The largest d below which every d of the prediction meets the target."""
         best = None
         for x in sorted(rows, key=lambda x: x["d"]):
-            if pred(x):
-                best = x["d"]
-            else:
+            if not pred(x):
                 break
-        return "beyond the smallest d of the prediction" if best is None or not ok else f"d ≤ {best / MM:.3g} mm"
+            best = x["d"]
+        return "beyond the smallest d of the prediction" if best is None else f"d ≤ {best / MM:.3g} mm"
 
-    rec = lambda x, r: x["receivers"][r]["vs_exact"]  # noqa: E731
+    def rec(x, r):
+        return x["receivers"][r]["vs_exact"]
+
     L.append("* With the paper's law, the lattice prediction continued to small d meets the correlation targets "
              f"(0.97 / 0.93) for {first_d(lambda x: rec(x, '5')['corr'] >= 0.97 and rec(x, '10')['corr'] >= 0.93)}, "
              f"the pulse speed within 1 % for {first_d(lambda x: abs(x['pulse_speed']['5-10']['error_vs_exact_measure']) <= 0.01)}, "
