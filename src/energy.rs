@@ -240,6 +240,44 @@ impl Balance {
         };
     }
 
+    /// Every field by name, for a checkpoint (counts as f64: exact below 2^53).
+    pub fn state(&self) -> Vec<(&'static str, f64)> {
+        vec![
+            ("initial_energy", self.initial_energy),
+            ("bound_verlet", self.bound_verlet),
+            ("max_bond_strain", self.max_bond_strain),
+            ("bound_nonlinear", self.bound_nonlinear),
+            ("max_error", self.max_error),
+            ("step", self.step as f64),
+            ("error", self.error),
+            ("scale", self.scale),
+            ("met", f64::from(u8::from(self.met))),
+            ("records", self.records as f64),
+        ]
+    }
+
+    /// The balance that `state` gave (missing names stay at their defaults).
+    pub fn from_state(values: &[(String, f64)]) -> Balance {
+        let mut b = Balance::default();
+        for (name, v) in values {
+            let v = *v;
+            match name.as_str() {
+                "initial_energy" => b.initial_energy = v,
+                "bound_verlet" => b.bound_verlet = v,
+                "max_bond_strain" => b.max_bond_strain = v,
+                "bound_nonlinear" => b.bound_nonlinear = v,
+                "max_error" => b.max_error = v,
+                "step" => b.step = v as u64,
+                "error" => b.error = v,
+                "scale" => b.scale = v,
+                "met" => b.met = v != 0.0,
+                "records" => b.records = v as u64,
+                _ => {}
+            }
+        }
+        b
+    }
+
     /// The bound at the last record.
     pub fn bound(&self) -> f64 {
         self.bound_verlet + self.bound_nonlinear

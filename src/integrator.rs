@@ -279,6 +279,54 @@ impl Simulation {
         self.books_with(observables::energies_and_peak_strain(&self.sys).1)
     }
 
+    /// Everything a step reads from the steps before it, by name: the per-automaton and
+    /// per-bond arrays (ghost slots included) and the books. A checkpoint saves these and a
+    /// resume sets them, so that the next step is the one an uninterrupted run takes.
+    pub fn state_slots(&mut self) -> Vec<(String, StateSlot<'_>)> {
+        let s = &mut self.sys;
+        let mut slots: Vec<(String, StateSlot<'_>)> = Vec::new();
+        for (name, v) in [
+            ("pos", &mut s.pos),
+            ("vel", &mut s.vel),
+            ("omega", &mut s.omega),
+            ("omega_macro", &mut s.omega_macro),
+            ("reaction", &mut s.reaction),
+            ("theta", &mut s.theta),
+            ("force", &mut s.force),
+            ("moment", &mut s.moment),
+            ("tau", &mut s.tau),
+            ("tau_couple", &mut s.tau_couple),
+            ("phi", &mut s.phi),
+            ("visc_force", &mut s.visc_force),
+            ("visc_moment", &mut s.visc_moment),
+        ] {
+            let crate::soa::Soa3 { x, y, z } = v;
+            slots.push((format!("{name}.x"), StateSlot::Values(x)));
+            slots.push((format!("{name}.y"), StateSlot::Values(y)));
+            slots.push((format!("{name}.z"), StateSlot::Values(z)));
+        }
+        slots.push(("eps_v".into(), StateSlot::Values(&mut s.eps_v)));
+        slots.push(("a_inv".into(), StateSlot::Sixes(&mut s.a_inv)));
+        slots.push((
+            "prescribed_prev".into(),
+            StateSlot::PairLists(&mut self.prescribed_prev),
+        ));
+        slots.push((
+            "prescribed_vhalf".into(),
+            StateSlot::VectorLists(&mut self.prescribed_vhalf),
+        ));
+        slots.push(("time".into(), StateSlot::Number(&mut self.time)));
+        slots.push((
+            "external_work".into(),
+            StateSlot::Number(&mut self.external_work),
+        ));
+        slots.push((
+            "dissipated_work".into(),
+            StateSlot::Number(&mut self.dissipated_work),
+        ));
+        slots
+    }
+
     /// `books` with the largest bond strain already measured (by
     /// `observables::energies_and_peak_strain` of the current state, which a frame needs
     /// anyway).
@@ -587,5 +635,64 @@ mod tests {
         assert_eq!(owned[0], vec![DVec3::ONE, DVec3::new(0.0, 1.0, 1.0)]);
         assert_eq!(owned[1], vec![DVec3::X]);
         assert_eq!(owned[2], vec![DVec3::ONE]);
+    }
+}
+
+/// One piece of the evolving state of a `Simulation` (`Simulation::state_slots`), seen as a
+/// flat array of f64 for a checkpoint.
+pub enum StateSlot<'a> {
+    Values(&'a mut Vec<f64>),
+    Sixes(&'a mut Vec<[f64; 6]>),
+    PairLists(&'a mut Vec<Vec<(DVec3, DVec3)>>),
+    VectorLists(&'a mut Vec<Vec<DVec3>>),
+    Number(&'a mut f64),
+}
+
+impl StateSlot<'_> {
+    /// The values in a fixed order.
+    pub fn flat(&self) -> Vec<f64> {
+        match self {
+            StateSlot::Values(v) => v.to_vec(),
+            StateSlot::Sixes(v) => v.iter().flatten().copied().collect(),
+            StateSlot::PairLists(v) => v
+                .iter()
+                .flatten()
+                .flat_map(|(a, b)| a.to_array().into_iter().chain(b.to_array()))
+                .collect(),
+            StateSlot::VectorLists(v) => v.iter().flatten().flat_map(|a| a.to_array()).collect(),
+            StateSlot::Number(x) => vec![**x],
+        }
+    }
+
+    /// Set the values from `flat`, which must have the length that `flat()` gives.
+    pub fn set(&mut self, flat: &[f64]) -> Result<(), String> {
+        let want = self.flat().len();
+        if flat.len() != want {
+            return Err(format!("{} values where the model has {want}", flat.len()));
+        }
+        let v3 = |c: &[f64]| DVec3::new(c[0], c[1], c[2]);
+        match self {
+            StateSlot::Values(v) => v.copy_from_slice(flat),
+            StateSlot::Sixes(v) => {
+                for (a, c) in v.iter_mut().zip(flat.chunks_exact(6)) {
+                    a.copy_from_slice(c);
+                }
+            }
+            StateSlot::PairLists(v) => {
+                let mut c = flat.chunks_exact(6);
+                for p in v.iter_mut().flatten() {
+                    let c = c.next().expect("length checked");
+                    *p = (v3(&c[..3]), v3(&c[3..]));
+                }
+            }
+            StateSlot::VectorLists(v) => {
+                let mut c = flat.chunks_exact(3);
+                for p in v.iter_mut().flatten() {
+                    *p = v3(c.next().expect("length checked"));
+                }
+            }
+            StateSlot::Number(x) => **x = flat[0],
+        }
+        Ok(())
     }
 }

@@ -6,6 +6,7 @@
 
 pub mod bench;
 pub mod boundary;
+pub mod checkpoint;
 pub mod counters;
 pub mod damping;
 pub mod energy;

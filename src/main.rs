@@ -98,6 +98,12 @@ enum Command {
         /// Append the log lines (start, progress, summary, errors) to this file as well.
         #[arg(long, value_name = "FILE")]
         log: Option<PathBuf>,
+        /// Continue the run of this checkpoint, appending to its output file (bit for bit
+        /// the run that was stopped; `--set time.end=...` extends it).
+        #[arg(long, value_name = "CHECKPOINT")]
+        resume: Option<PathBuf>,
+        #[command(flatten)]
+        checkpoint: CheckpointFlags,
     },
     /// Validate a scenario and print everything derived from it; writes nothing.
     Check {
@@ -132,6 +138,24 @@ enum Command {
         json: Option<PathBuf>,
     },
 }
+
+/// Checkpoint flags of `run` (they override `[checkpoint]`).
+#[derive(clap::Args, Clone, Debug, Default)]
+struct CheckpointFlags {
+    /// Checkpoint file (default: checkpoint.file, else `<output name>.checkpoint.h5`).
+    #[arg(long = "checkpoint", value_name = "FILE")]
+    file: Option<PathBuf>,
+    /// Simulated time between checkpoints, e.g. "5 us".
+    #[arg(long = "checkpoint-every", value_name = "TIME")]
+    every: Option<String>,
+    /// Wall-clock time between checkpoints, e.g. "30 min".
+    #[arg(long = "checkpoint-wall", value_name = "WALL")]
+    wall: Option<String>,
+}
+
+/// Exit code of a run stopped by SIGTERM, SIGUSR1 or SIGHUP with its checkpoint written:
+/// EX_TEMPFAIL of sysexits.h, "try again", so that a batch script can requeue it.
+const EXIT_RESUMABLE: u8 = 75;
 
 /// Set from --ignore-memory-limit before any scenario is loaded.
 static IGNORE_MEMORY_LIMIT: AtomicBool = AtomicBool::new(false);
@@ -281,6 +305,97 @@ fn set_threads(threads: Option<usize>) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The checkpoints of a run: the flags over `[checkpoint]`; a resume keeps writing to the
+/// checkpoint it started from unless told otherwise.
+fn checkpoint_plan(
+    flags: &CheckpointFlags,
+    setup: &mdca::scenario::Setup,
+    output: &Path,
+    resume: Option<&Path>,
+) -> Result<(mdca::checkpoint::Plan, bool), Failure> {
+    let from_scenario = setup.checkpoint.clone().unwrap_or_default();
+    let every = match &flags.every {
+        Some(t) => {
+            let secs = mdca::units::parse_quantity(t, mdca::units::Dim::TIME)
+                .map_err(|e| Failure::BadInput(format!("--checkpoint-every: {e}")))?;
+            if !(secs >= setup.dt * (1.0 - 1e-9)) {
+                return Err(Failure::BadInput(format!(
+                    "--checkpoint-every: {secs:e} s is shorter than the time step {:e} s",
+                    setup.dt
+                )));
+            }
+            Some(((secs / setup.dt).round() as u64).max(1))
+        }
+        None => from_scenario.every,
+    };
+    let wall = match &flags.wall {
+        Some(w) => Some(
+            mdca::checkpoint::parse_wall(w)
+                .map_err(|m| Failure::BadInput(format!("--checkpoint-wall: {m}")))?,
+        ),
+        None => from_scenario.wall,
+    };
+    let file = flags
+        .file
+        .clone()
+        .or(from_scenario.file)
+        .or_else(|| resume.map(Path::to_path_buf))
+        .unwrap_or_else(|| mdca::checkpoint::Plan::default_file(output));
+    if file == output {
+        return Err(Failure::BadInput(format!(
+            "the checkpoint file `{}` is the output file",
+            file.display()
+        )));
+    }
+    let requested = setup.checkpoint.is_some()
+        || flags.file.is_some()
+        || flags.every.is_some()
+        || flags.wall.is_some()
+        || resume.is_some();
+    Ok((mdca::checkpoint::Plan { file, every, wall }, requested))
+}
+
+/// Open the checkpoint of `--resume` and check it against the scenario and the output file.
+fn open_resume(
+    path: &Path,
+    setup: &mdca::scenario::Setup,
+    fingerprint: &[(String, String)],
+    output: Option<&PathBuf>,
+) -> Result<(mdca::checkpoint::Checkpoint, PathBuf), Failure> {
+    let c = mdca::checkpoint::Checkpoint::open(path)
+        .map_err(|m| Failure::BadInput(format!("--resume: {m}")))?;
+    let diffs = mdca::checkpoint::differences(&c.header.fingerprint, fingerprint);
+    if !diffs.is_empty() {
+        return Err(Failure::BadInput(format!(
+            "--resume: the scenario does not match the checkpoint {} in {} key(s); resume with the scenario it was taken of:\n  {}",
+            path.display(),
+            diffs.len(),
+            diffs.join("\n  ")
+        )));
+    }
+    if setup.steps < c.header.step {
+        return Err(Failure::BadInput(format!(
+            "--resume: time.end gives {} steps, fewer than the {} of the checkpoint {}",
+            setup.steps,
+            c.header.step,
+            path.display()
+        )));
+    }
+    let file = output.cloned().unwrap_or_else(|| c.header.output.clone());
+    let id = mdca::output::h5md::output_run_id(&file)
+        .map_err(|m| Failure::BadInput(format!("--resume: {m}")))?;
+    if id != c.header.run_id {
+        return Err(Failure::BadInput(format!(
+            "--resume: {} is the output of another run than the checkpoint {} (run id {id}, the checkpoint's {})",
+            file.display(),
+            path.display(),
+            c.header.run_id
+        )));
+    }
+    Ok((c, file))
+}
+
+#[allow(clippy::too_many_arguments)]
 fn cmd_run(
     scenario: &Path,
     output: Option<PathBuf>,
@@ -288,9 +403,31 @@ fn cmd_run(
     set: &[String],
     force: bool,
     quiet: bool,
+    resume: Option<PathBuf>,
+    flags: &CheckpointFlags,
 ) -> Result<ExitCode, Failure> {
     set_threads(threads)?;
     let (text, mut setup) = load(scenario, set)?;
+    let fingerprint = mdca::checkpoint::fingerprint(&text.effective, &setup);
+    if let Some(path) = &resume {
+        if force {
+            return Err(Failure::BadInput(
+                "--force and --resume: a resume appends to its output file".into(),
+            ));
+        }
+        let (c, file) = open_resume(path, &setup, &fingerprint, output.as_ref())?;
+        setup.output.file = file;
+        return run_prepared(
+            scenario,
+            text,
+            setup,
+            quiet,
+            flags,
+            fingerprint,
+            Some(c),
+            (false, false),
+        );
+    }
     let from_option = output.is_some();
     if let Some(o) = output {
         setup.output.file = o;
@@ -303,19 +440,64 @@ fn cmd_run(
         Err(m) if from_option => return Err(Failure::BadInput(format!("-o/--output: {m}"))),
         Err(m) => return Err(bad(&text, scenario, ScenarioError::at("output.file", m))),
     }
-    let file = setup.output.file.clone();
-    // Installed before the temporary file exists, so that a signal during the build removes it.
-    let stop = stop_on_signals();
-    // Before the lattice is built: a path that cannot be written costs nothing.
-    let target = Target::prepare(&file, force).map_err(|e| match e {
+    run_prepared(
+        scenario,
+        text,
+        setup,
+        quiet,
+        flags,
+        fingerprint,
+        None,
+        (force, from_option),
+    )
+}
+
+/// The temporary output file of a new run (`force`: overwrite; `from_option`: the path came
+/// from -o, so errors name the option rather than output.file).
+fn prepare_target(
+    scenario: &Path,
+    text: &ScenarioText,
+    file: &Path,
+    (force, from_option): (bool, bool),
+) -> Result<Target, Failure> {
+    Target::prepare(file, force).map_err(|e| match e {
         PathError::Io(m) => Failure::Run(m),
         PathError::Exists(m) => Failure::BadInput(m),
         PathError::Bad(m) if from_option => Failure::BadInput(format!(
             "-o/--output `{}`: {m}",
             file.display().to_string().escape_debug()
         )),
-        PathError::Bad(m) => bad(&text, scenario, ScenarioError::at("output.file", m)),
-    })?;
+        PathError::Bad(m) => bad(text, scenario, ScenarioError::at("output.file", m)),
+    })
+}
+
+/// Run (or resume) a loaded scenario whose output file is settled.
+#[allow(clippy::too_many_arguments)]
+fn run_prepared(
+    scenario: &Path,
+    text: ScenarioText,
+    setup: mdca::scenario::Setup,
+    quiet: bool,
+    flags: &CheckpointFlags,
+    fingerprint: Vec<(String, String)>,
+    resume: Option<mdca::checkpoint::Checkpoint>,
+    force_and_option: (bool, bool),
+) -> Result<ExitCode, Failure> {
+    let file = setup.output.file.clone();
+    let (plan, requested) = checkpoint_plan(
+        flags,
+        &setup,
+        &file,
+        resume.as_ref().map(|c| c.path.as_path()),
+    )?;
+    // Installed before the temporary file exists, so that a signal during the build removes it.
+    let stop = stop_on_signals();
+    // Before the lattice is built: a path that cannot be written costs nothing.
+    let target = if resume.is_some() {
+        Target::existing(&file).map_err(|e| Failure::Run(e.message().to_string()))?
+    } else {
+        prepare_target(scenario, &text, &file, force_and_option)?
+    };
     let built = setup.build().map_err(|e| bad(&text, scenario, e))?;
     if stop.requested() {
         warn!(
@@ -356,7 +538,30 @@ fn cmd_run(
             last: Instant::now(),
         })
     };
-    let report = run::execute(&text, &setup, built, target, progress.as_mut(), &stop);
+    let resumed_at = resume.as_ref().map(|c| c.header.step);
+    let checkpoints = run::Checkpointing {
+        plan,
+        requested,
+        fingerprint,
+        resume,
+    };
+    if let Some(step) = resumed_at
+        && !quiet
+    {
+        warn!(
+            "mdca: resuming at step {step} from {}",
+            checkpoints.plan.file.display()
+        );
+    }
+    let report = run::execute(
+        &text,
+        &setup,
+        built,
+        target,
+        progress.as_mut(),
+        &stop,
+        &checkpoints,
+    );
     let report = report.map_err(|e| {
         progress.finish();
         if e.bad_input {
@@ -389,14 +594,22 @@ fn cmd_run(
             ExitCode::from(1)
         }
         Outcome::Interrupted(signal) => {
+            let at = report.checkpoint.as_ref().map_or(0, |c| c.1);
             warn!(
-                "mdca: interrupted by {} at step {}; the {} frames written so far are kept in {}",
+                "mdca: interrupted by {} at step {at}; the {} frames written so far are kept in {}; checkpoint {}: resume with `mdca run {} --resume {}`",
                 signal.map_or_else(|| "a request".into(), run::signal_name),
-                report.steps,
                 report.frames,
-                file.display()
+                file.display(),
+                checkpoints.plan.file.display(),
+                scenario.display(),
+                checkpoints.plan.file.display()
             );
-            interrupted_code(signal)
+            match signal {
+                Some(s) if s != signal_hook::consts::SIGINT && report.checkpoint.is_some() => {
+                    ExitCode::from(EXIT_RESUMABLE)
+                }
+                _ => interrupted_code(signal),
+            }
         }
     })
 }
@@ -537,11 +750,20 @@ fn main() -> ExitCode {
             force,
             quiet,
             log,
-        } => log
-            .as_deref()
-            .map(open_log)
-            .transpose()
-            .and_then(|_| cmd_run(&scenario, output, threads, &set, force, quiet)),
+            resume,
+            checkpoint,
+        } => log.as_deref().map(open_log).transpose().and_then(|_| {
+            cmd_run(
+                &scenario,
+                output,
+                threads,
+                &set,
+                force,
+                quiet,
+                resume,
+                &checkpoint,
+            )
+        }),
         Command::Check { scenario, set } => cmd_check(&scenario, &set),
         Command::Bench {
             quick,

@@ -14,6 +14,8 @@ pub struct Provenance {
     pub start_utc: String,
     pub threads: usize,
     pub hdf5_version: String,
+    /// Names this run's output file; a checkpoint carries it so that a resume finds its file.
+    pub run_id: String,
     started: Instant,
 }
 
@@ -28,6 +30,7 @@ impl Provenance {
             start_utc: utc_now(),
             threads,
             hdf5_version: format!("{a}.{b}.{c}"),
+            run_id: run_id(),
             started: Instant::now(),
         }
     }
@@ -60,6 +63,14 @@ pub fn command_line(args: impl IntoIterator<Item = String>) -> String {
         }
     };
     args.into_iter().map(quote).collect::<Vec<_>>().join(" ")
+}
+
+/// Host, process id and the time in nanoseconds: unique enough to tell two runs apart.
+fn run_id() -> String {
+    let nanos = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    format!("{}-{}-{nanos:x}", host_name(), std::process::id())
 }
 
 fn host_name() -> String {

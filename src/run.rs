@@ -68,6 +68,8 @@ pub struct RunReport {
     pub balance: Balance,
     /// Dimension of the model (2D energies are per unit thickness).
     pub dimension: usize,
+    /// The last checkpoint written: its file and step.
+    pub checkpoint: Option<(std::path::PathBuf, u64)>,
 }
 
 impl RunReport {
@@ -104,8 +106,20 @@ impl Progress for Silent {
     fn finish(&mut self) {}
 }
 
+/// Checkpoints of a run (`checkpoint`): where they go, when, and what they carry.
+pub struct Checkpointing {
+    pub plan: crate::checkpoint::Plan,
+    /// Whether checkpoints were asked for (`[checkpoint]` or a flag): then one is also
+    /// written at the end. A stop by a signal writes one in any case.
+    pub requested: bool,
+    pub fingerprint: Vec<(String, String)>,
+    /// The checkpoint this run continues, if it is a resume.
+    pub resume: Option<crate::checkpoint::Checkpoint>,
+}
+
 /// Run a built setup to the end, writing the H5MD file to `target` (see
-/// output::target: the file gets its final name once the first frame is on disk).
+/// output::target: the file gets its final name once the first frame is on disk). With a
+/// checkpoint to resume from, the state is set from it and the existing file is continued.
 pub fn execute(
     text: &ScenarioText,
     setup: &Setup,
@@ -113,9 +127,35 @@ pub fn execute(
     target: Target,
     progress: &mut dyn Progress,
     stop: &StopRequest,
+    checkpoints: &Checkpointing,
 ) -> Result<RunReport, OutputError> {
     let meta = report::run_metadata(text, setup, &built);
-    let mut writer = H5mdWriter::create(target, &setup.output, meta)?;
+    let output_path = std::path::absolute(target.path()).unwrap_or(target.path().to_path_buf());
+    let run_id;
+    let mut frames = 0u64;
+    let mut balance = Balance::default();
+    let mut writer = match &checkpoints.resume {
+        None => {
+            run_id = meta.provenance.run_id.clone();
+            H5mdWriter::create(target, &setup.output, meta)?
+        }
+        Some(c) => {
+            c.restore(&mut built.sim).map_err(|message| OutputError {
+                message,
+                bad_input: true,
+            })?;
+            run_id = c.header.run_id.clone();
+            frames = c.header.lengths.frames;
+            balance = c.header.balance.clone();
+            H5mdWriter::reopen(
+                target,
+                &setup.output,
+                meta,
+                &c.header.lengths,
+                c.header.step,
+            )?
+        }
+    };
     let every = setup.output.every;
     // Probes and loading diagrams: preallocated buffers, sent before every frame and at the end.
     let mut sampling = Sampling::new(std::mem::take(&mut built.samplers), setup.steps, every);
@@ -129,14 +169,11 @@ pub fn execute(
         }
         sampling.drain(only_full, |b| writer.write_block(b))
     };
-    let mut frames = 0u64;
     let mut output_time = Duration::ZERO;
-    let mut balance = Balance::default();
-    let mut write_frame = |sim: &crate::integrator::Simulation,
-                           writer: &mut H5mdWriter,
-                           output_time: &mut Duration|
+    let write_frame = |sim: &crate::integrator::Simulation,
+                       writer: &mut H5mdWriter,
+                       balance: &mut Balance|
      -> Result<(), OutputError> {
-        let t0 = Instant::now();
         let spare = writer.recycled_frame();
         // One pass over the bonds gives the elastic energy and the largest bond strain.
         let (energies, peak_strain) = crate::observables::energies_and_peak_strain(&sim.sys);
@@ -151,19 +188,46 @@ pub fn execute(
             spare,
         );
         balance.record(sim.step, f.observables[3], &books);
-        writer.write(f)?;
-        *output_time += t0.elapsed();
-        frames += 1;
-        Ok(())
+        writer.write(f)
     };
-    sampling.sample(sim);
-    flush_samples(&mut sampling, &mut writer, false)?;
-    write_frame(sim, &mut writer, &mut output_time)?;
+    // The whole state, once the file holds everything up to this step.
+    let mut last_checkpoint: Option<u64> = None;
+    let checkpoint = |sim: &mut crate::integrator::Simulation,
+                      sampling: &mut Sampling,
+                      writer: &mut H5mdWriter,
+                      balance: &Balance|
+     -> Result<u64, OutputError> {
+        flush_samples(sampling, writer, false)?;
+        let lengths = writer.sync()?;
+        let header = crate::checkpoint::Header {
+            step: sim.step,
+            lengths,
+            balance: balance.clone(),
+            fingerprint: checkpoints.fingerprint.clone(),
+            output: output_path.clone(),
+            run_id: run_id.clone(),
+            created_utc: crate::provenance::utc_now(),
+        };
+        crate::checkpoint::write(&checkpoints.plan.file, sim, &header)
+            .map_err(OutputError::failed)?;
+        Ok(sim.step)
+    };
+    if checkpoints.resume.is_none() {
+        let t0 = Instant::now();
+        sampling.sample(sim);
+        flush_samples(&mut sampling, &mut writer, false)?;
+        write_frame(sim, &mut writer, &mut balance)?;
+        frames += 1;
+        output_time += t0.elapsed();
+    }
     writer.publish()?;
     progress.start(setup.steps, setup.end_time());
+    progress.update(sim.step, sim.time);
     let wall0 = Instant::now();
+    let steps0 = sim.step;
     let mut outcome = Outcome::Completed;
     let mut last_update = Instant::now();
+    let mut last_wall_checkpoint = Instant::now();
     while sim.step < setup.steps {
         if stop.requested() {
             outcome = Outcome::Interrupted(stop.signal());
@@ -183,7 +247,24 @@ pub fn execute(
             output_time += t0.elapsed();
         }
         if frame {
-            write_frame(sim, &mut writer, &mut output_time)?;
+            let t0 = Instant::now();
+            write_frame(sim, &mut writer, &mut balance)?;
+            frames += 1;
+            output_time += t0.elapsed();
+        }
+        let due = checkpoints
+            .plan
+            .every
+            .is_some_and(|k| sim.step.is_multiple_of(k))
+            || checkpoints
+                .plan
+                .wall
+                .is_some_and(|w| last_wall_checkpoint.elapsed() >= w);
+        if due && sim.step < setup.steps {
+            let t0 = Instant::now();
+            last_checkpoint = Some(checkpoint(sim, &mut sampling, &mut writer, &balance)?);
+            last_wall_checkpoint = Instant::now();
+            output_time += t0.elapsed();
         }
         if last_update.elapsed() > Duration::from_millis(100) || sim.step == setup.steps {
             progress.update(sim.step, sim.time);
@@ -191,6 +272,17 @@ pub fn execute(
         }
     }
     progress.finish();
+    let t0 = Instant::now();
+    // A stop by a signal always leaves a checkpoint; a completed run leaves one when
+    // checkpoints were asked for (a resume with a later end time extends it).
+    let final_checkpoint = match outcome {
+        Outcome::Interrupted(_) => true,
+        Outcome::Completed => checkpoints.requested,
+        Outcome::Unstable(_) => false,
+    };
+    if final_checkpoint && last_checkpoint != Some(sim.step) {
+        last_checkpoint = Some(checkpoint(sim, &mut sampling, &mut writer, &balance)?);
+    }
     let (status, message) = match &outcome {
         Outcome::Completed => (
             "completed",
@@ -200,14 +292,14 @@ pub fn execute(
         Outcome::Interrupted(signal) => (
             "interrupted",
             format!(
-                "stopped by {} at step {} (t = {:e} s)",
+                "stopped by {} at step {} (t = {:e} s); checkpoint {}",
                 signal.map_or_else(|| "a request".to_string(), signal_name),
                 sim.step,
-                sim.time
+                sim.time,
+                checkpoints.plan.file.display()
             ),
         ),
     };
-    let t0 = Instant::now();
     // The balance at the last step (an interrupted run may end between frames); an unstable
     // state is not worth it: its last frame stands.
     if balance.step != sim.step && !matches!(outcome, Outcome::Unstable(_)) {
@@ -223,7 +315,7 @@ pub fn execute(
     counters.add(Stage::Output, output_time);
     Ok(RunReport {
         outcome,
-        steps: sim.step,
+        steps: sim.step - steps0,
         frames,
         wall,
         counters,
@@ -231,5 +323,6 @@ pub fn execute(
         n_bonds: sim.sys.n_bonds(),
         balance,
         dimension: sim.sys.dimension(),
+        checkpoint: last_checkpoint.map(|s| (checkpoints.plan.file.clone(), s)),
     })
 }

@@ -7,6 +7,7 @@
 
 use super::target::{PathError, Target};
 use super::{Field, FieldData, Frame, OBSERVABLES, OutputSettings};
+use crate::checkpoint::OutputLengths;
 use crate::energy::Balance;
 use crate::probes::{AttrValue, Block, FixedData, SeriesLayout};
 use glam::DVec3;
@@ -59,7 +60,7 @@ pub struct OutputError {
 }
 
 impl OutputError {
-    fn failed(message: String) -> Self {
+    pub fn failed(message: String) -> Self {
         OutputError {
             message,
             bad_input: false,
@@ -112,6 +113,8 @@ enum Msg {
     Block(Block),
     /// Move the file to its final name once the first frame is on disk; the reply says done.
     Publish(SyncSender<()>),
+    /// Flush, and reply with what the file holds (for a checkpoint).
+    Sync(SyncSender<OutputLengths>),
     Finish {
         status: String,
         message: String,
@@ -141,6 +144,9 @@ fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
 }
 
 fn f64_attr(loc: &hdf5::Location, name: &str, value: f64) -> hdf5::Result<()> {
+    if loc.attr(name).is_ok() {
+        return loc.attr(name)?.write_scalar(&value);
+    }
     loc.new_attr::<f64>()
         .shape(())
         .create(name)?
@@ -189,6 +195,8 @@ struct State {
     parameters: Group,
     provenance: Group,
     started: std::time::Instant,
+    /// Wall seconds of the runs before a resume.
+    wall_before: f64,
     series: Vec<SampledSeries>,
     scratch: Vec<f32>,
 }
@@ -223,6 +231,7 @@ impl Parts {
             parameters: self.parameters,
             provenance: self.provenance,
             started: self.started,
+            wall_before: 0.0,
             series: self.series,
             scratch: Vec::new(),
         }
@@ -239,6 +248,94 @@ impl State {
             Ok(parts) => Ok(parts.into_state(target, settings)),
             Err(e) => Err((target, e)),
         }
+    }
+
+    /// Open the file of a run to resume it: cut every series back to the lengths of the
+    /// checkpoint, mark it running, and write the parameters of the resumed scenario and a
+    /// line of /parameters/provenance/resumes.
+    fn reopen(
+        target: Target,
+        settings: &OutputSettings,
+        meta: &RunMetadata,
+        lengths: &OutputLengths,
+        resumed_at: u64,
+    ) -> Result<State, (Target, hdf5::Error)> {
+        let open = || -> hdf5::Result<Parts> {
+            let file = File::open_rw(target.path())?;
+            open_parts(file, settings, &meta.series, meta.provenance.started())
+        };
+        let parts = match open() {
+            Ok(p) => p,
+            Err(e) => return Err((target, e)),
+        };
+        let mut state = parts.into_state(target, settings);
+        match state.resume_at(meta, lengths, resumed_at) {
+            Ok(()) => Ok(state),
+            Err(e) => Err((state.target, e)),
+        }
+    }
+
+    fn resume_at(
+        &mut self,
+        meta: &RunMetadata,
+        lengths: &OutputLengths,
+        resumed_at: u64,
+    ) -> hdf5::Result<()> {
+        let short = |what: &str| {
+            hdf5::Error::from(format!(
+                "the file holds fewer {what} than the checkpoint recorded: it is not the file the checkpoint was taken of, or it was damaged"
+            ))
+        };
+        if (self.step.shape()[0] as u64) < lengths.frames {
+            return Err(short("frames"));
+        }
+        if lengths.samples.len() != self.series.len() {
+            return Err(short("probe and diagram series"));
+        }
+        for (s, &k) in self.series.iter_mut().zip(&lengths.samples) {
+            if (s.step.shape()[0] as u64) < k {
+                return Err(short("samples"));
+            }
+            s.samples = k as usize;
+        }
+        self.frames = lengths.frames as usize;
+        self.at_step = resumed_at;
+        self.trim()?;
+        self.parameters
+            .attr("status")?
+            .write_scalar(&vlu("running"))?;
+        self.parameters
+            .attr("status_message")?
+            .write_scalar(&vlu(&format!(
+                "resumed at step {resumed_at}; the run has not finished"
+            )))?;
+        for name in ["scenario", "scenario_effective", "overrides", "derived"] {
+            self.parameters.unlink(name)?;
+        }
+        write_parameter_data(&self.parameters, meta)?;
+        self.wall_before = self
+            .provenance
+            .attr("wall_seconds")
+            .and_then(|a| a.read_scalar::<f64>())
+            .unwrap_or(0.0);
+        let mut resumes: Vec<VarLenUnicode> = self
+            .provenance
+            .dataset("resumes")
+            .and_then(|d| d.read_raw())
+            .unwrap_or_default();
+        let p = &meta.provenance;
+        resumes.push(vlu(&format!(
+            "{} at step {resumed_at}: mdca {} (commit {}), host {}, {} threads, command: {}",
+            p.start_utc, p.version, p.commit, p.host, p.threads, p.command_line
+        )));
+        if self.provenance.link_exists("resumes") {
+            self.provenance.unlink("resumes")?;
+        }
+        self.provenance
+            .new_dataset_builder()
+            .with_data(resumes.as_slice())
+            .create("resumes")?;
+        self.file.flush()
     }
 
     fn create_file(
@@ -295,7 +392,7 @@ impl State {
         // Time series: the first field owns step/time, the others hard-link them.
         let first = settings.fields.first().copied().unwrap_or(Field::Position);
         let master = automata.create_group(first.name())?;
-        let step = master
+        master
             .new_dataset::<i64>()
             .shape((0..,))
             .chunk(1024)
@@ -306,7 +403,6 @@ impl State {
             .chunk(1024)
             .create("time")?;
         str_attr(&time, "unit", "s")?;
-        let mut fields = Vec::new();
         for (k, &f) in settings.fields.iter().enumerate() {
             let g = if k == 0 {
                 master.clone()
@@ -349,7 +445,6 @@ impl State {
             if f == Field::Stress {
                 str_attr(&value, "components", "xx yy zz xy xz yz (symmetric part)")?;
             }
-            fields.push(Series { value });
         }
 
         // Per-automaton constants.
@@ -412,7 +507,6 @@ impl State {
         }
 
         let obs = file.create_group("observables")?;
-        let mut observables = Vec::new();
         for (name, unit) in OBSERVABLES {
             let g = obs.create_group(name)?;
             file.link_hard(
@@ -437,49 +531,17 @@ impl State {
             if !unit.is_empty() {
                 str_attr(&v, "unit", unit)?;
             }
-            observables.push(v);
         }
 
-        let mut series = Vec::new();
         for l in &meta.series {
-            series.push(create_series(&obs, l, settings)?);
+            create_series(&obs, l, settings)?;
         }
 
         let parameters = file.create_group("parameters")?;
         str_attr(&parameters, "status", "running")?;
         str_attr(&parameters, "status_message", "the run has not finished")?;
         str_attr(&parameters, "title", &meta.title)?;
-        let text = |name: &str, s: &str| -> hdf5::Result<()> {
-            parameters
-                .new_dataset::<VarLenUnicode>()
-                .shape(())
-                .create(name)?
-                .write_scalar(&vlu(s))
-        };
-        text("scenario", &meta.scenario)?;
-        text("scenario_effective", &meta.scenario_effective)?;
-        text("overrides", &meta.overrides.join("\n"))?;
-        let derived = parameters.create_group("derived")?;
-        for (name, value, unit) in &meta.constants {
-            let ds = derived
-                .new_dataset::<f64>()
-                .shape(())
-                .create(name.as_str())?;
-            ds.write_scalar(value)?;
-            if !unit.is_empty() {
-                str_attr(&ds, "unit", unit)?;
-            }
-        }
-        for (name, value) in &meta.counts {
-            derived
-                .new_dataset::<i64>()
-                .shape(())
-                .create(name.as_str())?
-                .write_scalar(value)?;
-        }
-        for (name, value) in &meta.settings {
-            str_attr(&derived, name, value)?;
-        }
+        write_parameter_data(&parameters, meta)?;
         let provenance = parameters.create_group("provenance")?;
         let p = &meta.provenance;
         for (name, value) in [
@@ -490,6 +552,7 @@ impl State {
             ("start_utc", &p.start_utc),
             ("end_utc", ""),
             ("hdf5_version", &p.hdf5_version),
+            ("run_id", &p.run_id),
         ] {
             str_attr(&provenance, name, value)?;
         }
@@ -504,18 +567,7 @@ impl State {
             .create("wall_seconds")?
             .write_scalar(&0.0)?;
         file.flush()?;
-        Ok(Parts {
-            file,
-            n,
-            step,
-            time,
-            fields,
-            observables,
-            parameters,
-            provenance,
-            started: meta.provenance.started(),
-            series,
-        })
+        open_parts(file, settings, &meta.series, meta.provenance.started())
     }
 
     /// Append the samples of a block to its series and flush.
@@ -624,6 +676,9 @@ impl State {
         ] {
             f64_attr(&obs, name, v)?;
         }
+        // A resumed run that had finished once writes them again.
+        let _ = obs.delete_attr("energy_balance_step");
+        let _ = obs.delete_attr("energy_balance_met");
         obs.new_attr::<i64>()
             .shape(())
             .create("energy_balance_step")?
@@ -640,7 +695,7 @@ impl State {
             .write_scalar(&vlu(&crate::provenance::utc_now()))?;
         self.provenance
             .attr("wall_seconds")?
-            .write_scalar(&self.started.elapsed().as_secs_f64())?;
+            .write_scalar(&(self.wall_before + self.started.elapsed().as_secs_f64()))?;
         self.parameters.attr("status")?.write_scalar(&vlu(status))?;
         self.parameters
             .attr("status_message")?
@@ -729,13 +784,137 @@ fn length_unit(ds: &Dataset, settings: &OutputSettings) -> hdf5::Result<()> {
     }
 }
 
+/// The scenario texts and the derived constants, counts and settings in /parameters (written
+/// again on a resume, whose end time may differ).
+fn write_parameter_data(parameters: &Group, meta: &RunMetadata) -> hdf5::Result<()> {
+    let text = |name: &str, s: &str| -> hdf5::Result<()> {
+        parameters
+            .new_dataset::<VarLenUnicode>()
+            .shape(())
+            .create(name)?
+            .write_scalar(&vlu(s))
+    };
+    text("scenario", &meta.scenario)?;
+    text("scenario_effective", &meta.scenario_effective)?;
+    text("overrides", &meta.overrides.join("\n"))?;
+    let derived = parameters.create_group("derived")?;
+    for (name, value, unit) in &meta.constants {
+        let ds = derived
+            .new_dataset::<f64>()
+            .shape(())
+            .create(name.as_str())?;
+        ds.write_scalar(value)?;
+        if !unit.is_empty() {
+            str_attr(&ds, "unit", unit)?;
+        }
+    }
+    for (name, value) in &meta.counts {
+        derived
+            .new_dataset::<i64>()
+            .shape(())
+            .create(name.as_str())?
+            .write_scalar(value)?;
+    }
+    for (name, value) in &meta.settings {
+        str_attr(&derived, name, value)?;
+    }
+    Ok(())
+}
+
+/// The path of the step (and time) dataset of the frames.
+fn frame_clock(settings: &OutputSettings) -> String {
+    let first = settings.fields.first().copied().unwrap_or(Field::Position);
+    format!("particles/automata/{}", first.name())
+}
+
+/// The time series of a file, found by name: the same for a new file and a resumed one.
+fn open_parts(
+    file: File,
+    settings: &OutputSettings,
+    layouts: &[SeriesLayout],
+    started: std::time::Instant,
+) -> hdf5::Result<Parts> {
+    let clock = frame_clock(settings);
+    let step = file.dataset(&format!("{clock}/step"))?;
+    let time = file.dataset(&format!("{clock}/time"))?;
+    let fields = settings
+        .fields
+        .iter()
+        .map(|f| {
+            Ok(Series {
+                value: file.dataset(&format!("particles/automata/{}/value", f.name()))?,
+            })
+        })
+        .collect::<hdf5::Result<Vec<_>>>()?;
+    let observables = OBSERVABLES
+        .iter()
+        .map(|(name, _)| file.dataset(&format!("observables/{name}/value")))
+        .collect::<hdf5::Result<Vec<_>>>()?;
+    let mut series = Vec::new();
+    for l in layouts {
+        let first = l.elements.first().map_or("value", |e| e.name);
+        let base = format!("observables/{}", l.name);
+        let values = l
+            .elements
+            .iter()
+            .map(|e| {
+                Ok((
+                    file.dataset(&format!("{base}/{}/value", e.name))?,
+                    e.comps,
+                    e.f32,
+                ))
+            })
+            .collect::<hdf5::Result<Vec<_>>>()?;
+        series.push(SampledSeries {
+            samples: 0,
+            pending: 0,
+            rows: l.rows,
+            step: file.dataset(&format!("{base}/{first}/step"))?,
+            time: file.dataset(&format!("{base}/{first}/time"))?,
+            values,
+        });
+    }
+    let n = file
+        .dataset("particles/automata/initial_position")?
+        .shape()
+        .first()
+        .copied()
+        .unwrap_or(0);
+    let parameters = file.group("parameters")?;
+    let provenance = parameters.group("provenance")?;
+    Ok(Parts {
+        file,
+        n,
+        step,
+        time,
+        fields,
+        observables,
+        parameters,
+        provenance,
+        started,
+        series,
+    })
+}
+
+/// The run id in /parameters/provenance of an output file (a checkpoint names its file by it).
+pub fn output_run_id(path: &Path) -> Result<String, String> {
+    hdf5::silence_errors(true);
+    let file = File::open(path).map_err(|_| {
+        format!(
+            "{}: cannot open the output file to resume (missing or damaged)",
+            path.display()
+        )
+    })?;
+    file.group("parameters/provenance")
+        .and_then(|g| g.attr("run_id"))
+        .and_then(|a| a.read_scalar::<VarLenUnicode>())
+        .map(|s| s.as_str().to_string())
+        .map_err(|_| format!("{}: not an mdca output file with a run id", path.display()))
+}
+
 /// Create /observables/<name>: attributes, fixed datasets and one time-dependent element per
 /// value, the first owning step/time and the others hard-linking them.
-fn create_series(
-    obs: &Group,
-    l: &SeriesLayout,
-    settings: &OutputSettings,
-) -> hdf5::Result<SampledSeries> {
+fn create_series(obs: &Group, l: &SeriesLayout, settings: &OutputSettings) -> hdf5::Result<()> {
     let g = obs.create_group(&l.name)?;
     for (name, v) in &l.attrs {
         match v {
@@ -776,7 +955,7 @@ fn create_series(
     let first = l.elements.first().map_or("value", |e| e.name);
     let master = g.create_group(first)?;
     let t_chunk = l.time_chunk();
-    let step = master
+    master
         .new_dataset::<i64>()
         .shape((0..,))
         .chunk(t_chunk)
@@ -841,14 +1020,7 @@ fn create_series(
         }
         values.push((value, e.comps, e.f32));
     }
-    Ok(SampledSeries {
-        samples: 0,
-        pending: 0,
-        rows: l.rows,
-        step,
-        time,
-        values,
-    })
+    Ok(())
 }
 
 fn run(
@@ -872,6 +1044,14 @@ fn run(
             Msg::Publish(done) => {
                 state.target.publish()?;
                 let _ = done.send(());
+            }
+            Msg::Sync(reply) => {
+                state.file.flush().map_err(|e| state.fail(e))?;
+                state.commit_pending();
+                let _ = reply.send(OutputLengths {
+                    frames: state.frames as u64,
+                    samples: state.series.iter().map(|s| s.samples as u64).collect(),
+                });
             }
             Msg::Finish {
                 status,
@@ -911,6 +1091,34 @@ impl H5mdWriter {
             })
         })?;
         drop(meta);
+        Self::spawn(state, path)
+    }
+
+    /// Open the output file of a checkpointed run and start the writer thread
+    /// (`State::reopen`).
+    pub fn reopen(
+        target: Target,
+        settings: &OutputSettings,
+        meta: RunMetadata,
+        lengths: &OutputLengths,
+        resumed_at: u64,
+    ) -> Result<Self, OutputError> {
+        let path = target.path().to_path_buf();
+        hdf5::silence_errors(true);
+        let state = State::reopen(target, settings, &meta, lengths, resumed_at).map_err(
+            |(target, e)| {
+                drop(target);
+                let (_, why) = cause(&e);
+                OutputError {
+                    message: format!("cannot resume {}: {why}", path.display()),
+                    bad_input: true,
+                }
+            },
+        )?;
+        Self::spawn(state, path)
+    }
+
+    fn spawn(state: State, path: PathBuf) -> Result<Self, OutputError> {
         let (tx, rx) = sync_channel::<Msg>(2);
         let (ret_tx, ret_rx) = sync_channel::<Block>(64);
         let (frame_tx, frame_rx) = sync_channel::<Frame>(2);
@@ -959,6 +1167,16 @@ impl H5mdWriter {
             return Err(self.join_error());
         }
         Ok(())
+    }
+
+    /// Wait until every queued frame and block is on disk; what the file then holds.
+    pub fn sync(&mut self) -> Result<OutputLengths, OutputError> {
+        let tx = self.tx.as_ref().expect("writer open");
+        let (reply, lengths) = sync_channel(1);
+        if tx.send(Msg::Sync(reply)).is_err() {
+            return Err(self.join_error());
+        }
+        lengths.recv().map_err(|_| self.join_error())
     }
 
     /// Wait until the first frame is on disk and the file has its final name.

@@ -223,6 +223,19 @@ impl Target {
         Ok(target)
     }
 
+    /// The file of a run being resumed: it exists under its final name already.
+    pub fn existing(path: &Path) -> Result<Target, PathError> {
+        let mut target = Target {
+            path: path.to_path_buf(),
+            temp: path.to_path_buf(),
+            force: false,
+            published: true,
+            reserve: None,
+        };
+        target.reserve = Some(target.hold_reserve()?);
+        Ok(target)
+    }
+
     /// An unlinked file holding RESERVE_BYTES: the space comes back when it is closed, also
     /// when the process is killed.
     fn hold_reserve(&self) -> Result<File, PathError> {

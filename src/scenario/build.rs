@@ -104,11 +104,21 @@ pub struct Setup {
     /// Steps between samples of the loading diagrams (`output.observables_interval`).
     pub observables_every: u64,
     pub damping: DampingRequest,
+    /// `[checkpoint]`, if given.
+    pub checkpoint: Option<CheckpointRequest>,
     /// The key that sets the specimen size ("specimen.layers" or "specimen.extent").
     pub size_key: &'static str,
     /// The memory `build` may use: the machine's available memory unless set otherwise
     /// (`MemoryLimit::Unlimited` for --ignore-memory-limit).
     pub memory_limit: MemoryLimit,
+}
+
+/// `[checkpoint]`: the file (default next to the output) and when to write.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CheckpointRequest {
+    pub file: Option<PathBuf>,
+    pub every: Option<u64>,
+    pub wall: Option<std::time::Duration>,
 }
 
 /// Most automata a specimen may have.
@@ -1234,6 +1244,41 @@ impl Setup {
         let probes = extensions::probes(&f.probes, dt, mode, output.mdanalysis_compat)?;
         probes::check_request_counts(&probes)?;
         let damping = extensions::damping(&f.damping, mode, dt)?;
+        let checkpoint = match &f.checkpoint {
+            None => None,
+            Some(c) => {
+                let file = match &c.file {
+                    Some(name) if name.trim().is_empty() => {
+                        return Err(ScenarioError::at("checkpoint.file", "is empty"));
+                    }
+                    Some(name) => Some(PathBuf::from(name)),
+                    None => None,
+                };
+                let every = match c.interval {
+                    Some(q) => Some(extensions::interval_steps(
+                        "checkpoint.interval",
+                        Some(q),
+                        dt,
+                        1,
+                    )?),
+                    None => None,
+                };
+                let wall = match &c.wall {
+                    Some(w) => Some(
+                        crate::checkpoint::parse_wall(w)
+                            .map_err(|m| ScenarioError::at("checkpoint.wall", m))?,
+                    ),
+                    None => None,
+                };
+                if every.is_none() && wall.is_none() && file.is_none() {
+                    return Err(ScenarioError::at(
+                        "checkpoint",
+                        "is empty: give `interval` (simulated time) and/or `wall` (wall-clock time)",
+                    ));
+                }
+                Some(CheckpointRequest { file, every, wall })
+            }
+        };
 
         Ok(Setup {
             title: f.title.clone().unwrap_or_default(),
@@ -1255,6 +1300,7 @@ impl Setup {
             probes,
             observables_every,
             damping,
+            checkpoint,
             size_key,
             memory_limit: MemoryLimit::default(),
         })

@@ -31,6 +31,20 @@ pub struct ScenarioFile {
     /// Damping for quasi-static tests (`[damping]`, scenario::extensions).
     #[serde(default)]
     pub damping: Option<super::extensions::DampingSpec>,
+    /// Checkpoints for resuming the run (`[checkpoint]`, docs/output.md).
+    #[serde(default)]
+    pub checkpoint: Option<CheckpointSpec>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointSpec {
+    /// Checkpoint file (default: `<output name>.checkpoint.h5` next to the output).
+    pub file: Option<String>,
+    /// Simulated time between checkpoints.
+    pub interval: Option<Q<Time>>,
+    /// Wall-clock time between checkpoints: "90 s", "30 min", "2 h".
+    pub wall: Option<String>,
 }
 
 #[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]

@@ -1,0 +1,408 @@
+//! Checkpoints: the whole evolving state of a run in one HDF5 file, written atomically, so
+//! that `mdca run --resume` continues the run bit for bit (docs/output.md, "Checkpoints").
+//!
+//! A checkpoint holds every array that a step reads from the steps before it
+//! (`Simulation::state_slots`), the step, the running energy balance, how many frames and
+//! samples of each series the output file held when it was taken, the output file's run id,
+//! and the fingerprint of the scenario: every key that shapes the results, so that a resume
+//! with other physics is refused by name.
+
+use crate::energy::Balance;
+use crate::integrator::Simulation;
+use crate::scenario::Setup;
+use hdf5::types::VarLenUnicode;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::time::Duration;
+
+/// Format name and version in the file's attributes.
+pub const FORMAT: &str = "mdca checkpoint";
+pub const FORMAT_VERSION: i64 = 1;
+
+/// When to write checkpoints (`[checkpoint]` and the CLI flags).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    pub file: PathBuf,
+    /// Steps between checkpoints (`checkpoint.interval`).
+    pub every: Option<u64>,
+    /// Wall time between checkpoints (`checkpoint.wall`).
+    pub wall: Option<Duration>,
+}
+
+impl Plan {
+    /// The default checkpoint file of an output: `run.h5` → `run.checkpoint.h5`.
+    pub fn default_file(output: &Path) -> PathBuf {
+        let stem = output
+            .file_stem()
+            .map_or_else(|| "run".into(), |s| s.to_string_lossy().into_owned());
+        output.with_file_name(format!("{stem}.checkpoint.h5"))
+    }
+}
+
+/// A wall-clock interval: a positive number and `s`, `min` or `h` ("30 min", "2h", "90 s").
+pub fn parse_wall(text: &str) -> Result<Duration, String> {
+    let t = text.trim();
+    let split = t
+        .find(|c: char| c.is_ascii_alphabetic())
+        .ok_or_else(|| format!("`{t}` has no unit: write e.g. \"30 min\", \"2 h\" or \"90 s\""))?;
+    let (number, unit) = t.split_at(split);
+    let x: f64 = number
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{t}` is not a number followed by s, min or h"))?;
+    let scale = match unit.trim() {
+        "s" => 1.0,
+        "min" => 60.0,
+        "h" => 3600.0,
+        u => return Err(format!("`{u}` is not a wall-time unit: use s, min or h")),
+    };
+    let secs = x * scale;
+    if !(secs.is_finite() && secs > 0.0) {
+        return Err(format!("`{t}` must be positive"));
+    }
+    if secs > 1e9 {
+        return Err(format!("`{t}` is longer than 30 years"));
+    }
+    Ok(Duration::from_secs_f64(secs))
+}
+
+/// The output file's state when a checkpoint was taken.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct OutputLengths {
+    pub frames: u64,
+    /// Samples on disk per probe or diagram series, in the order of the samplers.
+    pub samples: Vec<u64>,
+}
+
+/// What a checkpoint says besides the arrays.
+#[derive(Clone, Debug)]
+pub struct Header {
+    pub step: u64,
+    pub lengths: OutputLengths,
+    pub balance: Balance,
+    pub fingerprint: Vec<(String, String)>,
+    /// The output file the run writes (absolute when it could be made so).
+    pub output: PathBuf,
+    /// The id in the output file's /parameters/provenance, which a resume checks.
+    pub run_id: String,
+    pub created_utc: String,
+}
+
+fn vlu(s: &str) -> VarLenUnicode {
+    VarLenUnicode::from_str(s).unwrap_or_else(|_| VarLenUnicode::from_str("?").unwrap())
+}
+
+fn text_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
+    loc.new_attr::<VarLenUnicode>()
+        .shape(())
+        .create(name)?
+        .write_scalar(&vlu(value))
+}
+
+fn i64_attr(loc: &hdf5::Location, name: &str, value: i64) -> hdf5::Result<()> {
+    loc.new_attr::<i64>()
+        .shape(())
+        .create(name)?
+        .write_scalar(&value)
+}
+
+fn read_text(loc: &hdf5::Location, name: &str) -> hdf5::Result<String> {
+    Ok(loc
+        .attr(name)?
+        .read_scalar::<VarLenUnicode>()?
+        .as_str()
+        .to_string())
+}
+
+/// The sibling name a checkpoint is written under before the rename.
+fn temporary(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map_or_else(|| "checkpoint".into(), |s| s.to_string_lossy().into_owned());
+    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// Write the checkpoint of `sim` to `path` atomically: a temporary file in the same folder,
+/// fsync, rename over `path`, fsync of the folder. A kill at any moment leaves either the
+/// previous checkpoint or the new one.
+pub fn write(path: &Path, sim: &mut Simulation, header: &Header) -> Result<(), String> {
+    let tmp = temporary(path);
+    let result = write_file(&tmp, sim, header)
+        .map_err(|e| e.to_string())
+        .and_then(|()| {
+            let f = std::fs::File::open(&tmp).map_err(|e| e.to_string())?;
+            f.sync_all().map_err(|e| e.to_string())?;
+            std::fs::rename(&tmp, path).map_err(|e| e.to_string())?;
+            let folder = match path.parent() {
+                Some(p) if !p.as_os_str().is_empty() => p,
+                _ => Path::new("."),
+            };
+            if let Ok(d) = std::fs::File::open(folder) {
+                let _ = d.sync_all();
+            }
+            Ok(())
+        });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(|e| format!("cannot write the checkpoint {}: {e}", path.display()))
+}
+
+fn write_file(path: &Path, sim: &mut Simulation, h: &Header) -> hdf5::Result<()> {
+    let file = hdf5::File::create(path)?;
+    text_attr(&file, "format", FORMAT)?;
+    i64_attr(&file, "format_version", FORMAT_VERSION)?;
+    text_attr(&file, "mdca_version", env!("CARGO_PKG_VERSION"))?;
+    text_attr(&file, "git_commit", env!("MDCA_GIT_COMMIT"))?;
+    text_attr(&file, "created_utc", &h.created_utc)?;
+    text_attr(&file, "output_file", &h.output.to_string_lossy())?;
+    text_attr(&file, "run_id", &h.run_id)?;
+    i64_attr(&file, "step", h.step as i64)?;
+    i64_attr(&file, "frames", h.lengths.frames as i64)?;
+    let samples: Vec<i64> = h.lengths.samples.iter().map(|&s| s as i64).collect();
+    file.new_dataset_builder()
+        .with_data(samples.as_slice())
+        .create("series_samples")?;
+    let balance = file.create_group("balance")?;
+    for (name, v) in h.balance.state() {
+        balance
+            .new_attr::<f64>()
+            .shape(())
+            .create(name)?
+            .write_scalar(&v)?;
+    }
+    let lines: Vec<VarLenUnicode> = h
+        .fingerprint
+        .iter()
+        .map(|(k, v)| vlu(&format!("{k} = {v}")))
+        .collect();
+    file.new_dataset_builder()
+        .with_data(lines.as_slice())
+        .create("fingerprint")?;
+    let state = file.create_group("state")?;
+    for (name, slot) in sim.state_slots() {
+        let flat = slot.flat();
+        state
+            .new_dataset_builder()
+            .with_data(flat.as_slice())
+            .create(name.as_str())?;
+    }
+    file.flush()?;
+    Ok(())
+}
+
+/// An open checkpoint: its header, and the file from which `restore` reads the arrays.
+pub struct Checkpoint {
+    pub header: Header,
+    pub path: PathBuf,
+    file: hdf5::File,
+}
+
+impl Checkpoint {
+    pub fn open(path: &Path) -> Result<Checkpoint, String> {
+        let name = path.display();
+        if !path.exists() {
+            return Err(format!("{name}: no such checkpoint file"));
+        }
+        hdf5::silence_errors(true);
+        let file = hdf5::File::open(path)
+            .map_err(|_| format!("{name}: not an HDF5 file (or a damaged one)"))?;
+        let bad = |what: &str| format!("{name}: not an mdca checkpoint ({what})");
+        let format = read_text(&file, "format").map_err(|_| bad("no `format` attribute"))?;
+        if format != FORMAT {
+            return Err(bad(&format!("its format is `{format}`")));
+        }
+        let version: i64 = file
+            .attr("format_version")
+            .and_then(|a| a.read_scalar())
+            .map_err(|_| bad("no format_version"))?;
+        if version != FORMAT_VERSION {
+            return Err(format!(
+                "{name}: checkpoint format version {version}; this mdca reads version {FORMAT_VERSION}"
+            ));
+        }
+        let read = || -> hdf5::Result<Header> {
+            let int = |n: &str| -> hdf5::Result<u64> {
+                Ok(file.attr(n)?.read_scalar::<i64>()?.max(0) as u64)
+            };
+            let samples: Vec<i64> = file.dataset("series_samples")?.read_raw()?;
+            let g = file.group("balance")?;
+            let mut balance_state = Vec::new();
+            for n in g.attr_names()? {
+                let v: f64 = g.attr(&n)?.read_scalar()?;
+                balance_state.push((n, v));
+            }
+            let lines: Vec<VarLenUnicode> = file.dataset("fingerprint")?.read_raw()?;
+            let fingerprint = lines
+                .iter()
+                .map(|l| {
+                    let (k, v) = l.as_str().split_once(" = ").unwrap_or((l.as_str(), ""));
+                    (k.to_string(), v.to_string())
+                })
+                .collect();
+            Ok(Header {
+                step: int("step")?,
+                lengths: OutputLengths {
+                    frames: int("frames")?,
+                    samples: samples.iter().map(|&s| s.max(0) as u64).collect(),
+                },
+                balance: Balance::from_state(&balance_state),
+                fingerprint,
+                output: PathBuf::from(read_text(&file, "output_file")?),
+                run_id: read_text(&file, "run_id")?,
+                created_utc: read_text(&file, "created_utc")?,
+            })
+        };
+        let header = read().map_err(|e| format!("{name}: damaged checkpoint: {e}"))?;
+        Ok(Checkpoint {
+            header,
+            path: path.to_path_buf(),
+            file,
+        })
+    }
+
+    /// Set the state of `sim` (built from the same scenario) to the checkpoint's.
+    pub fn restore(&self, sim: &mut Simulation) -> Result<(), String> {
+        let name = self.path.display();
+        let state = self
+            .file
+            .group("state")
+            .map_err(|e| format!("{name}: damaged checkpoint: {e}"))?;
+        for (key, mut slot) in sim.state_slots() {
+            let values: Vec<f64> = state
+                .dataset(&key)
+                .and_then(|d| d.read_raw())
+                .map_err(|e| format!("{name}: damaged checkpoint: `state/{key}`: {e}"))?;
+            slot.set(&values).map_err(|e| {
+                format!("{name}: `state/{key}` does not fit the model built from the scenario: {e}")
+            })?;
+        }
+        sim.step = self.header.step;
+        Ok(())
+    }
+}
+
+/// The keys of the effective scenario that shape the results, flattened ("material.density"
+/// = "7800 kg/m3"), and the derived step counts that fix the file's layout. Left out: the
+/// end time (a resume may extend a run), the output file, the title and `[checkpoint]`.
+pub fn fingerprint(effective: &str, setup: &Setup) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    if let Ok(table) = effective.parse::<toml::Table>() {
+        flatten("", &toml::Value::Table(table), &mut out);
+    }
+    out.retain(|(k, _)| {
+        !(k == "time.end" || k == "output.file" || k == "title" || k.starts_with("checkpoint."))
+    });
+    out.push(("(derived) time step".into(), format!("{:e} s", setup.dt)));
+    out.push((
+        "(derived) steps between frames".into(),
+        setup.output.every.to_string(),
+    ));
+    out.push((
+        "(derived) steps between diagram samples".into(),
+        setup.observables_every.to_string(),
+    ));
+    out.sort();
+    out
+}
+
+fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
+    let key = |k: &str| {
+        if prefix.is_empty() {
+            k.to_string()
+        } else {
+            format!("{prefix}.{k}")
+        }
+    };
+    match v {
+        toml::Value::Table(t) => t.iter().for_each(|(k, v)| flatten(&key(k), v, out)),
+        toml::Value::Array(a) if a.iter().any(|x| x.is_table()) => {
+            for (i, x) in a.iter().enumerate() {
+                flatten(&format!("{prefix}[{i}]"), x, out);
+            }
+            out.push((format!("{prefix} (count)"), a.len().to_string()));
+        }
+        other => out.push((prefix.to_string(), other.to_string())),
+    }
+}
+
+/// One line per key whose value differs between the checkpoint and the scenario.
+pub fn differences(saved: &[(String, String)], now: &[(String, String)]) -> Vec<String> {
+    use std::collections::BTreeMap;
+    let a: BTreeMap<_, _> = saved.iter().cloned().collect();
+    let b: BTreeMap<_, _> = now.iter().cloned().collect();
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    keys.into_iter()
+        .filter(|k| a.get(*k) != b.get(*k))
+        .map(|k| {
+            let show =
+                |v: Option<&String>| v.map_or_else(|| "(not set)".to_string(), String::clone);
+            format!(
+                "`{k}`: {} in the checkpoint, {} in the scenario",
+                show(a.get(k)),
+                show(b.get(k))
+            )
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wall_times_take_s_min_and_h() {
+        assert_eq!(parse_wall("30 min"), Ok(Duration::from_secs(1800)));
+        assert_eq!(parse_wall("2h"), Ok(Duration::from_secs(7200)));
+        assert_eq!(parse_wall(" 1.5 s "), Ok(Duration::from_millis(1500)));
+        for bad in ["30", "min", "-1 min", "0 s", "3 days", "nan s", "1e30 h"] {
+            assert!(parse_wall(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn default_file_sits_next_to_the_output() {
+        assert_eq!(
+            Plan::default_file(Path::new("runs/lamb.h5")),
+            PathBuf::from("runs/lamb.checkpoint.h5")
+        );
+    }
+
+    #[test]
+    fn differences_name_changed_added_and_removed_keys() {
+        let a = vec![
+            ("material.density".to_string(), "\"7800 kg/m3\"".to_string()),
+            ("rotation.mode".to_string(), "\"independent\"".to_string()),
+        ];
+        let b = vec![
+            ("material.density".to_string(), "\"7900 kg/m3\"".to_string()),
+            ("damping.type".to_string(), "\"local\"".to_string()),
+        ];
+        let d = differences(&a, &b);
+        assert_eq!(d.len(), 3, "{d:?}");
+        assert!(
+            d.iter()
+                .any(|l| l.contains("`material.density`") && l.contains("7900"))
+        );
+        assert!(
+            d.iter()
+                .any(|l| l.contains("`rotation.mode`") && l.contains("(not set)"))
+        );
+        assert!(d.iter().any(|l| l.contains("`damping.type`")));
+        assert!(differences(&a, &a).is_empty());
+    }
+
+    #[test]
+    fn flatten_numbers_tables_of_arrays() {
+        let t: toml::Table = "[[load]]\nkind = \"a\"\n[[load]]\nkind = \"b\"\n[x]\ny = 1"
+            .parse()
+            .unwrap();
+        let mut out = Vec::new();
+        flatten("", &toml::Value::Table(t), &mut out);
+        assert!(out.contains(&("load[1].kind".to_string(), "\"b\"".to_string())));
+        assert!(out.contains(&("load (count)".to_string(), "2".to_string())));
+        assert!(out.contains(&("x.y".to_string(), "1".to_string())));
+    }
+}
