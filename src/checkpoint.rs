@@ -86,6 +86,11 @@ pub struct Header {
     /// The id in the output file's /parameters/provenance, which a resume checks.
     pub run_id: String,
     pub created_utc: String,
+    /// For the checkpoint at the end of a completed run: the lengths and the balance
+    /// without the frame and samples that only the last step got (off the grids of
+    /// `output.interval` and the sampling intervals). A resume with a later end time starts
+    /// from these, so that the extended file equals a run that had the later end.
+    pub extend: Option<(OutputLengths, Balance)>,
 }
 
 fn vlu(s: &str) -> VarLenUnicode {
@@ -163,13 +168,14 @@ fn write_file(path: &Path, sim: &mut Simulation, h: &Header) -> hdf5::Result<()>
     file.new_dataset_builder()
         .with_data(samples.as_slice())
         .create("series_samples")?;
-    let balance = file.create_group("balance")?;
-    for (name, v) in h.balance.state() {
-        balance
-            .new_attr::<f64>()
-            .shape(())
-            .create(name)?
-            .write_scalar(&v)?;
+    write_balance(&file.create_group("balance")?, &h.balance)?;
+    if let Some((lengths, balance)) = &h.extend {
+        i64_attr(&file, "extend_frames", lengths.frames as i64)?;
+        let samples: Vec<i64> = lengths.samples.iter().map(|&s| s as i64).collect();
+        file.new_dataset_builder()
+            .with_data(samples.as_slice())
+            .create("extend_series_samples")?;
+        write_balance(&file.create_group("extend_balance")?, balance)?;
     }
     let lines: Vec<VarLenUnicode> = h
         .fingerprint
@@ -189,6 +195,30 @@ fn write_file(path: &Path, sim: &mut Simulation, h: &Header) -> hdf5::Result<()>
     }
     file.flush()?;
     Ok(())
+}
+
+fn write_balance(g: &hdf5::Group, b: &Balance) -> hdf5::Result<()> {
+    for (name, v) in b.state() {
+        g.new_attr::<f64>()
+            .shape(())
+            .create(name)?
+            .write_scalar(&v)?;
+    }
+    Ok(())
+}
+
+fn read_balance(g: &hdf5::Group) -> hdf5::Result<Balance> {
+    let mut values = Vec::new();
+    for n in g.attr_names()? {
+        let v: f64 = g.attr(&n)?.read_scalar()?;
+        values.push((n, v));
+    }
+    Ok(Balance::from_state(&values))
+}
+
+fn read_counts(file: &hdf5::File, name: &str) -> hdf5::Result<Vec<u64>> {
+    let v: Vec<i64> = file.dataset(name)?.read_raw()?;
+    Ok(v.iter().map(|&s| s.max(0) as u64).collect())
 }
 
 /// An open checkpoint: its header, and the file from which `restore` reads the arrays.
@@ -225,13 +255,17 @@ impl Checkpoint {
             let int = |n: &str| -> hdf5::Result<u64> {
                 Ok(file.attr(n)?.read_scalar::<i64>()?.max(0) as u64)
             };
-            let samples: Vec<i64> = file.dataset("series_samples")?.read_raw()?;
-            let g = file.group("balance")?;
-            let mut balance_state = Vec::new();
-            for n in g.attr_names()? {
-                let v: f64 = g.attr(&n)?.read_scalar()?;
-                balance_state.push((n, v));
-            }
+            let extend = if file.attr("extend_frames").is_ok() {
+                Some((
+                    OutputLengths {
+                        frames: int("extend_frames")?,
+                        samples: read_counts(&file, "extend_series_samples")?,
+                    },
+                    read_balance(&file.group("extend_balance")?)?,
+                ))
+            } else {
+                None
+            };
             let lines: Vec<VarLenUnicode> = file.dataset("fingerprint")?.read_raw()?;
             let fingerprint = lines
                 .iter()
@@ -244,13 +278,14 @@ impl Checkpoint {
                 step: int("step")?,
                 lengths: OutputLengths {
                     frames: int("frames")?,
-                    samples: samples.iter().map(|&s| s.max(0) as u64).collect(),
+                    samples: read_counts(&file, "series_samples")?,
                 },
-                balance: Balance::from_state(&balance_state),
+                balance: read_balance(&file.group("balance")?)?,
                 fingerprint,
                 output: PathBuf::from(read_text(&file, "output_file")?),
                 run_id: read_text(&file, "run_id")?,
                 created_utc: read_text(&file, "created_utc")?,
+                extend,
             })
         };
         let header = read().map_err(|e| format!("{name}: damaged checkpoint: {e}"))?;
@@ -259,6 +294,15 @@ impl Checkpoint {
             path: path.to_path_buf(),
             file,
         })
+    }
+
+    /// The output lengths and the balance to continue from: those without the last step's
+    /// off-grid outputs when a finished run is extended to `steps`.
+    pub fn continue_from(&self, steps: u64) -> (OutputLengths, Balance) {
+        match &self.header.extend {
+            Some(e) if steps > self.header.step => e.clone(),
+            _ => (self.header.lengths.clone(), self.header.balance.clone()),
+        }
     }
 
     /// Set the state of `sim` (built from the same scenario) to the checkpoint's.

@@ -606,38 +606,6 @@ fn owned_components(c: &Constraints) -> Vec<Vec<DVec3>> {
         .collect()
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::boundary::PrescribedMotion;
-    use crate::loading::TimeFunction;
-
-    #[test]
-    fn each_prescribed_component_is_booked_once_by_the_motion_that_holds_it() {
-        let motion = |automata: Vec<u32>, angular, components| PrescribedMotion {
-            automata,
-            value: DVec3::X,
-            function: TimeFunction::SmoothRamp { rise: 1e-6 },
-            start: 0.0,
-            angular,
-            components,
-        };
-        let c = Constraints {
-            prescribed: vec![
-                motion(vec![0, 1], false, [true; 3]),
-                // A later roller on automaton 1 takes x over; a rotation is its own kind.
-                motion(vec![1], false, [true, false, false]),
-                motion(vec![1], true, [true; 3]),
-            ],
-            ..Constraints::default()
-        };
-        let owned = owned_components(&c);
-        assert_eq!(owned[0], vec![DVec3::ONE, DVec3::new(0.0, 1.0, 1.0)]);
-        assert_eq!(owned[1], vec![DVec3::X]);
-        assert_eq!(owned[2], vec![DVec3::ONE]);
-    }
-}
-
 /// One piece of the evolving state of a `Simulation` (`Simulation::state_slots`), seen as a
 /// flat array of f64 for a checkpoint.
 pub enum StateSlot<'a> {
@@ -694,5 +662,37 @@ impl StateSlot<'_> {
             StateSlot::Number(x) => **x = flat[0],
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::boundary::PrescribedMotion;
+    use crate::loading::TimeFunction;
+
+    #[test]
+    fn each_prescribed_component_is_booked_once_by_the_motion_that_holds_it() {
+        let motion = |automata: Vec<u32>, angular, components| PrescribedMotion {
+            automata,
+            value: DVec3::X,
+            function: TimeFunction::SmoothRamp { rise: 1e-6 },
+            start: 0.0,
+            angular,
+            components,
+        };
+        let c = Constraints {
+            prescribed: vec![
+                motion(vec![0, 1], false, [true; 3]),
+                // A later roller on automaton 1 takes x over; a rotation is its own kind.
+                motion(vec![1], false, [true, false, false]),
+                motion(vec![1], true, [true; 3]),
+            ],
+            ..Constraints::default()
+        };
+        let owned = owned_components(&c);
+        assert_eq!(owned[0], vec![DVec3::ONE, DVec3::new(0.0, 1.0, 1.0)]);
+        assert_eq!(owned[1], vec![DVec3::X]);
+        assert_eq!(owned[2], vec![DVec3::ONE]);
     }
 }

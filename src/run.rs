@@ -145,15 +145,10 @@ pub fn execute(
                 bad_input: true,
             })?;
             run_id = c.header.run_id.clone();
-            frames = c.header.lengths.frames;
-            balance = c.header.balance.clone();
-            H5mdWriter::reopen(
-                target,
-                &setup.output,
-                meta,
-                &c.header.lengths,
-                c.header.step,
-            )?
+            let lengths;
+            (lengths, balance) = c.continue_from(setup.steps);
+            frames = lengths.frames;
+            H5mdWriter::reopen(target, &setup.output, meta, &lengths, c.header.step)?
         }
     };
     let every = setup.output.every;
@@ -195,10 +190,20 @@ pub fn execute(
     let checkpoint = |sim: &mut crate::integrator::Simulation,
                       sampling: &mut Sampling,
                       writer: &mut H5mdWriter,
-                      balance: &Balance|
+                      balance: &Balance,
+                      extend: Option<Balance>|
      -> Result<u64, OutputError> {
         flush_samples(sampling, writer, false)?;
         let lengths = writer.sync()?;
+        // Without what only the last step wrote: a frame and samples off their grids.
+        let extend = extend.map(|b| {
+            let off = |every: u64| u64::from(!sim.step.is_multiple_of(every));
+            let samples = (lengths.samples.iter().zip(sampling.samplers()))
+                .map(|(&n, s)| n - off(s.every).min(n))
+                .collect();
+            let frames = lengths.frames - off(every).min(lengths.frames);
+            (crate::checkpoint::OutputLengths { frames, samples }, b)
+        });
         let header = crate::checkpoint::Header {
             step: sim.step,
             lengths,
@@ -207,6 +212,7 @@ pub fn execute(
             output: output_path.clone(),
             run_id: run_id.clone(),
             created_utc: crate::provenance::utc_now(),
+            extend,
         };
         crate::checkpoint::write(&checkpoints.plan.file, sim, &header)
             .map_err(OutputError::failed)?;
@@ -228,6 +234,8 @@ pub fn execute(
     let mut outcome = Outcome::Completed;
     let mut last_update = Instant::now();
     let mut last_wall_checkpoint = Instant::now();
+    // The balance before the last step's off-grid frame, for the extension of a finished run.
+    let mut balance_on_grid: Option<Balance> = None;
     while sim.step < setup.steps {
         if stop.requested() {
             outcome = Outcome::Interrupted(stop.signal());
@@ -248,6 +256,9 @@ pub fn execute(
         }
         if frame {
             let t0 = Instant::now();
+            if !sim.step.is_multiple_of(every) {
+                balance_on_grid = Some(balance.clone());
+            }
             write_frame(sim, &mut writer, &mut balance)?;
             frames += 1;
             output_time += t0.elapsed();
@@ -262,7 +273,7 @@ pub fn execute(
                 .is_some_and(|w| last_wall_checkpoint.elapsed() >= w);
         if due && sim.step < setup.steps {
             let t0 = Instant::now();
-            last_checkpoint = Some(checkpoint(sim, &mut sampling, &mut writer, &balance)?);
+            last_checkpoint = Some(checkpoint(sim, &mut sampling, &mut writer, &balance, None)?);
             last_wall_checkpoint = Instant::now();
             output_time += t0.elapsed();
         }
@@ -281,7 +292,15 @@ pub fn execute(
         Outcome::Unstable(_) => false,
     };
     if final_checkpoint && last_checkpoint != Some(sim.step) {
-        last_checkpoint = Some(checkpoint(sim, &mut sampling, &mut writer, &balance)?);
+        let extend = matches!(outcome, Outcome::Completed)
+            .then(|| balance_on_grid.clone().unwrap_or_else(|| balance.clone()));
+        last_checkpoint = Some(checkpoint(
+            sim,
+            &mut sampling,
+            &mut writer,
+            &balance,
+            extend,
+        )?);
     }
     let (status, message) = match &outcome {
         Outcome::Completed => (

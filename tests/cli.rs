@@ -279,13 +279,14 @@ fn interrupted_run_keeps_frames() {
     let tmp = tempdir();
 
     // SIGINT, SIGTERM (a batch system's wall-time limit or scancel), SIGUSR1 (SLURM's
-    // `--signal` before the limit) and SIGHUP: the run stops after the current step, records
-    // "interrupted" with the signal's name and exits 128 + the signal number.
+    // `--signal` before the limit) and SIGHUP: the run stops after the current step, writes
+    // a checkpoint, records "interrupted" with the signal's name and exits 75 (resumable),
+    // or 130 for Ctrl-C.
     for (sig, name, code) in [
         ("-INT", "SIGINT", 130),
-        ("-TERM", "SIGTERM", 143),
-        ("-USR1", "SIGUSR1", 138),
-        ("-HUP", "SIGHUP", 129),
+        ("-TERM", "SIGTERM", 75),
+        ("-USR1", "SIGUSR1", 75),
+        ("-HUP", "SIGHUP", 75),
     ] {
         let out = tmp.path().join(format!("{name}.h5"));
         let r = start_long_run_of("quick.toml", &out, &[]);

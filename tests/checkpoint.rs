@@ -1,0 +1,453 @@
+//! Checkpoint and resume, end to end: a run stopped (by a flag's checkpoint, SIGTERM or
+//! SIGKILL) and resumed, with another thread count, writes a file whose every dataset is
+//! bit-identical to the uninterrupted run's (tests/h5_same.py compares them, the provenance
+//! apart); a scenario that does not match its checkpoint is refused by key, and nothing is
+//! written.
+//!
+//! Needs `python3` with `h5py` and `numpy`, as tests/cli.rs.
+
+mod cli_common;
+
+use cli_common::*;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::thread::sleep;
+use std::time::{Duration, Instant};
+
+/// A small block with everything a resume must carry across: a force pulse, a prescribed
+/// velocity face (a loading diagram), a symmetry plane (ghosts), point and plane probes, the
+/// rotation field (θ) where the mode has one, and optionally pair viscosity.
+fn block(packing: &str, mode: &str, viscous: bool, steps_end: &str) -> String {
+    let layers = if packing == "fcc" {
+        "[6, 6, 8]"
+    } else {
+        "[9, 9, 12]"
+    };
+    let rotation = match mode {
+        "cosserat" => "mode = \"cosserat\"\nalpha_c = \"7.9 GPa\"".to_string(),
+        m => format!("mode = \"{m}\""),
+    };
+    let fields = if mode == "none" {
+        r#"["position", "velocity", "displacement", "stress"]"#
+    } else {
+        r#"["position", "velocity", "angular_velocity", "rotation", "stress"]"#
+    };
+    let probe_fields = if mode == "none" {
+        r#"["displacement", "velocity"]"#
+    } else {
+        r#"["displacement", "angular_velocity", "rotation"]"#
+    };
+    let damping = if viscous {
+        "[damping]\ntype = \"pair\"\nratio = 0.05\n"
+    } else {
+        ""
+    };
+    format!(
+        r#"version = 1
+title = "checkpoint test block"
+
+[specimen]
+packing = "{packing}"
+size = "2.5 mm"
+layers = {layers}
+
+[material]
+preset = "steel"
+
+[rotation]
+{rotation}
+
+[boundary]
+x_min = "symmetry"
+z_max = {{ type = "velocity", velocity = [0, 0, "0.5 m/s"], components = ["z"], function = {{ type = "smooth_ramp", rise = "2 us" }} }}
+
+[[load]]
+type = "force"
+at = [0, "5 mm", 0]
+amplitude = "2 kN"
+direction = [0.3, 0, 1]
+function = {{ type = "sine_dome", duration = "1.5 us" }}
+
+{damping}
+[time]
+end = "{steps_end}"
+
+[output]
+file = "run.h5"
+interval = "0.4 us"
+fields = {fields}
+observables_interval = "0.15 us"
+
+[[probe]]
+name = "receivers"
+type = "points"
+points = [["2.5 mm", "5 mm", "10 mm"], ["7.5 mm", "2.5 mm", "5 mm"]]
+fields = {probe_fields}
+
+[[probe]]
+name = "mid_plane"
+type = "plane"
+axis = "y"
+at = "10 mm"
+fields = ["velocity"]
+interval = "0.3 us"
+"#
+    )
+}
+
+fn write_scenario(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    fs::write(&p, text).expect("write scenario");
+    p
+}
+
+/// Every dataset of `a` and `b` equal, bit for bit (provenance apart).
+fn assert_same(a: &Path, b: &Path, what: &str) {
+    require_h5py();
+    let o = Command::new("python3")
+        .arg(root().join("tests").join("h5_same.py"))
+        .arg(a)
+        .arg(b)
+        .arg("--skip")
+        .arg("parameters/provenance")
+        .output()
+        .expect("cannot start python3");
+    assert!(
+        o.status.success(),
+        "{what}: the resumed file differs from the uninterrupted one:\n{}",
+        describe(&o)
+    );
+}
+
+fn ok(cmd: &mut Command, what: &str) -> String {
+    let o = run(cmd);
+    assert!(o.status.success(), "{what}: {}", describe(&o));
+    text(&o.stderr)
+}
+
+fn status_of(file: &Path) -> String {
+    python(
+        "import h5py, sys; print(h5py.File(sys.argv[1])['parameters'].attrs['status'])",
+        &[file.to_str().unwrap()],
+    )
+    .trim()
+    .to_string()
+}
+
+#[test]
+fn resume_equals_continue_for_every_mode_and_packing() {
+    let tmp = tempdir();
+    let dir = tmp.path();
+    for (packing, mode, viscous) in [
+        ("cubic", "none", false),
+        ("cubic", "independent", true),
+        ("cubic", "averaged", false),
+        ("cubic", "cosserat", false),
+        ("fcc", "independent", false),
+        ("fcc", "cosserat", true),
+    ] {
+        let name = format!("{packing}_{mode}");
+        let s = write_scenario(
+            dir,
+            &format!("{name}.toml"),
+            &block(packing, mode, viscous, "3 us"),
+        );
+        let full = dir.join(format!("{name}_full.h5"));
+        ok(
+            mdca()
+                .arg("run")
+                .arg(&s)
+                .arg("-o")
+                .arg(&full)
+                .args(["-q", "-j", "2"]),
+            &name,
+        );
+        // Stopped at 1.3 us, off the frame and sample grids: --set time.end ends the first
+        // part there; the checkpoint at its end is resumed with the full end time.
+        let part = dir.join(format!("{name}_part.h5"));
+        let ckpt = dir.join(format!("{name}.ckpt.h5"));
+        ok(
+            mdca()
+                .arg("run")
+                .arg(&s)
+                .arg("-o")
+                .arg(&part)
+                .args(["-q", "-j", "2", "--set", "time.end=\"1.3 us\""])
+                .arg("--checkpoint")
+                .arg(&ckpt),
+            &name,
+        );
+        assert_eq!(status_of(&part), "completed", "{name}");
+        let err = ok(
+            mdca()
+                .arg("run")
+                .arg(&s)
+                .args(["-j", "1", "--resume"])
+                .arg(&ckpt),
+            &name,
+        );
+        assert!(err.contains("resuming at step"), "{name}: {err}");
+        assert_same(&full, &part, &name);
+        assert_eq!(status_of(&part), "completed", "{name}");
+    }
+}
+
+#[test]
+fn periodic_checkpoints_and_a_sigterm_resume_bit_for_bit() {
+    let tmp = tempdir();
+    let dir = tmp.path();
+    let s = write_scenario(
+        dir,
+        "b.toml",
+        &block("cubic", "independent", false, "60 us")
+            .replace("layers = [9, 9, 12]", "layers = [24, 24, 24]"),
+    );
+    let full = dir.join("full.h5");
+    let term = dir.join("term.h5");
+    let ckpt = dir.join("term.checkpoint.h5");
+    let child = mdca()
+        .arg("run")
+        .arg(&s)
+        .arg("-o")
+        .arg(&term)
+        .args(["-q", "-j", "2", "--checkpoint-every", "0.5 us"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start mdca");
+    let t0 = Instant::now();
+    while !ckpt.exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no checkpoint after 60 s"
+        );
+        sleep(Duration::from_millis(20));
+    }
+    sleep(Duration::from_millis(300));
+    kill("-TERM", child.id());
+    let o = child.wait_with_output().expect("wait");
+    assert_eq!(o.status.code(), Some(75), "SIGTERM: {}", describe(&o));
+    let err = text(&o.stderr);
+    assert!(err.contains("interrupted by SIGTERM at step"), "{err}");
+    assert!(
+        err.contains("--resume"),
+        "the message says how to resume: {err}"
+    );
+    assert_eq!(status_of(&term), "interrupted");
+    let message = python(
+        "import h5py, sys; print(h5py.File(sys.argv[1])['parameters'].attrs['status_message'])",
+        &[term.to_str().unwrap()],
+    );
+    assert!(
+        message.starts_with("stopped by SIGTERM at step"),
+        "{message}"
+    );
+    ok(
+        mdca()
+            .arg("run")
+            .arg(&s)
+            .args(["-q", "-j", "1", "--resume"])
+            .arg(&ckpt),
+        "resume after SIGTERM",
+    );
+    ok(
+        mdca()
+            .arg("run")
+            .arg(&s)
+            .arg("-o")
+            .arg(&full)
+            .args(["-q", "-j", "2"]),
+        "uninterrupted",
+    );
+    assert_same(&full, &term, "SIGTERM, then resume");
+    let resumes = python(
+        "import h5py, sys; print(len(h5py.File(sys.argv[1])['parameters/provenance/resumes']))",
+        &[term.to_str().unwrap()],
+    );
+    assert_eq!(resumes.trim(), "1", "one resume is recorded");
+}
+
+#[test]
+fn sigkill_at_random_moments_then_resume_from_what_survived() {
+    let tmp = tempdir();
+    let dir = tmp.path();
+    // Checkpoints every 3 steps: a kill often lands in the middle of one.
+    let s = write_scenario(
+        dir,
+        "k.toml",
+        &block("fcc", "cosserat", false, "40 us")
+            .replace("layers = [6, 6, 8]", "layers = [12, 12, 12]"),
+    );
+    let full = dir.join("full.h5");
+    ok(
+        mdca()
+            .arg("run")
+            .arg(&s)
+            .arg("-o")
+            .arg(&full)
+            .args(["-q", "-j", "2"]),
+        "uninterrupted",
+    );
+    let mut seed = std::process::id() as u64 ^ 0x9e37_79b9_7f4a_7c15;
+    let mut resumed = 0;
+    for trial in 0..6 {
+        let out = dir.join(format!("kill{trial}.h5"));
+        let ckpt = dir.join(format!("kill{trial}.checkpoint.h5"));
+        let mut child = mdca()
+            .arg("run")
+            .arg(&s)
+            .arg("-o")
+            .arg(&out)
+            .args(["-q", "-j", "2", "--checkpoint-every", "0.25 us"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start mdca");
+        let t0 = Instant::now();
+        while !ckpt.exists() && t0.elapsed() < Duration::from_secs(60) {
+            sleep(Duration::from_millis(5));
+        }
+        seed = seed
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        sleep(Duration::from_millis(50 + (seed >> 33) % 700));
+        let _ = child.kill();
+        let _ = child.wait();
+        if !ckpt.exists() {
+            continue;
+        }
+        ok(
+            mdca()
+                .arg("run")
+                .arg(&s)
+                .args(["-q", "-j", "1", "--resume"])
+                .arg(&ckpt),
+            &format!("resume after SIGKILL, trial {trial}"),
+        );
+        assert_same(&full, &out, &format!("SIGKILL trial {trial}"));
+        resumed += 1;
+    }
+    assert!(
+        resumed >= 4,
+        "only {resumed} of 6 killed runs had a checkpoint"
+    );
+}
+
+#[test]
+fn a_scenario_that_differs_from_its_checkpoint_is_refused() {
+    let tmp = tempdir();
+    let dir = tmp.path();
+    let s = write_scenario(dir, "b.toml", &block("cubic", "independent", false, "1 us"));
+    let out = dir.join("b.h5");
+    let ckpt = dir.join("b.ckpt.h5");
+    ok(
+        mdca()
+            .arg("run")
+            .arg(&s)
+            .arg("-o")
+            .arg(&out)
+            .args(["-q", "--checkpoint"])
+            .arg(&ckpt),
+        "first part",
+    );
+    let before = (fs::read(&out).unwrap(), fs::read(&ckpt).unwrap());
+    for (sets, key) in [
+        (
+            vec!["material.density=\"7900 kg/m3\""],
+            "`material.density`",
+        ),
+        (vec!["rotation.mode=\"averaged\""], "`rotation.mode`"),
+        (vec!["output.interval=\"0.3 us\""], "`output.interval`"),
+        (vec!["time.courant=0.1"], "`time.courant`"),
+    ] {
+        let mut cmd = mdca();
+        cmd.arg("run").arg(&s).arg("--resume").arg(&ckpt);
+        for x in &sets {
+            cmd.args(["--set", x]);
+        }
+        let o = run(&mut cmd);
+        assert_eq!(o.status.code(), Some(2), "{sets:?}: {}", describe(&o));
+        let err = text(&o.stderr);
+        assert!(err.contains("does not match the checkpoint"), "{err}");
+        assert!(
+            err.contains(key),
+            "{sets:?}: the message names {key}: {err}"
+        );
+    }
+    // An end before the checkpoint, and a checkpoint of another run's file.
+    let o = run(mdca()
+        .arg("run")
+        .arg(&s)
+        .args(["--set", "time.end=\"0.5 us\"", "--resume"])
+        .arg(&ckpt));
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(text(&o.stderr).contains("time.end"), "{}", describe(&o));
+    let other = dir.join("other.h5");
+    ok(
+        mdca().arg("run").arg(&s).arg("-o").arg(&other).arg("-q"),
+        "other run",
+    );
+    let o = run(mdca()
+        .arg("run")
+        .arg(&s)
+        .arg("-o")
+        .arg(&other)
+        .arg("--resume")
+        .arg(&ckpt));
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(text(&o.stderr).contains("another run"), "{}", describe(&o));
+    let o = run(mdca()
+        .arg("run")
+        .arg(&s)
+        .arg("--resume")
+        .arg(dir.join("none.h5")));
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    let o = run(mdca().arg("run").arg(&s).arg("--resume").arg(&s));
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(
+        text(&o.stderr).contains("not an HDF5 file"),
+        "{}",
+        describe(&o)
+    );
+    assert_eq!(
+        (fs::read(&out).unwrap(), fs::read(&ckpt).unwrap()),
+        before,
+        "a refused resume wrote to the output or the checkpoint"
+    );
+}
+
+#[test]
+fn a_finished_run_is_extended_by_a_later_end_time() {
+    let tmp = tempdir();
+    let dir = tmp.path();
+    // 2 us is on the frame grid (0.4 us) and the diagram grid (0.15 us × k is not, but the
+    // last step of a run is always sampled, so the extension starts from the same samples
+    // only when the end is on both grids): 1.2 us is on both.
+    let s = write_scenario(dir, "e.toml", &block("cubic", "averaged", false, "2.4 us"));
+    let full = dir.join("full.h5");
+    ok(
+        mdca().arg("run").arg(&s).arg("-o").arg(&full).arg("-q"),
+        "uninterrupted",
+    );
+    let short = dir.join("short.h5");
+    ok(
+        mdca().arg("run").arg(&s).arg("-o").arg(&short).args([
+            "-q",
+            "--set",
+            "time.end=\"1.2 us\"",
+            "--checkpoint-wall",
+            "1 h",
+        ]),
+        "short run",
+    );
+    ok(
+        mdca()
+            .arg("run")
+            .arg(&s)
+            .args(["-q", "--resume"])
+            .arg(dir.join("short.checkpoint.h5")),
+        "extension",
+    );
+    assert_same(&full, &short, "extended run");
+}
