@@ -249,6 +249,8 @@ impl Progress for Bar {
 /// Plain log lines for batch jobs (no TTY).
 struct Log {
     total: u64,
+    /// The step the run (or its resume) started from, for the rate.
+    first: Option<u64>,
     t0: Instant,
     last: Instant,
 }
@@ -259,9 +261,10 @@ impl Progress for Log {
         warn!("mdca: running {total} steps to t = {end:.6e} s");
     }
     fn update(&mut self, step: u64, time: f64) {
+        let first = *self.first.get_or_insert(step);
         if self.last.elapsed().as_secs_f64() >= 10.0 || step == self.total {
             let el = self.t0.elapsed().as_secs_f64();
-            let rate = step as f64 / el.max(1e-9);
+            let rate = (step - first) as f64 / el.max(1e-9);
             let eta = (self.total - step) as f64 / rate.max(1e-9);
             warn!(
                 "mdca: step {step}/{} ({:.1}%), t = {time:.6e} s, {rate:.1} steps/s, ETA {eta:.0} s",
@@ -318,7 +321,7 @@ fn checkpoint_plan(
         Some(t) => {
             let secs = mdca::units::parse_quantity(t, mdca::units::Dim::TIME)
                 .map_err(|e| Failure::BadInput(format!("--checkpoint-every: {e}")))?;
-            if !(secs >= setup.dt * (1.0 - 1e-9)) {
+            if secs.is_nan() || secs < setup.dt * (1.0 - 1e-9) {
                 return Err(Failure::BadInput(format!(
                     "--checkpoint-every: {secs:e} s is shorter than the time step {:e} s",
                     setup.dt
@@ -534,6 +537,7 @@ fn run_prepared(
     } else {
         Box::new(Log {
             total: 0,
+            first: None,
             t0: Instant::now(),
             last: Instant::now(),
         })

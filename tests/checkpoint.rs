@@ -200,7 +200,7 @@ fn periodic_checkpoints_and_a_sigterm_resume_bit_for_bit() {
     let s = write_scenario(
         dir,
         "b.toml",
-        &block("cubic", "independent", false, "60 us")
+        &block("cubic", "independent", false, "200 us")
             .replace("layers = [9, 9, 12]", "layers = [24, 24, 24]"),
     );
     let full = dir.join("full.h5");
@@ -450,4 +450,88 @@ fn a_finished_run_is_extended_by_a_later_end_time() {
         "extension",
     );
     assert_same(&full, &short, "extended run");
+}
+
+/// examples/slurm/requeue_lamb.sh under a stand-in for SLURM: SIGUSR1 to the batch shell
+/// (what `--signal=B:USR1@120` does) makes mdca checkpoint and exit 75, the script requeues
+/// the job (a stub `scontrol` records it), and its next start resumes to the end.
+#[test]
+fn the_slurm_requeue_example_resumes_after_the_warning_signal() {
+    let tmp = tempdir();
+    let dir = tmp.path();
+    let bin = dir.join("bin");
+    fs::create_dir(&bin).unwrap();
+    let log = dir.join("requeued");
+    fs::write(
+        bin.join("scontrol"),
+        format!("#!/bin/sh\necho \"scontrol $*\" >> '{}'\n", log.display()),
+    )
+    .unwrap();
+    std::os::unix::fs::symlink(env!("CARGO_BIN_EXE_mdca"), bin.join("mdca")).unwrap();
+    Command::new("chmod")
+        .arg("+x")
+        .arg(bin.join("scontrol"))
+        .status()
+        .unwrap();
+    let s = write_scenario(
+        dir,
+        "long.toml",
+        &block("cubic", "independent", false, "300 us")
+            .replace("layers = [9, 9, 12]", "layers = [24, 24, 24]"),
+    );
+    let script = root().join("examples/slurm/requeue_lamb.sh");
+    let path = format!(
+        "{}:{}",
+        bin.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let job = |dir: &Path| {
+        let mut c = Command::new("bash");
+        c.arg(&script)
+            .current_dir(dir)
+            .env("PATH", &path)
+            .env("SLURM_JOB_ID", "42")
+            .env("SLURM_CPUS_PER_TASK", "2")
+            .env("SCENARIO", &s)
+            .env("OUT", "runs/lamb.h5");
+        c
+    };
+    let first = job(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start the job script");
+    let ckpt = dir.join("runs/lamb.checkpoint.h5");
+    let out = dir.join("runs/lamb.h5");
+    let t0 = Instant::now();
+    while !out.exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no output after 60 s"
+        );
+        sleep(Duration::from_millis(20));
+    }
+    sleep(Duration::from_millis(1000));
+    kill("-USR1", first.id());
+    let o = first.wait_with_output().expect("wait");
+    assert_eq!(o.status.code(), Some(75), "first job: {}", describe(&o));
+    assert!(ckpt.exists(), "no checkpoint");
+    assert_eq!(
+        fs::read_to_string(&log).unwrap_or_default().trim(),
+        "scontrol requeue 42"
+    );
+    let o = run(&mut job(dir));
+    assert!(o.status.success(), "requeued job: {}", describe(&o));
+    let full = dir.join("full.h5");
+    ok(
+        mdca()
+            .arg("run")
+            .arg(&s)
+            .arg("-o")
+            .arg(&full)
+            .args(["-q", "-j", "2"]),
+        "uninterrupted",
+    );
+    assert_same(&full, &out, "requeued run");
+    assert_eq!(status_of(&out), "completed");
 }
