@@ -68,6 +68,7 @@ fn main() {
         f64_position: true,
         compression: false,
         mdanalysis_compat: false,
+        live: false,
     };
     time("frame capture", &mut |s| {
         std::hint::black_box(mdca::output::capture(

@@ -335,7 +335,11 @@ pub fn fingerprint(effective: &str, setup: &Setup) -> Vec<(String, String)> {
         flatten("", &toml::Value::Table(table), &mut out);
     }
     out.retain(|(k, _)| {
-        !(k == "time.end" || k == "output.file" || k == "title" || k.starts_with("checkpoint."))
+        !(k == "time.end"
+            || k == "output.file"
+            || k == "output.live"
+            || k == "title"
+            || k.starts_with("checkpoint."))
     });
     out.push(("(derived) time step".into(), format!("{:e} s", setup.dt)));
     out.push((

@@ -104,6 +104,10 @@ fn write_scenario(dir: &Path, name: &str, text: &str) -> PathBuf {
 
 /// Every dataset of `a` and `b` equal, bit for bit (provenance apart).
 fn assert_same(a: &Path, b: &Path, what: &str) {
+    assert_same_but(a, b, &[], what);
+}
+
+fn assert_same_but(a: &Path, b: &Path, skip: &[&str], what: &str) {
     require_h5py();
     let o = Command::new("python3")
         .arg(root().join("tests").join("h5_same.py"))
@@ -111,6 +115,7 @@ fn assert_same(a: &Path, b: &Path, what: &str) {
         .arg(b)
         .arg("--skip")
         .arg("parameters/provenance")
+        .args(skip)
         .output()
         .expect("cannot start python3");
     assert!(
@@ -534,4 +539,205 @@ fn the_slurm_requeue_example_resumes_after_the_warning_signal() {
     );
     assert_same(&full, &out, "requeued run");
     assert_eq!(status_of(&out), "completed");
+}
+
+/// The issue's acceptance case: the paper's Lamb scenario at d = 5 mm (125 000 automata,
+/// 238 steps), stopped by SIGTERM halfway and resumed, and killed by SIGKILL and resumed from
+/// its last checkpoint, each with another thread count; both files equal the uninterrupted
+/// one, dataset for dataset.
+#[test]
+fn lamb_at_5_mm_resumed_after_sigterm_and_sigkill_is_bit_identical() {
+    let tmp = tempdir();
+    let dir = tmp.path();
+    let lamb = root().join("scenarios/lamb.toml");
+    let coarse = ["--set", "specimen.size=\"5 mm\""];
+    let full = dir.join("full.h5");
+    ok(
+        mdca()
+            .arg("run")
+            .arg(&lamb)
+            .args(coarse)
+            .arg("-o")
+            .arg(&full)
+            .args(["-q", "-j", "2"]),
+        "uninterrupted Lamb",
+    );
+    // SIGTERM as soon as the checkpoint at 20 us (half the run) is on disk.
+    let term = dir.join("term.h5");
+    let ckpt = dir.join("term.checkpoint.h5");
+    let child = mdca()
+        .arg("run")
+        .arg(&lamb)
+        .args(coarse)
+        .arg("-o")
+        .arg(&term)
+        .args(["-q", "-j", "2", "--checkpoint-every", "20 us"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start mdca");
+    let t0 = Instant::now();
+    while !ckpt.exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(300),
+            "no checkpoint after 300 s"
+        );
+        sleep(Duration::from_millis(10));
+    }
+    kill("-TERM", child.id());
+    let o = child.wait_with_output().expect("wait");
+    assert_eq!(o.status.code(), Some(75), "SIGTERM: {}", describe(&o));
+    let steps = python(
+        "import h5py, sys; print(h5py.File(sys.argv[1])['parameters/derived/steps'][()])",
+        &[term.to_str().unwrap()],
+    );
+    let total: u64 = steps.trim().parse().unwrap();
+    let err = text(&o.stderr);
+    let at = err
+        .split("interrupted by SIGTERM at step ")
+        .nth(1)
+        .and_then(|r| r.split(';').next())
+        .and_then(|n| n.parse::<u64>().ok())
+        .unwrap_or_else(|| panic!("no step in: {err}"));
+    assert!(
+        at >= total / 2 && at < total,
+        "stopped at step {at} of {total}, not in the second half"
+    );
+    ok(
+        mdca()
+            .arg("run")
+            .arg(&lamb)
+            .args(coarse)
+            .args(["-q", "-j", "1", "--resume"])
+            .arg(&ckpt),
+        "resume after SIGTERM",
+    );
+    assert_same(&full, &term, "Lamb, SIGTERM halfway");
+    // SIGKILL some time after the first of the checkpoints every 5 us.
+    let kill9 = dir.join("kill.h5");
+    let ckpt = dir.join("kill.checkpoint.h5");
+    let mut child = mdca()
+        .arg("run")
+        .arg(&lamb)
+        .args(coarse)
+        .arg("-o")
+        .arg(&kill9)
+        .args(["-q", "-j", "2", "--checkpoint-every", "5 us"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start mdca");
+    let t0 = Instant::now();
+    while !ckpt.exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(300),
+            "no checkpoint after 300 s"
+        );
+        sleep(Duration::from_millis(10));
+    }
+    sleep(Duration::from_millis(1500));
+    let _ = child.kill();
+    let _ = child.wait();
+    ok(
+        mdca()
+            .arg("run")
+            .arg(&lamb)
+            .args(coarse)
+            .args(["-q", "-j", "1", "--resume"])
+            .arg(&ckpt),
+        "resume after SIGKILL",
+    );
+    assert_same(&full, &kill9, "Lamb, SIGKILL");
+}
+
+/// Reads a live file in SWMR mode for up to 5 s: the frame count must grow and the last
+/// frame be finite. argv = file.
+const WATCH_LIVE: &str = r#"
+import sys, time, h5py, numpy as np
+f = h5py.File(sys.argv[1], "r", swmr=True)
+step = f["particles/automata/position/step"]
+pos = f["particles/automata/position/value"]
+seen = []
+t0 = time.time()
+while time.time() - t0 < 5 and len(set(seen)) < 4:
+    step.refresh(); pos.refresh()
+    n = step.shape[0]
+    seen.append(n)
+    if n:
+        assert np.isfinite(pos[n - 1]).all(), f"frame {n - 1} not finite"
+    time.sleep(0.1)
+assert seen == sorted(seen) and len(set(seen)) >= 2, f"frame counts seen: {seen}"
+print(seen)
+"#;
+
+/// `output.live = true`: a second process reads the file with h5py while the run writes it
+/// and sees the frames grow; a live run killed with SIGKILL resumes (mdca clears the flags a
+/// killed SWMR writer leaves) and its file then equals that of a run that was not live.
+#[test]
+fn a_live_file_is_read_by_h5py_while_the_run_writes_it() {
+    let tmp = tempdir();
+    let dir = tmp.path();
+    let s = write_scenario(
+        dir,
+        "live.toml",
+        &block("cubic", "independent", false, "200 us")
+            .replace("layers = [9, 9, 12]", "layers = [24, 24, 24]"),
+    );
+    let live = dir.join("live.h5");
+    let ckpt = dir.join("live.checkpoint.h5");
+    let mut child = mdca()
+        .arg("run")
+        .arg(&s)
+        .arg("-o")
+        .arg(&live)
+        .args(["-q", "-j", "2", "--set", "output.live=true"])
+        .args(["--checkpoint-every", "1 us"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start mdca");
+    let t0 = Instant::now();
+    while !live.exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no output after 60 s"
+        );
+        sleep(Duration::from_millis(10));
+    }
+    eprintln!(
+        "frames seen: {}",
+        python(WATCH_LIVE, &[live.to_str().unwrap()])
+    );
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended before the reader was done; make it longer"
+    );
+    let _ = child.kill();
+    let _ = child.wait();
+    ok(
+        mdca()
+            .arg("run")
+            .arg(&s)
+            .args(["-q", "-j", "1", "--set", "output.live=true", "--resume"])
+            .arg(&ckpt),
+        "resume of a killed live run",
+    );
+    assert_eq!(status_of(&live), "completed");
+    let full = dir.join("full.h5");
+    ok(
+        mdca()
+            .arg("run")
+            .arg(&s)
+            .arg("-o")
+            .arg(&full)
+            .args(["-q", "-j", "2"]),
+        "uninterrupted, not live",
+    );
+    // The scenario texts differ by the override of output.live.
+    assert_same_but(
+        &full,
+        &live,
+        &["parameters/overrides", "parameters/scenario_effective"],
+        "live, killed and resumed",
+    );
 }

@@ -199,6 +199,10 @@ struct State {
     wall_before: f64,
     series: Vec<SampledSeries>,
     scratch: Vec<f32>,
+    /// The probe and diagram series, for opening the file again (`reopened`).
+    layouts: Vec<SeriesLayout>,
+    /// SWMR write mode is on: no object or attribute may be created, no series cut.
+    swmr: bool,
 }
 
 /// The open file and its datasets, before they become a State.
@@ -216,7 +220,12 @@ struct Parts {
 }
 
 impl Parts {
-    fn into_state(self, target: Target, settings: &OutputSettings) -> State {
+    fn into_state(
+        self,
+        target: Target,
+        settings: &OutputSettings,
+        layouts: &[SeriesLayout],
+    ) -> State {
         State {
             file: self.file,
             target,
@@ -234,6 +243,8 @@ impl Parts {
             wall_before: 0.0,
             series: self.series,
             scratch: Vec::new(),
+            layouts: layouts.to_vec(),
+            swmr: false,
         }
     }
 }
@@ -244,10 +255,99 @@ impl State {
         settings: &OutputSettings,
         meta: &RunMetadata,
     ) -> Result<State, (Target, hdf5::Error)> {
-        match Self::create_file(target.temp_path(), settings, meta) {
-            Ok(parts) => Ok(parts.into_state(target, settings)),
+        let created = Self::create_file(target.temp_path(), settings, meta).and_then(|parts| {
+            if settings.live {
+                parts.file.start_swmr()?;
+            }
+            Ok(parts)
+        });
+        match created {
+            Ok(parts) => {
+                let mut state = parts.into_state(target, settings, &meta.series);
+                state.swmr = settings.live;
+                Ok(state)
+            }
             Err(e) => Err((target, e)),
         }
+    }
+
+    /// Close the file and open it again, in SWMR write mode or not: SWMR forbids creating
+    /// attributes and cutting series, which the end of a run and a resume need. The counts of
+    /// frames and samples carry over.
+    fn reopened(self, swmr: bool) -> Result<State, (Target, hdf5::Error)> {
+        let State {
+            file,
+            target,
+            at_step,
+            settings,
+            n: _,
+            frames,
+            step,
+            time,
+            fields,
+            observables,
+            parameters,
+            provenance,
+            started,
+            wall_before,
+            series,
+            scratch,
+            layouts,
+            swmr: _,
+        } = self;
+        let counts: Vec<(usize, usize)> = series.iter().map(|s| (s.samples, s.pending)).collect();
+        // Every handle goes, so that HDF5 closes the file.
+        drop((
+            step,
+            time,
+            fields,
+            observables,
+            parameters,
+            provenance,
+            series,
+            scratch,
+        ));
+        drop(file);
+        let path = if target.is_published() {
+            target.path()
+        } else {
+            target.temp_path()
+        }
+        .to_path_buf();
+        let open = || -> hdf5::Result<Parts> {
+            let file = open_file(&path, false)?;
+            if swmr {
+                file.start_swmr()?;
+            }
+            open_parts(file, &settings, &layouts, started)
+        };
+        let parts = match open() {
+            Ok(p) => p,
+            Err(e) => return Err((target, e)),
+        };
+        let mut state = parts.into_state(target, &settings, &layouts);
+        state.at_step = at_step;
+        state.frames = frames;
+        state.wall_before = wall_before;
+        state.swmr = swmr;
+        for (s, (samples, pending)) in state.series.iter_mut().zip(counts) {
+            (s.samples, s.pending) = (samples, pending);
+        }
+        Ok(state)
+    }
+
+    /// The state in plain (not SWMR) mode, for the end of the run.
+    fn plain(self) -> Result<State, OutputError> {
+        if !self.swmr {
+            return Ok(self);
+        }
+        self.reopened(false).map_err(|(target, e)| {
+            let (_, why) = cause(&e);
+            OutputError::failed(format!(
+                "{}: cannot reopen the file to record its status: {why}; the frames flushed so far are kept",
+                target.path().display()
+            ))
+        })
     }
 
     /// Open the file of a run to resume it: cut every series back to the lengths of the
@@ -261,15 +361,17 @@ impl State {
         resumed_at: u64,
     ) -> Result<State, (Target, hdf5::Error)> {
         let open = || -> hdf5::Result<Parts> {
-            let file = File::open_rw(target.path())?;
+            // A live run killed before it closed its file leaves the SWMR flags set.
+            let file = open_file(target.path(), true)?;
             open_parts(file, settings, &meta.series, meta.provenance.started())
         };
         let parts = match open() {
             Ok(p) => p,
             Err(e) => return Err((target, e)),
         };
-        let mut state = parts.into_state(target, settings);
+        let mut state = parts.into_state(target, settings, &meta.series);
         match state.resume_at(meta, lengths, resumed_at) {
+            Ok(()) if settings.live => state.reopened(true),
             Ok(()) => Ok(state),
             Err(e) => Err((state.target, e)),
         }
@@ -343,8 +445,15 @@ impl State {
         settings: &OutputSettings,
         meta: &RunMetadata,
     ) -> hdf5::Result<Parts> {
-        // The temporary file was created exclusively by Target::prepare.
-        let file = File::create(path)?;
+        // The temporary file was created exclusively by Target::prepare. SWMR needs the file
+        // format of HDF5 1.10.
+        let file = if settings.live {
+            File::with_options()
+                .with_fapl(|p| p.libver_v110())
+                .create(path)?
+        } else {
+            File::create(path)?
+        };
         let n = meta.initial_position.len();
 
         let h5md = file.create_group("h5md")?;
@@ -740,7 +849,7 @@ impl State {
 
     /// After a write error: give the reserved space back, keep what is complete, record
     /// the status "failed", and say in one line what happened.
-    fn fail(&mut self, e: hdf5::Error) -> OutputError {
+    fn fail(mut self, e: hdf5::Error) -> OutputError {
         let (no_space, why) = cause(&e);
         let path = self.target.path().display().to_string();
         let step = self.at_step;
@@ -750,18 +859,22 @@ impl State {
             format!("cannot write {path} at step {step}: {why}")
         };
         self.target.release_reserve();
+        let mut this = match self.plain() {
+            Ok(s) => s,
+            Err(e) => return OutputError::failed(format!("{what}; {}", e.message)),
+        };
         let status = if no_space {
             format!("no space left on device at step {step}")
         } else {
             format!("write error at step {step}: {why}")
         };
         // A dataset that cannot be cut keeps a partial last sample; the status still says why.
-        let trimmed = self.trim();
-        let recorded = self.finish("failed", &status).and(trimmed);
-        let kept = if !self.target.is_published() {
+        let trimmed = this.trim();
+        let recorded = this.finish("failed", &status).and(trimmed);
+        let kept = if !this.target.is_published() {
             format!("{path} is left as it was")
         } else if recorded.is_ok() {
-            match self.frames {
+            match this.frames {
                 1 => "the frame completed before is kept (status \"failed\")".to_string(),
                 n => format!("the {n} frames completed before are kept (status \"failed\")"),
             }
@@ -782,6 +895,60 @@ fn length_unit(ds: &Dataset, settings: &OutputSettings) -> hdf5::Result<()> {
     } else {
         str_attr(ds, "unit", "m")
     }
+}
+
+/// Open a file read-write. SWMR files need the 1.10 format bounds; `clear_flags` clears the
+/// superblock's "open for writing" flags that a SWMR writer killed before closing leaves
+/// (what `h5clear -s` does), which would refuse the open.
+fn open_file(path: &Path, clear_flags: bool) -> hdf5::Result<File> {
+    if !clear_flags {
+        return File::with_options()
+            .with_fapl(|p| p.libver_v110())
+            .open_rw(path);
+    }
+    use std::os::unix::ffi::OsStrExt;
+    let fapl = hdf5::plist::FileAccess::build().libver_v110().finish()?;
+    let name = std::ffi::CString::new(path.as_os_str().as_bytes())
+        .map_err(|_| hdf5::Error::from("a NUL in the file name"))?;
+    let mut clear: hdf5_sys::h5::hbool_t = 1;
+    // SAFETY: a property the library registers in every file access list (H5Pfapl.c), set
+    // to a value of its type, and a file opened with that list; the handle owns the id. The
+    // calls hold hdf5-metno's lock, as its own do.
+    hdf5::sync::sync(|| unsafe {
+        if hdf5_sys::h5p::H5Pset(
+            fapl.id(),
+            c"clear_status_flags".as_ptr(),
+            (&raw mut clear).cast(),
+        ) < 0
+        {
+            return Err("cannot ask HDF5 to clear the status flags".into());
+        }
+        let id = hdf5_sys::h5f::H5Fopen(name.as_ptr(), hdf5_sys::h5f::H5F_ACC_RDWR, fapl.id());
+        if id < 0 {
+            return Err(format!("cannot open {} for writing", path.display()).into());
+        }
+        hdf5::from_id::<File>(id)
+    })
+}
+
+/// Open a dataset without a chunk cache (hdf5-metno opens with the default access list):
+/// each chunk of one frame is written by the call that fills it, so a full disk fails that
+/// call rather than a later flush of several half-registered chunks (see `create_file`).
+fn open_uncached(file: &File, name: &str) -> hdf5::Result<Dataset> {
+    let dapl = hdf5::plist::DatasetAccess::build()
+        .chunk_cache(0, 0, 1.0)
+        .finish()?;
+    let c_name =
+        std::ffi::CString::new(name).map_err(|_| hdf5::Error::from("a NUL in a dataset name"))?;
+    // SAFETY: an open file, a NUL-terminated name and an access list; the handle owns the
+    // id. The call holds hdf5-metno's lock.
+    hdf5::sync::sync(|| unsafe {
+        let id = hdf5_sys::h5d::H5Dopen2(file.id(), c_name.as_ptr(), dapl.id());
+        if id < 0 {
+            return Err(format!("cannot open the dataset {name}").into());
+        }
+        hdf5::from_id::<Dataset>(id)
+    })
 }
 
 /// The scenario texts and the derived constants, counts and settings in /parameters (written
@@ -842,7 +1009,7 @@ fn open_parts(
         .iter()
         .map(|f| {
             Ok(Series {
-                value: file.dataset(&format!("particles/automata/{}/value", f.name()))?,
+                value: open_uncached(&file, &format!("particles/automata/{}/value", f.name()))?,
             })
         })
         .collect::<hdf5::Result<Vec<_>>>()?;
@@ -858,11 +1025,14 @@ fn open_parts(
             .elements
             .iter()
             .map(|e| {
-                Ok((
-                    file.dataset(&format!("{base}/{}/value", e.name))?,
-                    e.comps,
-                    e.f32,
-                ))
+                let name = format!("{base}/{}/value", e.name);
+                let bytes = if e.f32 { 4 } else { 8 };
+                // As created: samples of 256 KiB or more without a chunk cache.
+                let value = match l.rows {
+                    Some(n) if n * e.comps * bytes >= 1 << 18 => open_uncached(&file, &name)?,
+                    _ => file.dataset(&name)?,
+                };
+                Ok((value, e.comps, e.f32))
             })
             .collect::<hdf5::Result<Vec<_>>>()?;
         series.push(SampledSeries {
@@ -899,12 +1069,15 @@ fn open_parts(
 /// The run id in /parameters/provenance of an output file (a checkpoint names its file by it).
 pub fn output_run_id(path: &Path) -> Result<String, String> {
     hdf5::silence_errors(true);
-    let file = File::open(path).map_err(|_| {
-        format!(
-            "{}: cannot open the output file to resume (missing or damaged)",
-            path.display()
-        )
-    })?;
+    // A live run killed before it closed its file opens only as a SWMR reader.
+    let file = File::open(path)
+        .or_else(|_| File::open_as(path, hdf5::OpenMode::ReadSWMR))
+        .map_err(|_| {
+            format!(
+                "{}: cannot open the output file to resume (missing or damaged)",
+                path.display()
+            )
+        })?;
     file.group("parameters/provenance")
         .and_then(|g| g.attr("run_id"))
         .and_then(|a| a.read_scalar::<VarLenUnicode>())
@@ -1032,12 +1205,16 @@ fn run(
     for msg in rx {
         match msg {
             Msg::Frame(f) => {
-                state.append(&f).map_err(|e| state.fail(e))?;
+                if let Err(e) = state.append(&f) {
+                    return Err(state.fail(e));
+                }
                 // Its buffers go back to the solver (fresh pages would cost page faults).
                 let _ = returned_frames.try_send(f);
             }
             Msg::Block(b) => {
-                state.append_block(&b).map_err(|e| state.fail(e))?;
+                if let Err(e) = state.append_block(&b) {
+                    return Err(state.fail(e));
+                }
                 // Back to the solver for reuse; dropped if it has enough.
                 let _ = returned.try_send(b);
             }
@@ -1046,7 +1223,9 @@ fn run(
                 let _ = done.send(());
             }
             Msg::Sync(reply) => {
-                state.file.flush().map_err(|e| state.fail(e))?;
+                if let Err(e) = state.file.flush() {
+                    return Err(state.fail(e));
+                }
                 state.commit_pending();
                 let _ = reply.send(OutputLengths {
                     frames: state.frames as u64,
@@ -1059,9 +1238,14 @@ fn run(
                 balance,
             } => {
                 state.target.publish()?;
-                state.write_balance(&balance).map_err(|e| state.fail(e))?;
-                state.finish(&status, &message).map_err(|e| state.fail(e))?;
-                return Ok(());
+                let mut state = state.plain()?;
+                let recorded = state
+                    .write_balance(&balance)
+                    .and_then(|()| state.finish(&status, &message));
+                return match recorded {
+                    Ok(()) => Ok(()),
+                    Err(e) => Err(state.fail(e)),
+                };
             }
         }
     }

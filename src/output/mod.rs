@@ -62,6 +62,9 @@ pub struct OutputSettings {
     pub f64_position: bool,
     pub compression: bool,
     pub mdanalysis_compat: bool,
+    /// Write the file for single-writer/multiple-reader access (SWMR), so that h5py can read
+    /// it while the run goes on (`output.live`).
+    pub live: bool,
 }
 
 impl OutputSettings {

@@ -1234,6 +1234,7 @@ impl Setup {
             f64_position: o.position_precision != Some(Precision::F32),
             compression: o.compression.unwrap_or(false),
             mdanalysis_compat: o.mdanalysis_compat.unwrap_or(false),
+            live: o.live.unwrap_or(false),
         };
         let observables_every = extensions::interval_steps(
             "output.observables_interval",

@@ -554,6 +554,8 @@ pub struct OutputSpec {
     pub compression: Option<bool>,
     /// Leave out the length unit attribute, which MDAnalysis cannot parse.
     pub mdanalysis_compat: Option<bool>,
+    /// SWMR file, readable by h5py while the run writes it (default false).
+    pub live: Option<bool>,
     /// Time between samples of the loading diagrams (default: with the frames).
     pub observables_interval: Option<Q<Time>>,
 }
