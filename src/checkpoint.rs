@@ -137,6 +137,7 @@ pub fn write(path: &Path, sim: &mut Simulation, header: &Header) -> Result<(), S
         .and_then(|()| {
             let f = std::fs::File::open(&tmp).map_err(|e| e.to_string())?;
             f.sync_all().map_err(|e| e.to_string())?;
+            kill_here_for_a_test(header.step);
             std::fs::rename(&tmp, path).map_err(|e| e.to_string())?;
             let folder = match path.parent() {
                 Some(p) if !p.as_os_str().is_empty() => p,
@@ -151,6 +152,22 @@ pub fn write(path: &Path, sim: &mut Simulation, header: &Header) -> Result<(), S
         let _ = std::fs::remove_file(&tmp);
     }
     result.map_err(|e| format!("cannot write the checkpoint {}: {e}", path.display()))
+}
+
+/// `MDCA_TEST_KILL_IN_CHECKPOINT=N`: the process kills itself (SIGKILL) in the write of the
+/// first checkpoint at step N or later, when the new file is complete under its temporary
+/// name and not yet renamed: the worst moment for a kill, which tests/checkpoint.rs needs to
+/// hit for sure.
+fn kill_here_for_a_test(step: u64) {
+    let at = std::env::var("MDCA_TEST_KILL_IN_CHECKPOINT")
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok());
+    if at.is_some_and(|n| step >= n) {
+        let _ = std::process::Command::new("kill")
+            .args(["-KILL", &std::process::id().to_string()])
+            .status();
+        std::process::abort();
+    }
 }
 
 fn write_file(path: &Path, sim: &mut Simulation, h: &Header) -> hdf5::Result<()> {

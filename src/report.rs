@@ -333,6 +333,24 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
         setup.output.every,
         frame_count(setup)
     );
+    if let Some(c) = &setup.checkpoint {
+        let mut when = Vec::new();
+        if let Some(k) = c.every {
+            when.push(format!(
+                "every {k} steps ({})",
+                si(k as f64 * setup.dt, "s")
+            ));
+        }
+        if let Some(w) = c.wall {
+            when.push(format!("every {:.0} s of wall time", w.as_secs_f64()));
+        }
+        when.push("at the end".into());
+        let file = c
+            .file
+            .clone()
+            .unwrap_or_else(|| crate::checkpoint::Plan::default_file(&setup.output.file));
+        let _ = writeln!(r, "checkpoint: {} to {}", when.join(", "), file.display());
+    }
     for note in &built.load_notes {
         let _ = writeln!(r, "load: {note}");
     }

@@ -741,3 +741,59 @@ fn a_live_file_is_read_by_h5py_while_the_run_writes_it() {
         "live, killed and resumed",
     );
 }
+
+/// A kill in the middle of a checkpoint write, made certain: the process kills itself when
+/// the new checkpoint is complete under its temporary name and not yet renamed
+/// (`MDCA_TEST_KILL_IN_CHECKPOINT`). The previous checkpoint must stand, and the run resumes
+/// from it to the uninterrupted file.
+#[test]
+fn a_kill_during_a_checkpoint_write_leaves_the_previous_one() {
+    let tmp = tempdir();
+    let dir = tmp.path();
+    let s = write_scenario(dir, "w.toml", &block("fcc", "independent", true, "3 us"));
+    let full = dir.join("full.h5");
+    ok(
+        mdca()
+            .arg("run")
+            .arg(&s)
+            .arg("-o")
+            .arg(&full)
+            .args(["-q", "-j", "2"]),
+        "uninterrupted",
+    );
+    let out = dir.join("w.h5");
+    let ckpt = dir.join("w.checkpoint.h5");
+    // Checkpoints every 3 steps (0.25 us); killed in the one at step 15 or later.
+    let o = run(mdca()
+        .arg("run")
+        .arg(&s)
+        .arg("-o")
+        .arg(&out)
+        .args(["-q", "-j", "2", "--checkpoint-every", "0.25 us"])
+        .env("MDCA_TEST_KILL_IN_CHECKPOINT", "15"));
+    assert_eq!(o.status.code(), None, "not killed: {}", describe(&o));
+    let leftovers: Vec<String> = fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp-"))
+        .collect();
+    assert_eq!(
+        leftovers.len(),
+        1,
+        "the killed write's temporary file: {leftovers:?}"
+    );
+    let step = python(
+        "import h5py, sys; print(h5py.File(sys.argv[1]).attrs['step'])",
+        &[ckpt.to_str().unwrap()],
+    );
+    assert_eq!(step.trim(), "12", "the checkpoint before the killed one");
+    ok(
+        mdca()
+            .arg("run")
+            .arg(&s)
+            .args(["-q", "-j", "1", "--resume"])
+            .arg(&ckpt),
+        "resume",
+    );
+    assert_same(&full, &out, "killed during a checkpoint write");
+}
