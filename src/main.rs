@@ -412,37 +412,35 @@ fn cmd_run(
     set_threads(threads)?;
     let (text, mut setup) = load(scenario, set)?;
     let fingerprint = mdca::checkpoint::fingerprint(&text.effective, &setup);
-    if let Some(path) = &resume {
-        if force {
-            return Err(Failure::BadInput(
-                "--force and --resume: a resume appends to its output file".into(),
-            ));
+    let (resume, target_rule) = match &resume {
+        Some(path) => {
+            if force {
+                return Err(Failure::BadInput(
+                    "--force and --resume: a resume appends to its output file".into(),
+                ));
+            }
+            let (c, file) = open_resume(path, &setup, &fingerprint, output.as_ref())?;
+            setup.output.file = file;
+            (Some(c), (false, false))
         }
-        let (c, file) = open_resume(path, &setup, &fingerprint, output.as_ref())?;
-        setup.output.file = file;
-        return run_prepared(
-            scenario,
-            text,
-            setup,
-            quiet,
-            flags,
-            fingerprint,
-            Some(c),
-            (false, false),
-        );
-    }
-    let from_option = output.is_some();
-    if let Some(o) = output {
-        setup.output.file = o;
-    }
-    // Sweeps: {key} and {index} in the name (output/template.rs).
-    let name = setup.output.file.to_string_lossy().into_owned();
-    let env = |k: &str| std::env::var(k).ok();
-    match mdca::output::template::expand(&name, &text.effective, &env) {
-        Ok(expanded) => setup.output.file = PathBuf::from(expanded),
-        Err(m) if from_option => return Err(Failure::BadInput(format!("-o/--output: {m}"))),
-        Err(m) => return Err(bad(&text, scenario, ScenarioError::at("output.file", m))),
-    }
+        None => {
+            let from_option = output.is_some();
+            if let Some(o) = output {
+                setup.output.file = o;
+            }
+            // Sweeps: {key} and {index} in the name (output/template.rs).
+            let name = setup.output.file.to_string_lossy().into_owned();
+            let env = |k: &str| std::env::var(k).ok();
+            match mdca::output::template::expand(&name, &text.effective, &env) {
+                Ok(expanded) => setup.output.file = PathBuf::from(expanded),
+                Err(m) if from_option => {
+                    return Err(Failure::BadInput(format!("-o/--output: {m}")));
+                }
+                Err(m) => return Err(bad(&text, scenario, ScenarioError::at("output.file", m))),
+            }
+            (None, (force, from_option))
+        }
+    };
     run_prepared(
         scenario,
         text,
@@ -450,8 +448,8 @@ fn cmd_run(
         quiet,
         flags,
         fingerprint,
-        None,
-        (force, from_option),
+        resume,
+        target_rule,
     )
 }
 

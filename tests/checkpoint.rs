@@ -125,6 +125,49 @@ fn assert_same_but(a: &Path, b: &Path, skip: &[&str], what: &str) {
     );
 }
 
+/// `mdca run SCENARIO`.
+fn mdca_run(scenario: &Path) -> Command {
+    let mut c = mdca();
+    c.arg("run").arg(scenario);
+    c
+}
+
+/// The uninterrupted run of `scenario` to `out`, quiet, on two threads.
+fn run_through(scenario: &Path, out: &Path, what: &str) {
+    ok(
+        mdca_run(scenario)
+            .arg("-o")
+            .arg(out)
+            .args(["-q", "-j", "2"]),
+        what,
+    );
+}
+
+/// `mdca run SCENARIO --resume CHECKPOINT` on one thread (the runs before use two).
+fn resume(scenario: &Path, checkpoint: &Path, what: &str) -> String {
+    ok(
+        mdca_run(scenario)
+            .args(["-q", "-j", "1", "--resume"])
+            .arg(checkpoint),
+        what,
+    )
+}
+
+/// Start `cmd` and return once `file` exists (at most `limit` seconds).
+fn spawn_until(cmd: &mut Command, file: &Path, limit: u64) -> std::process::Child {
+    let child = cmd.spawn().expect("cannot start mdca");
+    let t0 = Instant::now();
+    while !file.exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(limit),
+            "no {} after {limit} s",
+            file.display()
+        );
+        sleep(Duration::from_millis(10));
+    }
+    child
+}
+
 fn ok(cmd: &mut Command, what: &str) -> String {
     let o = run(cmd);
     assert!(o.status.success(), "{what}: {}", describe(&o));
@@ -159,15 +202,7 @@ fn resume_equals_continue_for_every_mode_and_packing() {
             &block(packing, mode, viscous, "3 us"),
         );
         let full = dir.join(format!("{name}_full.h5"));
-        ok(
-            mdca()
-                .arg("run")
-                .arg(&s)
-                .arg("-o")
-                .arg(&full)
-                .args(["-q", "-j", "2"]),
-            &name,
-        );
+        run_through(&s, &full, &name);
         // Stopped at 1.3 us, off the frame and sample grids: --set time.end ends the first
         // part there; the checkpoint at its end is resumed with the full end time.
         let part = dir.join(format!("{name}_part.h5"));
@@ -211,24 +246,16 @@ fn periodic_checkpoints_and_a_sigterm_resume_bit_for_bit() {
     let full = dir.join("full.h5");
     let term = dir.join("term.h5");
     let ckpt = dir.join("term.checkpoint.h5");
-    let child = mdca()
-        .arg("run")
-        .arg(&s)
-        .arg("-o")
-        .arg(&term)
-        .args(["-q", "-j", "2", "--checkpoint-every", "0.5 us"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start mdca");
-    let t0 = Instant::now();
-    while !ckpt.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "no checkpoint after 60 s"
-        );
-        sleep(Duration::from_millis(20));
-    }
+    let child = spawn_until(
+        mdca_run(&s)
+            .arg("-o")
+            .arg(&term)
+            .args(["-q", "-j", "2", "--checkpoint-every", "0.5 us"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped()),
+        &ckpt,
+        60,
+    );
     sleep(Duration::from_millis(300));
     kill("-TERM", child.id());
     let o = child.wait_with_output().expect("wait");
@@ -248,23 +275,8 @@ fn periodic_checkpoints_and_a_sigterm_resume_bit_for_bit() {
         message.starts_with("stopped by SIGTERM at step"),
         "{message}"
     );
-    ok(
-        mdca()
-            .arg("run")
-            .arg(&s)
-            .args(["-q", "-j", "1", "--resume"])
-            .arg(&ckpt),
-        "resume after SIGTERM",
-    );
-    ok(
-        mdca()
-            .arg("run")
-            .arg(&s)
-            .arg("-o")
-            .arg(&full)
-            .args(["-q", "-j", "2"]),
-        "uninterrupted",
-    );
+    resume(&s, &ckpt, "resume after SIGTERM");
+    run_through(&s, &full, "uninterrupted");
     assert_same(&full, &term, "SIGTERM, then resume");
     let resumes = python(
         "import h5py, sys; print(len(h5py.File(sys.argv[1])['parameters/provenance/resumes']))",
@@ -285,23 +297,13 @@ fn sigkill_at_random_moments_then_resume_from_what_survived() {
             .replace("layers = [6, 6, 8]", "layers = [12, 12, 12]"),
     );
     let full = dir.join("full.h5");
-    ok(
-        mdca()
-            .arg("run")
-            .arg(&s)
-            .arg("-o")
-            .arg(&full)
-            .args(["-q", "-j", "2"]),
-        "uninterrupted",
-    );
+    run_through(&s, &full, "uninterrupted");
     let mut seed = std::process::id() as u64 ^ 0x9e37_79b9_7f4a_7c15;
     let mut resumed = 0;
     for trial in 0..6 {
         let out = dir.join(format!("kill{trial}.h5"));
         let ckpt = dir.join(format!("kill{trial}.checkpoint.h5"));
-        let mut child = mdca()
-            .arg("run")
-            .arg(&s)
+        let mut child = mdca_run(&s)
             .arg("-o")
             .arg(&out)
             .args(["-q", "-j", "2", "--checkpoint-every", "0.25 us"])
@@ -322,14 +324,7 @@ fn sigkill_at_random_moments_then_resume_from_what_survived() {
         if !ckpt.exists() {
             continue;
         }
-        ok(
-            mdca()
-                .arg("run")
-                .arg(&s)
-                .args(["-q", "-j", "1", "--resume"])
-                .arg(&ckpt),
-            &format!("resume after SIGKILL, trial {trial}"),
-        );
+        resume(&s, &ckpt, &format!("resume after SIGKILL, trial {trial}"));
         assert_same(&full, &out, &format!("SIGKILL trial {trial}"));
         resumed += 1;
     }
@@ -347,9 +342,7 @@ fn a_scenario_that_differs_from_its_checkpoint_is_refused() {
     let out = dir.join("b.h5");
     let ckpt = dir.join("b.ckpt.h5");
     ok(
-        mdca()
-            .arg("run")
-            .arg(&s)
+        mdca_run(&s)
             .arg("-o")
             .arg(&out)
             .args(["-q", "--checkpoint"])
@@ -381,9 +374,7 @@ fn a_scenario_that_differs_from_its_checkpoint_is_refused() {
         );
     }
     // An end before the checkpoint, and a checkpoint of another run's file.
-    let o = run(mdca()
-        .arg("run")
-        .arg(&s)
+    let o = run(mdca_run(&s)
         .args(["--set", "time.end=\"0.5 us\"", "--resume"])
         .arg(&ckpt));
     assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
@@ -393,20 +384,14 @@ fn a_scenario_that_differs_from_its_checkpoint_is_refused() {
         mdca().arg("run").arg(&s).arg("-o").arg(&other).arg("-q"),
         "other run",
     );
-    let o = run(mdca()
-        .arg("run")
-        .arg(&s)
+    let o = run(mdca_run(&s)
         .arg("-o")
         .arg(&other)
         .arg("--resume")
         .arg(&ckpt));
     assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
     assert!(text(&o.stderr).contains("another run"), "{}", describe(&o));
-    let o = run(mdca()
-        .arg("run")
-        .arg(&s)
-        .arg("--resume")
-        .arg(dir.join("none.h5")));
+    let o = run(mdca_run(&s).arg("--resume").arg(dir.join("none.h5")));
     assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
     let o = run(mdca().arg("run").arg(&s).arg("--resume").arg(&s));
     assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
@@ -447,9 +432,7 @@ fn a_finished_run_is_extended_by_a_later_end_time() {
         "short run",
     );
     ok(
-        mdca()
-            .arg("run")
-            .arg(&s)
+        mdca_run(&s)
             .args(["-q", "--resume"])
             .arg(dir.join("short.checkpoint.h5")),
         "extension",
@@ -528,15 +511,7 @@ fn the_slurm_requeue_example_resumes_after_the_warning_signal() {
     let o = run(&mut job(dir));
     assert!(o.status.success(), "requeued job: {}", describe(&o));
     let full = dir.join("full.h5");
-    ok(
-        mdca()
-            .arg("run")
-            .arg(&s)
-            .arg("-o")
-            .arg(&full)
-            .args(["-q", "-j", "2"]),
-        "uninterrupted",
-    );
+    run_through(&s, &full, "uninterrupted");
     assert_same(&full, &out, "requeued run");
     assert_eq!(status_of(&out), "completed");
 }
@@ -565,25 +540,17 @@ fn lamb_at_5_mm_resumed_after_sigterm_and_sigkill_is_bit_identical() {
     // SIGTERM as soon as the checkpoint at 20 us (half the run) is on disk.
     let term = dir.join("term.h5");
     let ckpt = dir.join("term.checkpoint.h5");
-    let child = mdca()
-        .arg("run")
-        .arg(&lamb)
-        .args(coarse)
-        .arg("-o")
-        .arg(&term)
-        .args(["-q", "-j", "2", "--checkpoint-every", "20 us"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start mdca");
-    let t0 = Instant::now();
-    while !ckpt.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(300),
-            "no checkpoint after 300 s"
-        );
-        sleep(Duration::from_millis(10));
-    }
+    let child = spawn_until(
+        mdca_run(&lamb)
+            .args(coarse)
+            .arg("-o")
+            .arg(&term)
+            .args(["-q", "-j", "2", "--checkpoint-every", "20 us"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped()),
+        &ckpt,
+        300,
+    );
     kill("-TERM", child.id());
     let o = child.wait_with_output().expect("wait");
     assert_eq!(o.status.code(), Some(75), "SIGTERM: {}", describe(&o));
@@ -616,25 +583,17 @@ fn lamb_at_5_mm_resumed_after_sigterm_and_sigkill_is_bit_identical() {
     // SIGKILL some time after the first of the checkpoints every 5 us.
     let kill9 = dir.join("kill.h5");
     let ckpt = dir.join("kill.checkpoint.h5");
-    let mut child = mdca()
-        .arg("run")
-        .arg(&lamb)
-        .args(coarse)
-        .arg("-o")
-        .arg(&kill9)
-        .args(["-q", "-j", "2", "--checkpoint-every", "5 us"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start mdca");
-    let t0 = Instant::now();
-    while !ckpt.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(300),
-            "no checkpoint after 300 s"
-        );
-        sleep(Duration::from_millis(10));
-    }
+    let mut child = spawn_until(
+        mdca_run(&lamb)
+            .args(coarse)
+            .arg("-o")
+            .arg(&kill9)
+            .args(["-q", "-j", "2", "--checkpoint-every", "5 us"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+        &ckpt,
+        300,
+    );
     sleep(Duration::from_millis(1500));
     let _ = child.kill();
     let _ = child.wait();
@@ -685,25 +644,17 @@ fn a_live_file_is_read_by_h5py_while_the_run_writes_it() {
     );
     let live = dir.join("live.h5");
     let ckpt = dir.join("live.checkpoint.h5");
-    let mut child = mdca()
-        .arg("run")
-        .arg(&s)
-        .arg("-o")
-        .arg(&live)
-        .args(["-q", "-j", "2", "--set", "output.live=true"])
-        .args(["--checkpoint-every", "1 us"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start mdca");
-    let t0 = Instant::now();
-    while !live.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "no output after 60 s"
-        );
-        sleep(Duration::from_millis(10));
-    }
+    let mut child = spawn_until(
+        mdca_run(&s)
+            .arg("-o")
+            .arg(&live)
+            .args(["-q", "-j", "2", "--set", "output.live=true"])
+            .args(["--checkpoint-every", "1 us"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+        &live,
+        60,
+    );
     eprintln!(
         "frames seen: {}",
         python(WATCH_LIVE, &[live.to_str().unwrap()])
@@ -715,24 +666,14 @@ fn a_live_file_is_read_by_h5py_while_the_run_writes_it() {
     let _ = child.kill();
     let _ = child.wait();
     ok(
-        mdca()
-            .arg("run")
-            .arg(&s)
+        mdca_run(&s)
             .args(["-q", "-j", "1", "--set", "output.live=true", "--resume"])
             .arg(&ckpt),
         "resume of a killed live run",
     );
     assert_eq!(status_of(&live), "completed");
     let full = dir.join("full.h5");
-    ok(
-        mdca()
-            .arg("run")
-            .arg(&s)
-            .arg("-o")
-            .arg(&full)
-            .args(["-q", "-j", "2"]),
-        "uninterrupted, not live",
-    );
+    run_through(&s, &full, "uninterrupted, not live");
     // The scenario texts differ by the override of output.live.
     assert_same_but(
         &full,
@@ -752,21 +693,11 @@ fn a_kill_during_a_checkpoint_write_leaves_the_previous_one() {
     let dir = tmp.path();
     let s = write_scenario(dir, "w.toml", &block("fcc", "independent", true, "3 us"));
     let full = dir.join("full.h5");
-    ok(
-        mdca()
-            .arg("run")
-            .arg(&s)
-            .arg("-o")
-            .arg(&full)
-            .args(["-q", "-j", "2"]),
-        "uninterrupted",
-    );
+    run_through(&s, &full, "uninterrupted");
     let out = dir.join("w.h5");
     let ckpt = dir.join("w.checkpoint.h5");
     // Checkpoints every 3 steps (0.25 us); killed in the one at step 15 or later.
-    let o = run(mdca()
-        .arg("run")
-        .arg(&s)
+    let o = run(mdca_run(&s)
         .arg("-o")
         .arg(&out)
         .args(["-q", "-j", "2", "--checkpoint-every", "0.25 us"])
@@ -787,13 +718,6 @@ fn a_kill_during_a_checkpoint_write_leaves_the_previous_one() {
         &[ckpt.to_str().unwrap()],
     );
     assert_eq!(step.trim(), "12", "the checkpoint before the killed one");
-    ok(
-        mdca()
-            .arg("run")
-            .arg(&s)
-            .args(["-q", "-j", "1", "--resume"])
-            .arg(&ckpt),
-        "resume",
-    );
+    resume(&s, &ckpt, "resume");
     assert_same(&full, &out, "killed during a checkpoint write");
 }

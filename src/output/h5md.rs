@@ -181,23 +181,15 @@ struct SampledSeries {
 }
 
 struct State {
-    file: File,
+    /// The open file and its time series.
+    h: Parts,
     target: Target,
     /// The step being written, for the messages.
     at_step: u64,
     settings: OutputSettings,
-    n: usize,
     frames: usize,
-    step: Dataset,
-    time: Dataset,
-    fields: Vec<Series>,
-    observables: Vec<Dataset>,
-    parameters: Group,
-    provenance: Group,
-    started: std::time::Instant,
     /// Wall seconds of the runs before a resume.
     wall_before: f64,
-    series: Vec<SampledSeries>,
     scratch: Vec<f32>,
     /// The probe and diagram series, for opening the file again (`reopened`).
     layouts: Vec<SeriesLayout>,
@@ -205,7 +197,7 @@ struct State {
     swmr: bool,
 }
 
-/// The open file and its datasets, before they become a State.
+/// The open file and its datasets (by name: `open_parts`).
 struct Parts {
     file: File,
     n: usize,
@@ -227,21 +219,12 @@ impl Parts {
         layouts: &[SeriesLayout],
     ) -> State {
         State {
-            file: self.file,
+            h: self,
             target,
             at_step: 0,
             settings: settings.clone(),
-            n: self.n,
             frames: 0,
-            step: self.step,
-            time: self.time,
-            fields: self.fields,
-            observables: self.observables,
-            parameters: self.parameters,
-            provenance: self.provenance,
-            started: self.started,
             wall_before: 0.0,
-            series: self.series,
             scratch: Vec::new(),
             layouts: layouts.to_vec(),
             swmr: false,
@@ -276,38 +259,19 @@ impl State {
     /// frames and samples carry over.
     fn reopened(self, swmr: bool) -> Result<State, (Target, hdf5::Error)> {
         let State {
-            file,
+            h,
             target,
             at_step,
             settings,
-            n: _,
             frames,
-            step,
-            time,
-            fields,
-            observables,
-            parameters,
-            provenance,
-            started,
             wall_before,
-            series,
-            scratch,
             layouts,
-            swmr: _,
+            ..
         } = self;
-        let counts: Vec<(usize, usize)> = series.iter().map(|s| (s.samples, s.pending)).collect();
+        let counts: Vec<(usize, usize)> = h.series.iter().map(|s| (s.samples, s.pending)).collect();
+        let started = h.started;
         // Every handle goes, so that HDF5 closes the file.
-        drop((
-            step,
-            time,
-            fields,
-            observables,
-            parameters,
-            provenance,
-            series,
-            scratch,
-        ));
-        drop(file);
+        drop(h);
         let path = if target.is_published() {
             target.path()
         } else {
@@ -330,7 +294,7 @@ impl State {
         state.frames = frames;
         state.wall_before = wall_before;
         state.swmr = swmr;
-        for (s, (samples, pending)) in state.series.iter_mut().zip(counts) {
+        for (s, (samples, pending)) in state.h.series.iter_mut().zip(counts) {
             (s.samples, s.pending) = (samples, pending);
         }
         Ok(state)
@@ -388,13 +352,13 @@ impl State {
                 "the file holds fewer {what} than the checkpoint recorded: it is not the file the checkpoint was taken of, or it was damaged"
             ))
         };
-        if (self.step.shape()[0] as u64) < lengths.frames {
+        if (self.h.step.shape()[0] as u64) < lengths.frames {
             return Err(short("frames"));
         }
-        if lengths.samples.len() != self.series.len() {
+        if lengths.samples.len() != self.h.series.len() {
             return Err(short("probe and diagram series"));
         }
-        for (s, &k) in self.series.iter_mut().zip(&lengths.samples) {
+        for (s, &k) in self.h.series.iter_mut().zip(&lengths.samples) {
             if (s.step.shape()[0] as u64) < k {
                 return Err(short("samples"));
             }
@@ -403,24 +367,28 @@ impl State {
         self.frames = lengths.frames as usize;
         self.at_step = resumed_at;
         self.trim()?;
-        self.parameters
+        self.h
+            .parameters
             .attr("status")?
             .write_scalar(&vlu("running"))?;
-        self.parameters
+        self.h
+            .parameters
             .attr("status_message")?
             .write_scalar(&vlu(&format!(
                 "resumed at step {resumed_at}; the run has not finished"
             )))?;
         for name in ["scenario", "scenario_effective", "overrides", "derived"] {
-            self.parameters.unlink(name)?;
+            self.h.parameters.unlink(name)?;
         }
-        write_parameter_data(&self.parameters, meta)?;
+        write_parameter_data(&self.h.parameters, meta)?;
         self.wall_before = self
+            .h
             .provenance
             .attr("wall_seconds")
             .and_then(|a| a.read_scalar::<f64>())
             .unwrap_or(0.0);
         let mut resumes: Vec<VarLenUnicode> = self
+            .h
             .provenance
             .dataset("resumes")
             .and_then(|d| d.read_raw())
@@ -430,14 +398,15 @@ impl State {
             "{} at step {resumed_at}: mdca {} (commit {}), host {}, {} threads, command: {}",
             p.start_utc, p.version, p.commit, p.host, p.threads, p.command_line
         )));
-        if self.provenance.link_exists("resumes") {
-            self.provenance.unlink("resumes")?;
+        if self.h.provenance.link_exists("resumes") {
+            self.h.provenance.unlink("resumes")?;
         }
-        self.provenance
+        self.h
+            .provenance
             .new_dataset_builder()
             .with_data(resumes.as_slice())
             .create("resumes")?;
-        self.file.flush()
+        self.h.file.flush()
     }
 
     fn create_file(
@@ -684,7 +653,7 @@ impl State {
         if let Some(&s) = b.steps.first() {
             self.at_step = s.max(0) as u64;
         }
-        let s = &mut self.series[b.series];
+        let s = &mut self.h.series[b.series];
         let k = b.steps.len();
         let t = s.samples + s.pending;
         s.step.resize(t + k)?;
@@ -724,47 +693,48 @@ impl State {
         }
         // Counted once on disk (the next frame's flush commits it); a per-block flush would
         // visit every open dataset, O(series²) per frame with many probes.
-        self.series[b.series].pending += k;
+        self.h.series[b.series].pending += k;
         Ok(())
     }
 
     fn append(&mut self, f: &Frame) -> hdf5::Result<()> {
         self.at_step = f.step;
         let t = self.frames;
-        self.step.resize(t + 1)?;
-        self.step.write_slice(&[f.step as i64], t..t + 1)?;
-        self.time.resize(t + 1)?;
-        self.time.write_slice(&[f.time], t..t + 1)?;
+        self.h.step.resize(t + 1)?;
+        self.h.step.write_slice(&[f.step as i64], t..t + 1)?;
+        self.h.time.resize(t + 1)?;
+        self.h.time.write_slice(&[f.time], t..t + 1)?;
         for (s, (data, &field)) in self
+            .h
             .fields
             .iter()
             .zip(f.fields.iter().zip(&self.settings.fields))
         {
             let c = field.components();
-            s.value.resize((t + 1, self.n, c))?;
+            s.value.resize((t + 1, self.h.n, c))?;
             match data {
                 FieldData::F64(v) => {
-                    let a = ndarray::ArrayView3::from_shape((1, self.n, c), v).expect("shape");
+                    let a = ndarray::ArrayView3::from_shape((1, self.h.n, c), v).expect("shape");
                     s.value.write_slice(a, (t..t + 1, .., ..))?;
                 }
                 FieldData::F32(v) => {
-                    let a = ndarray::ArrayView3::from_shape((1, self.n, c), v).expect("shape");
+                    let a = ndarray::ArrayView3::from_shape((1, self.h.n, c), v).expect("shape");
                     s.value.write_slice(a, (t..t + 1, .., ..))?;
                 }
             }
         }
-        for (ds, &v) in self.observables.iter().zip(&f.observables) {
+        for (ds, &v) in self.h.observables.iter().zip(&f.observables) {
             ds.resize(t + 1)?;
             ds.write_slice(&[v], t..t + 1)?;
         }
-        self.file.flush()?;
+        self.h.file.flush()?;
         self.frames += 1;
         self.commit_pending();
         Ok(())
     }
 
     fn commit_pending(&mut self) {
-        for s in &mut self.series {
+        for s in &mut self.h.series {
             s.samples += s.pending;
             s.pending = 0;
         }
@@ -772,7 +742,7 @@ impl State {
 
     /// The final figures of the energy balance as attributes of /observables.
     fn write_balance(&self, b: &Balance) -> hdf5::Result<()> {
-        let obs = self.file.group("observables")?;
+        let obs = self.h.file.group("observables")?;
         for (name, v) in [
             ("energy_balance_error", b.error),
             ("energy_balance_relative_error", b.relative_error()),
@@ -799,17 +769,23 @@ impl State {
     }
 
     fn finish(&mut self, status: &str, message: &str) -> hdf5::Result<()> {
-        self.provenance
+        self.h
+            .provenance
             .attr("end_utc")?
             .write_scalar(&vlu(&crate::provenance::utc_now()))?;
-        self.provenance
+        self.h
+            .provenance
             .attr("wall_seconds")?
-            .write_scalar(&(self.wall_before + self.started.elapsed().as_secs_f64()))?;
-        self.parameters.attr("status")?.write_scalar(&vlu(status))?;
-        self.parameters
+            .write_scalar(&(self.wall_before + self.h.started.elapsed().as_secs_f64()))?;
+        self.h
+            .parameters
+            .attr("status")?
+            .write_scalar(&vlu(status))?;
+        self.h
+            .parameters
             .attr("status_message")?
             .write_scalar(&vlu(message))?;
-        self.file.flush()?;
+        self.h.file.flush()?;
         self.commit_pending();
         Ok(())
     }
@@ -829,15 +805,15 @@ impl State {
             }
         };
         let t = self.frames;
-        cut(&self.step, t);
-        cut(&self.time, t);
-        for s in &self.fields {
+        cut(&self.h.step, t);
+        cut(&self.h.time, t);
+        for s in &self.h.fields {
             cut(&s.value, t);
         }
-        for ds in &self.observables {
+        for ds in &self.h.observables {
             cut(ds, t);
         }
-        for s in &self.series {
+        for s in &self.h.series {
             cut(&s.step, s.samples);
             cut(&s.time, s.samples);
             for (ds, _, _) in &s.values {
@@ -1223,13 +1199,13 @@ fn run(
                 let _ = done.send(());
             }
             Msg::Sync(reply) => {
-                if let Err(e) = state.file.flush() {
+                if let Err(e) = state.h.file.flush() {
                     return Err(state.fail(e));
                 }
                 state.commit_pending();
                 let _ = reply.send(OutputLengths {
                     frames: state.frames as u64,
-                    samples: state.series.iter().map(|s| s.samples as u64).collect(),
+                    samples: state.h.series.iter().map(|s| s.samples as u64).collect(),
                 });
             }
             Msg::Finish {
