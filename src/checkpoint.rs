@@ -85,6 +85,8 @@ pub struct Header {
     pub output: PathBuf,
     /// The id in the output file's /parameters/provenance, which a resume checks.
     pub run_id: String,
+    /// `layout_hash` of the model: the arrays are in its storage order.
+    pub layout: u64,
     pub created_utc: String,
     /// For the checkpoint at the end of a completed run: the lengths and the balance
     /// without the frame and samples that only the last step got (off the grids of
@@ -179,6 +181,7 @@ fn write_file(path: &Path, sim: &mut Simulation, h: &Header) -> hdf5::Result<()>
     text_attr(&file, "created_utc", &h.created_utc)?;
     text_attr(&file, "output_file", &h.output.to_string_lossy())?;
     text_attr(&file, "run_id", &h.run_id)?;
+    text_attr(&file, "layout_hash", &format!("{:016x}", h.layout))?;
     i64_attr(&file, "step", h.step as i64)?;
     i64_attr(&file, "frames", h.lengths.frames as i64)?;
     let samples: Vec<i64> = h.lengths.samples.iter().map(|&s| s as i64).collect();
@@ -301,6 +304,8 @@ impl Checkpoint {
                 fingerprint,
                 output: PathBuf::from(read_text(&file, "output_file")?),
                 run_id: read_text(&file, "run_id")?,
+                layout: u64::from_str_radix(&read_text(&file, "layout_hash")?, 16)
+                    .map_err(|_| hdf5::Error::from("a layout_hash that is not hex"))?,
                 created_utc: read_text(&file, "created_utc")?,
                 extend,
             })
@@ -325,6 +330,13 @@ impl Checkpoint {
     /// Set the state of `sim` (built from the same scenario) to the checkpoint's.
     pub fn restore(&self, sim: &mut Simulation) -> Result<(), String> {
         let name = self.path.display();
+        if layout_hash(sim) != self.header.layout {
+            return Err(format!(
+                "{name} was written by a build of mdca that stores the automata or bonds in another order (mdca {}, commit {}); resume it with that build",
+                read_text(&self.file, "mdca_version").unwrap_or_default(),
+                read_text(&self.file, "git_commit").unwrap_or_default()
+            ));
+        }
         let state = self
             .file
             .group("state")
@@ -341,6 +353,29 @@ impl Checkpoint {
         sim.step = self.header.step;
         Ok(())
     }
+}
+
+/// FNV-1a over the storage order of a model: the counts, the ends and periodic images of the
+/// bonds, and the sources of the ghosts. The arrays of a checkpoint are in this order.
+pub fn layout_hash(sim: &Simulation) -> u64 {
+    let s = &sim.sys;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |x: u64| {
+        for b in x.to_le_bytes() {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    eat(s.n_real as u64);
+    eat(s.pos.x.len() as u64);
+    eat(s.ends().len() as u64);
+    for (&[i, j], &k) in s.ends().iter().zip(s.image()) {
+        eat(u64::from(i) | u64::from(j) << 32);
+        eat(u64::from(k));
+    }
+    for g in &s.ghosts {
+        eat(u64::from(g.source));
+    }
+    h
 }
 
 /// The keys of the effective scenario that shape the results, flattened ("material.density"

@@ -211,6 +211,7 @@ pub fn execute(
             fingerprint: checkpoints.fingerprint.clone(),
             output: output_path.clone(),
             run_id: run_id.clone(),
+            layout: crate::checkpoint::layout_hash(sim),
             created_utc: crate::provenance::utc_now(),
             extend,
         };

@@ -405,6 +405,21 @@ fn a_scenario_that_differs_from_its_checkpoint_is_refused() {
         before,
         "a refused resume wrote to the output or the checkpoint"
     );
+    // A checkpoint of a build that stores the model in another order (its layout hash).
+    let other_build = dir.join("other_build.h5");
+    fs::copy(&ckpt, &other_build).unwrap();
+    python(
+        "import h5py, sys; h5py.File(sys.argv[1], 'r+').attrs['layout_hash'] = '0123456789abcdef'",
+        &[other_build.to_str().unwrap()],
+    );
+    let o = run(mdca_run(&s).arg("--resume").arg(&other_build));
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(
+        text(&o.stderr).contains("another order"),
+        "{}",
+        describe(&o)
+    );
+    assert_eq!(fs::read(&out).unwrap(), before.0, "the output was touched");
 }
 
 #[test]
