@@ -65,7 +65,7 @@ const MAX_SCENARIO_BYTES: u64 = 16 << 20;
 #[command(
     name = "mdca",
     version,
-    about = "Movable cellular automaton simulator for waves, deformation and fracture in solids"
+    about = "Movable cellular automaton simulator for waves and deformation in solids"
 )]
 struct Cli {
     /// Build and run even if the estimated memory exceeds the available memory.
@@ -427,6 +427,11 @@ fn cmd_run(
             let from_option = output.is_some();
             if let Some(o) = output {
                 setup.output.file = o;
+            } else if setup.output.file.as_os_str().is_empty() {
+                return Err(Failure::BadInput(format!(
+                    "{}: `output.file` is missing: give it in [output] or name the file with -o",
+                    scenario.display()
+                )));
             }
             // Sweeps: {key} and {index} in the name (output/template.rs).
             let name = setup.output.file.to_string_lossy().into_owned();
@@ -639,8 +644,10 @@ fn interrupted_code(signal: Option<i32>) -> ExitCode {
 fn cmd_check(scenario: &Path, set: &[String]) -> Result<ExitCode, Failure> {
     let (text, setup) = load(scenario, set)?;
     // The folder is checked by `run` (-o may redirect the output); a name can be checked here.
-    target::check_name(&setup.output.file)
-        .map_err(|m| bad(&text, scenario, ScenarioError::at("output.file", m)))?;
+    if !setup.output.file.as_os_str().is_empty() {
+        target::check_name(&setup.output.file)
+            .map_err(|m| bad(&text, scenario, ScenarioError::at("output.file", m)))?;
+    }
     let built = setup.build().map_err(|e| bad(&text, scenario, e))?;
     {
         use std::io::Write as _;

@@ -405,7 +405,11 @@ pub fn check_report(text: &ScenarioText, setup: &Setup, built: &Built) -> String
     let _ = writeln!(
         r,
         "output: {} ({} MB per frame, about {:.1} MB in total{})",
-        setup.output.file.display(),
+        if setup.output.file.as_os_str().is_empty() {
+            "(the file of -o)".to_string()
+        } else {
+            setup.output.file.display().to_string()
+        },
         frame as f64 / 1e6,
         (frame as f64 * frame_count(setup) as f64 + series_bytes + metadata) / 1e6,
         if setup.output.compression {

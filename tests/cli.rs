@@ -36,7 +36,7 @@ fn expectations(path: &Path) -> Vec<String> {
 
 /// `mdca check` validates the scenario only; the output folder is checked by `mdca run`
 /// (an `-o` path can redirect the output), so `check` accepts this file.
-const CHECK_ACCEPTS: &[&str] = &["output_folder_missing.toml"];
+const CHECK_ACCEPTS: &[&str] = &["output_folder_missing.toml", "output_file_missing.toml"];
 
 #[test]
 fn bad_inputs_fail_cleanly() {
@@ -593,4 +593,21 @@ fn output_names_of_a_sweep_come_from_the_scenario_and_the_job_index() {
         );
         assert!(entries(dir.path()).is_empty(), "{:?}", entries(dir.path()));
     }
+}
+
+/// `output.file` may be left out when `-o` names the file (tests/bad/output_file_missing.toml
+/// fails without it).
+#[test]
+fn the_output_file_may_come_from_the_option_alone() {
+    let tmp = tempdir();
+    let out = tmp.path().join("from_option.h5");
+    let o = run(mdca()
+        .arg("run")
+        .arg(root().join("tests/bad/output_file_missing.toml"))
+        .arg("-o")
+        .arg(&out)
+        .arg("--quiet"));
+    assert!(o.status.success(), "{}", describe(&o));
+    assert!(out.exists(), "no {}", out.display());
+    assert_eq!(entries(tmp.path()), vec!["from_option.h5".to_string()]);
 }

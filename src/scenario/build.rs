@@ -1223,11 +1223,12 @@ impl Setup {
                 "has no effect: it sets the precision of the fields other than the position, and `output.fields` writes only the position",
             ));
         }
-        if o.file.trim().is_empty() {
+        if o.file.as_ref().is_some_and(|f| f.trim().is_empty()) {
             return Err(ScenarioError::at("output.file", "is empty"));
         }
         let output = OutputSettings {
-            file: PathBuf::from(&o.file),
+            // Empty: not given; `mdca run` then needs -o.
+            file: o.file.as_deref().map(PathBuf::from).unwrap_or_default(),
             every,
             fields,
             f64_fields: o.precision == Some(Precision::F64),

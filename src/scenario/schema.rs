@@ -538,8 +538,8 @@ pub enum Precision {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OutputSpec {
-    /// Output file (HDF5, H5MD layout).
-    pub file: String,
+    /// Output file (HDF5, H5MD layout); may be left out when `-o` gives it.
+    pub file: Option<String>,
     /// Time between frames (instead of `frames`).
     pub interval: Option<Q<Time>>,
     /// Number of frames after the initial one (instead of `interval`).
