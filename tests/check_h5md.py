@@ -323,6 +323,16 @@ def validate(c, f, path, scenario_path, scenario_text):
     if b.size:
         c.check(b.min() >= 0 and b.max() < n, f"bond indices outside [0, {n})")
         c.check(np.all(b[:, 0] != b[:, 1]), "a bond joins an automaton to itself")
+    c.check(
+        set(f["connectivity"].keys()) == {"bonds"},
+        f"/connectivity holds {sorted(f['connectivity'].keys())}, expected only bonds",
+    )
+    c.check("parameters/mirror_bonds" in f, "/parameters/mirror_bonds is missing")
+    if "parameters/mirror_bonds" in f:
+        m = f["parameters/mirror_bonds"][:]
+        c.check(m.ndim == 2 and m.shape[1] == 2, f"parameters/mirror_bonds has shape {m.shape}")
+        if m.size:
+            c.check(m.min() >= 0 and m.max() < n, f"mirror bond indices outside [0, {n})")
 
     # /observables
     obs = {}

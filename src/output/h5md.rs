@@ -561,28 +561,22 @@ impl State {
             .write_scalar(&i32::from(meta.dimension))?;
         f64_attr(&automata, "size", meta.size)?;
 
-        let conn = file.create_group("connectivity")?;
-        for (name, list, what) in [
-            (
-                "bonds",
-                &meta.bonds,
-                "bonds between automata (indices into /particles/automata)",
-            ),
-            (
-                "mirror_bonds",
-                &meta.mirror_bonds,
-                "bonds to mirror images across symmetry planes: (automaton, automaton whose image it bonds to)",
-            ),
-        ] {
+        let pairs = |group: &Group, name: &str, list: &[[u32; 2]], what: &str| {
             let flat: Vec<i32> = list
                 .iter()
                 .flat_map(|b| [b[0] as i32, b[1] as i32])
                 .collect();
             let arr = ndarray::Array2::from_shape_vec((list.len(), 2), flat).expect("shape");
-            let ds = conn.new_dataset_builder().with_data(&arr).create(name)?;
+            let ds = group.new_dataset_builder().with_data(&arr).create(name)?;
             str_attr(&ds, "particles_group", "/particles/automata")?;
-            str_attr(&ds, "description", what)?;
-        }
+            str_attr(&ds, "description", what)
+        };
+        pairs(
+            &file.create_group("connectivity")?,
+            "bonds",
+            &meta.bonds,
+            "bonds between automata (indices into /particles/automata)",
+        )?;
 
         let obs = file.create_group("observables")?;
         for (name, unit) in OBSERVABLES {
@@ -616,6 +610,14 @@ impl State {
         }
 
         let parameters = file.create_group("parameters")?;
+        // Not in /connectivity: a pair (i, i), an automaton bonded to its own mirror image,
+        // would read there as a bond of an automaton to itself.
+        pairs(
+            &parameters,
+            "mirror_bonds",
+            &meta.mirror_bonds,
+            "bonds to mirror images across symmetry planes: (automaton, automaton whose image it bonds to)",
+        )?;
         str_attr(&parameters, "status", "running")?;
         str_attr(&parameters, "status_message", "the run has not finished")?;
         str_attr(&parameters, "title", &meta.title)?;
