@@ -16,17 +16,35 @@ import math
 import os
 import sys
 
-import h5py
-import matplotlib
+import numpy as np
+from scipy.interpolate import griddata
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.colors import LogNorm  # noqa: E402
-import numpy as np  # noqa: E402
-from scipy.interpolate import griddata  # noqa: E402
+from . import loading
+from .rayleigh import rayleigh_speed
 
-from . import loading  # noqa: E402
-from .rayleigh import rayleigh_speed  # noqa: E402
+
+def _plt():
+    """matplotlib.pyplot on the Agg backend, imported on first use (the `plot` extra), so
+    that `--help` works without it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _lognorm(*args, **kwargs):
+    from matplotlib.colors import LogNorm
+
+    return LogNorm(*args, **kwargs)
+
+
+def _h5py():
+    """h5py, imported on first use (the `analysis` extra)."""
+    import h5py
+
+    return h5py
 
 # Paper Fig. 3 panels a-e
 LAMB_VARIANTS = [
@@ -56,7 +74,7 @@ def lamb_plane(path, t_target=40e-6):
     """The Lamb field in the plane Y = 0 (the 2D model is that plane):
     dict x, depth, v [n, 3], vertical component, t, d, vp, vs, mode.
     Uses the plane probe plane_y0 if there is one, else the nearest frame."""
-    with h5py.File(path, "r") as f:
+    with _h5py().File(path, "r") as f:
         g = f["particles/automata"]
         dim = int(g.attrs.get("dimension_of_model", 3))
         der = f["parameters/derived"]
@@ -97,7 +115,7 @@ def plot_lamb_variants(results, path, t_target=40e-6, names=LAMB_VARIANTS):
             _skip(f"{n}.h5 (Lamb variant) not in {results}")
     if not avail:
         return None
-    fig, axs = plt.subplots(1, len(avail), figsize=(3.0 * len(avail) + 0.8, 3.4), dpi=80,
+    fig, axs = _plt().subplots(1, len(avail), figsize=(3.0 * len(avail) + 0.8, 3.4), dpi=80,
                             squeeze=False, constrained_layout=True)
     im = None
     for ax, (n, lab) in zip(axs[0], avail):
@@ -110,7 +128,7 @@ def plot_lamb_variants(results, path, t_target=40e-6, names=LAMB_VARIANTS):
         img = griddata(np.column_stack([p["x"], p["depth"]]), mag, tuple(np.meshgrid(gx, gz)),
                        method="nearest")
         im = ax.imshow(np.clip(img, 1e-3, None), origin="upper", cmap="viridis",
-                       extent=[0, gx[-1], gz[-1], 0], norm=LogNorm(1e-3, 1), interpolation="nearest")
+                       extent=[0, gx[-1], gz[-1], 0], norm=_lognorm(1e-3, 1), interpolation="nearest")
         t = p["t"]
         a = np.linspace(0, math.pi / 2, 100)
         fronts = [(p["vp"], "w--"), (p["vs"], "r--")]
@@ -129,7 +147,7 @@ def plot_lamb_variants(results, path, t_target=40e-6, names=LAMB_VARIANTS):
     cb.set_label("|v| / max |v|", fontsize=8)
     fig.suptitle("Lamb, plane Y = 0; dashed: P (white), S (red); dotted: √2·vs; ▼: Rayleigh", fontsize=8)
     fig.savefig(path)
-    plt.close(fig)
+    _plt().close(fig)
     return path
 
 
@@ -140,7 +158,7 @@ def plot_loading(results, path, names=LOADING):
         if not os.path.exists(fn):
             _skip(f"{n}.h5 (loading diagram) not in {results}")
             continue
-        with h5py.File(fn, "r") as f:
+        with _h5py().File(fn, "r") as f:
             dg = loading.diagram(f)
             if dg is None:
                 _skip(f"{n}.h5 has no face with a prescribed velocity")
@@ -148,7 +166,7 @@ def plot_loading(results, path, names=LOADING):
             rows.append((n, dg, loading.theory_modulus(f, dg)))
     if not rows:
         return None
-    fig, axs = plt.subplots(1, len(rows), figsize=(3.0 * len(rows), 3.0), dpi=80, squeeze=False,
+    fig, axs = _plt().subplots(1, len(rows), figsize=(3.0 * len(rows), 3.0), dpi=80, squeeze=False,
                             constrained_layout=True)
     for ax, (n, dg, (tn, tv)) in zip(axs[0], rows):
         e, s = dg["strain"], dg["stress"]
@@ -163,7 +181,7 @@ def plot_loading(results, path, names=LOADING):
         ax.legend(fontsize=7)
         ax.tick_params(labelsize=7)
     fig.savefig(path)
-    plt.close(fig)
+    _plt().close(fig)
     return path
 
 
@@ -182,7 +200,7 @@ def _open_probe(results, name, probe, field):
         _skip(f"{name}.h5 not in {results}")
         yield None
         return
-    with h5py.File(fn, "r") as f:
+    with _h5py().File(fn, "r") as f:
         pf = _probe_field(f, probe, field)
         if pf is None:
             _skip(f"{name}.h5 has no probe '{probe}' with {field}")
@@ -196,7 +214,7 @@ def plot_rotation_wave_plane(results, path, ntimes=5):
         o, times, val = pf
         x = o["initial_position"][:, 0]
         order = np.argsort(x)
-        fig, ax = plt.subplots(figsize=(6, 3), dpi=80, constrained_layout=True)
+        fig, ax = _plt().subplots(figsize=(6, 3), dpi=80, constrained_layout=True)
         for k in np.linspace(0, len(times) - 1, ntimes + 1).round().astype(int)[1:]:
             ax.plot(x[order], val[k][order, 0], lw=1, label=f"t = {times[k] * 1e6:.1f} µs")
         ax.set_xlabel("x [m]")
@@ -204,7 +222,7 @@ def plot_rotation_wave_plane(results, path, ntimes=5):
         ax.set_title("plane rotation wave along the bar", fontsize=9)
         ax.legend(fontsize=7)
         fig.savefig(path)
-        plt.close(fig)
+        _plt().close(fig)
     return path
 
 
@@ -221,7 +239,7 @@ def plot_rotation_wave_spherical(results, path, ntimes=4):
         ks = np.linspace(0, len(times) - 1, ntimes + 1).round().astype(int)[1:]
         # The driven component (the rotation axis of the source) is the largest one.
         comp = int(np.argmax([np.abs(val[ks[0]][:, c]).max() for c in range(3)]))
-        fig, axs = plt.subplots(1, len(ks), figsize=(2.8 * len(ks) + 0.6, 2.9), dpi=80, squeeze=False,
+        fig, axs = _plt().subplots(1, len(ks), figsize=(2.8 * len(ks) + 0.6, 2.9), dpi=80, squeeze=False,
                                 constrained_layout=True)
         for axx, k in zip(axs[0], ks):
             field = val[k][:, comp]
@@ -237,7 +255,7 @@ def plot_rotation_wave_spherical(results, path, ntimes=4):
         fig.suptitle(f"spherical rotation wave, ω_{'xyz'[comp]} in the plane {ax_name} = centre "
                      f"(rotation axis {'xyz'[comp]}, horizontal)", fontsize=8)
         fig.savefig(path)
-        plt.close(fig)
+        _plt().close(fig)
     return path
 
 

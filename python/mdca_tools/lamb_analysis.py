@@ -35,7 +35,6 @@ import sys
 import tomllib
 import warnings
 
-import h5py
 import numpy as np
 from scipy.integrate import IntegrationWarning
 from scipy.interpolate import CloughTocher2DInterpolator
@@ -48,6 +47,13 @@ from .rayleigh import rayleigh_speed
 
 _UNITS = {"N": 1.0, "kN": 1e3, "MN": 1e6, "mN": 1e-3,
           "s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "μs": 1e-6, "ns": 1e-9}
+
+
+def _h5py():
+    """h5py, imported on first use (the `analysis` extra), so that `--help` works without it."""
+    import h5py
+
+    return h5py
 
 
 def _si(v):
@@ -73,7 +79,7 @@ class LambRun:
 
     def __init__(self, path, F0=None, T=None):
         self.path = path
-        self.f = h5py.File(path, "r")
+        self.f = _h5py().File(path, "r")
         g = self.f["particles/automata"]
         self.g = g
         self.x0 = g["initial_position"][:]

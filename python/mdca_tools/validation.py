@@ -21,7 +21,6 @@ import sys
 import tomllib
 import warnings
 
-import h5py
 import numpy as np
 from scipy.integrate import IntegrationWarning
 
@@ -52,6 +51,13 @@ LOADING = [
 
 # sc, cube inertia J = m d^2/6, c_t = G (physics.md 4.5): J w^2 = 4 G d^3 + 2 k_t (1 - cos s)
 C4_SC = math.sqrt(6.0) * VS
+
+def _h5py():
+    """h5py, imported on first use (the `analysis` extra), so that `--help` works without it."""
+    import h5py
+
+    return h5py
+
 
 def c4_of_scenario(scen):
     """The micropolar speed c4 = √(c_t d²/(J/V)) along a cubic axis (docs/physics-notes.md),
@@ -89,7 +95,7 @@ def probe_receivers(path, probe="surface_receivers"):
     exact Lamb trace convolved with the sine dome at r = |(x, y)| of each automaton.
     Returns {r: {peak, peak_exact, peak_time, peak_time_exact, rms_norm}} or None."""
     try:
-        f = h5py.File(path, "r")
+        f = _h5py().File(path, "r")
     except OSError as e:  # e.g. still being written (locked)
         print(f"validation: cannot open {path}: {e}", file=sys.stderr)
         return None
@@ -257,7 +263,7 @@ def lamb2d_s_peak(path, t=T40, angle_deg=45.0):
     through the line-source pulse delay. Returns dict or None."""
     from scipy.interpolate import CloughTocher2DInterpolator
 
-    with h5py.File(path, "r") as f:
+    with _h5py().File(path, "r") as f:
         g = f["particles/automata"]
         if int(g.attrs.get("dimension_of_model", 3)) != 2 or "position" not in g:
             return None
@@ -295,7 +301,7 @@ def lamb2d_rows(results, t=T40):
         fn = os.path.join(results, n + ".h5")
         vs = VS
         if os.path.exists(fn):
-            with h5py.File(fn, "r") as f:
+            with _h5py().File(fn, "r") as f:
                 vs = material.from_file(f)["vs"]
         th = math.sqrt(2) * vs if "norotation" in n else vs
         r = lamb2d_s_peak(fn, t) if os.path.exists(fn) else None
@@ -318,7 +324,7 @@ def loading_rows(results):
             if n == "uniaxial_tension":
                 rows.append(_pending("uniaxial tension: ν from the lateral face", n, NU))
             continue
-        with h5py.File(fn, "r") as f:
+        with _h5py().File(fn, "r") as f:
             dg = loading.diagram(f)
             if dg is None:
                 rows.append(_pending(claim, n, tv, "Pa", note="no driven face in the file"))
@@ -356,7 +362,7 @@ def rotation_rows(results):
     if not os.path.exists(fn):
         rows.append(_pending(claim, "rotation_wave_plane", C4_SC, "m/s"))
     else:
-        with h5py.File(fn, "r") as f:
+        with _h5py().File(fn, "r") as f:
             o = f["observables/axis"]
             w = o["angular_velocity/value"][:, :, 0]
             t = o["angular_velocity/time"][:]
@@ -382,7 +388,7 @@ def rotation_rows(results):
     if not os.path.exists(fn):
         rows.append(_pending(claim, "rotation_wave_spherical", None))
     else:
-        with h5py.File(fn, "r") as f:
+        with _h5py().File(fn, "r") as f:
             o = f["observables/plane_z0"]
             w = o["angular_velocity/value"][-1, :, 0]
             x = o["initial_position"][:]
@@ -535,7 +541,7 @@ def record_runs(results, rows, path):
             h5 = os.path.join(results, f"{name}.h5")
             if os.path.exists(h5):
                 try:
-                    with h5py.File(h5, "r") as f:
+                    with _h5py().File(h5, "r") as f:
                         automata = int(f["particles/automata/position/value"].shape[1])
                 except (OSError, KeyError):
                     pass
