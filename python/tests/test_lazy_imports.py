@@ -1,6 +1,8 @@
 """The tools start without their extras: `--help` of every command works when h5py and
 matplotlib cannot be imported (a base `pip install ./python`)."""
 
+import os
+import pathlib
 import subprocess
 import sys
 
@@ -15,8 +17,14 @@ BLOCK = (
 )
 
 
+# The package's folder, wherever pytest was started from.
+ENV = {**os.environ, "PYTHONPATH": str(pathlib.Path(__file__).resolve().parents[1])}
+
+
 def run(*args):
-    return subprocess.run([sys.executable, "-c", BLOCK, *args], capture_output=True, text=True)
+    return subprocess.run(
+        [sys.executable, "-c", BLOCK, *args], capture_output=True, text=True, env=ENV
+    )
 
 
 @pytest.mark.parametrize("command", sorted(COMMANDS))
@@ -27,8 +35,11 @@ def test_help_works_without_h5py_and_matplotlib(command):
 
 
 def test_the_blocked_imports_are_really_blocked():
-    r = subprocess.run([sys.executable, "-c", BLOCK.replace("from mdca_tools", "import h5py; from mdca_tools")], capture_output=True, text=True)
-    assert r.returncode != 0 and "h5py" in r.stderr
+    blocked = BLOCK.replace("from mdca_tools", "import h5py; from mdca_tools")
+    r = subprocess.run(
+        [sys.executable, "-c", blocked], capture_output=True, text=True, env=ENV
+    )
+    assert r.returncode != 0 and "h5py" in r.stderr, r.stderr
 
 
 def test_unknown_command_and_bare_help():
