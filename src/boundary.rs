@@ -109,8 +109,27 @@ impl Constraints {
 }
 
 /// Halo step, kinematics: ghosts take the mirrored position, velocity and angular velocity
-/// of their source. (A domain-decomposed run would receive these from the neighbour rank.)
+/// of their source, after the halo exchange of a decomposed model has filled the halo
+/// automata (mirror sources may be among them).
 pub fn refresh_ghost_kinematics(sys: &mut System) {
+    let System {
+        halo,
+        pos,
+        vel,
+        omega,
+        ..
+    } = sys;
+    halo.exchange(&mut [
+        &mut pos.x,
+        &mut pos.y,
+        &mut pos.z,
+        &mut vel.x,
+        &mut vel.y,
+        &mut vel.z,
+        &mut omega.x,
+        &mut omega.y,
+        &mut omega.z,
+    ]);
     let n = sys.n_real;
     for (k, g) in sys.ghosts.iter().enumerate() {
         let s = g.source as usize;
@@ -123,6 +142,8 @@ pub fn refresh_ghost_kinematics(sys: &mut System) {
 /// Halo step, the Ω-reaction of the conservative averaged modes: ghosts take the
 /// W = A⁻¹M of their source (an axial vector, like Ω).
 pub fn refresh_ghost_reaction(sys: &mut System) {
+    let r = &mut sys.reaction;
+    sys.halo.exchange(&mut [&mut r.x, &mut r.y, &mut r.z]);
     let n = sys.n_real;
     for (k, g) in sys.ghosts.iter().enumerate() {
         let s = g.source as usize;
@@ -134,6 +155,25 @@ pub fn refresh_ghost_reaction(sys: &mut System) {
 pub fn refresh_ghost_strain(sys: &mut System) {
     let n = sys.n_real;
     let mode = sys.rotation.mode;
+    let System {
+        halo,
+        eps_v,
+        omega,
+        omega_macro,
+        ..
+    } = sys;
+    match mode {
+        RotationMode::Averaged => {
+            halo.exchange(&mut [eps_v, &mut omega.x, &mut omega.y, &mut omega.z])
+        }
+        RotationMode::Cosserat => halo.exchange(&mut [
+            eps_v,
+            &mut omega_macro.x,
+            &mut omega_macro.y,
+            &mut omega_macro.z,
+        ]),
+        _ => halo.exchange(&mut [eps_v]),
+    }
     for (k, g) in sys.ghosts.iter().enumerate() {
         let s = g.source as usize;
         sys.eps_v[n + k] = sys.eps_v[s];

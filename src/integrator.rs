@@ -530,11 +530,13 @@ impl Simulation {
             };
             !(v2 <= limit2 && w2 <= limit2 && sys.pos.get(i).is_finite())
         };
-        // The sweep over plain slices; `bad` names the first offender.
-        let n = sys.n_real;
+        // The sweep over plain slices; `bad` names the first offender. A decomposed model
+        // checks its owned automata (the halo holds values of the previous exchange).
+        let owned = sys.halo.owned(sys.n_real);
+        let (first, n) = (owned.start, owned.end);
         let (v, w, x) = (&sys.vel, &sys.omega, &sys.pos);
-        let any_bad = (0..n.div_ceil(8192)).into_par_iter().any(|c| {
-            let r = c * 8192..((c + 1) * 8192).min(n);
+        let any_bad = (0..(n - first).div_ceil(8192)).into_par_iter().any(|c| {
+            let r = first + c * 8192..(first + (c + 1) * 8192).min(n);
             let mut ok = true;
             for i in r {
                 let v2 = v.x[i] * v.x[i] + v.y[i] * v.y[i] + v.z[i] * v.z[i];
@@ -550,7 +552,7 @@ impl Simulation {
         if !any_bad {
             return Ok(());
         }
-        let i = (0..sys.n_real).find(|&i| bad(i)).unwrap_or(0);
+        let i = owned.clone().find(|&i| bad(i)).unwrap_or(first);
         let (v, w) = (sys.vel.get(i), sys.omega.get(i));
         let what = if !v.is_finite() || !w.is_finite() || !sys.pos.get(i).is_finite() {
             "a non-finite position or velocity".to_string()

@@ -9,6 +9,7 @@ pub mod boundary;
 pub mod checkpoint;
 pub mod counters;
 pub mod damping;
+pub mod domain;
 pub mod energy;
 pub mod integrator;
 pub mod interaction;

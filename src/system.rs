@@ -90,6 +90,17 @@ impl Topology {
         ends: Vec<[u32; 2]>,
         image: Vec<u8>,
     ) -> Result<Topology, String> {
+        let mut t = Topology::new_unscheduled(n_real, n_all, ends, image)?;
+        t.phases = Self::schedule(n_real, &t.ends);
+        Ok(t)
+    }
+
+    fn new_unscheduled(
+        n_real: usize,
+        n_all: usize,
+        ends: Vec<[u32; 2]>,
+        image: Vec<u8>,
+    ) -> Result<Topology, String> {
         if ends.len() != image.len() {
             return Err(format!("{} bonds but {} images", ends.len(), image.len()));
         }
@@ -101,16 +112,59 @@ impl Topology {
                 return Err(format!("bond {b} ({i}, {j}, image {m}) is out of range"));
             }
         }
-        let phases = Self::schedule(n_real, &ends);
         Ok(Topology {
             n_real,
             n_all,
             ends,
             image,
-            phases,
+            phases: Vec::new(),
             adjacency: std::sync::OnceLock::new(),
             gather: std::sync::OnceLock::new(),
         })
+    }
+
+    /// A topology with a given schedule (a rank's part of a decomposed model keeps the
+    /// phases of the whole, cut to its bonds): the indices are checked as in `new`, and the
+    /// tasks of every parallel phase must write disjoint automata.
+    pub fn with_phases(
+        n_real: usize,
+        n_all: usize,
+        ends: Vec<[u32; 2]>,
+        image: Vec<u8>,
+        phases: Vec<Phase>,
+    ) -> Result<Topology, String> {
+        let mut t = Topology::new_unscheduled(n_real, n_all, ends, image)?;
+        let mut covered = vec![false; t.ends.len()];
+        let mut writer = vec![u32::MAX; n_real];
+        for (p, phase) in phases.iter().enumerate() {
+            for (k, task) in phase.tasks.iter().enumerate() {
+                if task.start > task.end || task.end > t.ends.len() {
+                    return Err(format!("task {task:?} of phase {p} is out of range"));
+                }
+                let tag = if phase.parallel { (k + 1) as u32 } else { 0 };
+                for b in task.clone() {
+                    if std::mem::replace(&mut covered[b], true) {
+                        return Err(format!("bond {b} is in two tasks"));
+                    }
+                    for &a in &t.ends[b] {
+                        let a = a as usize;
+                        if a >= n_real || !phase.parallel {
+                            continue;
+                        }
+                        if writer[a] != u32::MAX && writer[a] != tag {
+                            return Err(format!("two tasks of phase {p} write automaton {a}"));
+                        }
+                        writer[a] = tag;
+                    }
+                }
+            }
+            writer.fill(u32::MAX);
+        }
+        if let Some(b) = covered.iter().position(|&c| !c) {
+            return Err(format!("bond {b} is in no task"));
+        }
+        t.phases = phases;
+        Ok(t)
     }
 
     /// The schedule: tasks are runs of consecutive bonds, coloured greedily by the blocks
@@ -392,6 +446,10 @@ pub struct System {
     /// The completed surface's bonds with unequal end weights in εv, by bond index (empty
     /// for the paper's surface; `surface::complete`).
     pub completion: Vec<crate::surface::CompletedBond>,
+
+    /// The halo exchange of a rank's part of a decomposed model (`domain`; none in one
+    /// process): the halo steps fill the halo slots from their owners before the mirrors.
+    pub halo: crate::domain::Halo,
 }
 
 impl System {
@@ -467,6 +525,7 @@ impl System {
             visc_force: Soa3::default(),
             visc_moment: Soa3::default(),
             completion: Vec::new(),
+            halo: crate::domain::Halo::None,
         };
         if rotation.mode.uses_average() {
             (sys.a_inv, sys.a_singular) = sys.averaging_inverses();

@@ -1,0 +1,491 @@
+//! Domain decomposition: the real automata split into ranks by index ranges (slabs of a
+//! lattice in grid order), the local system of one rank with its halo, and the halo
+//! exchange that fills the halo slots from the ranks that own them.
+//!
+//! The local bond list keeps the global bond order, the groups of `LANES` bonds of the
+//! kernels and the phases of the schedule: a kept group is a whole group of the one-process
+//! run, at the same offset from its task's start. Every owned automaton therefore receives
+//! its contributions in the order of the one-process run, and its state is bit-identical
+//! for any number of ranks (docs/architecture.md, "Domains"). Halo automata are real
+//! automata of the local arrays: the passes compute them from an incomplete set of bonds,
+//! and the halo exchange overwrites them with their owners' values before anything reads
+//! them.
+
+use crate::boundary::{Constraints, PrescribedMotion};
+use crate::integrator::Simulation;
+use crate::lattice::Ghost;
+use crate::loading::ForceLoad;
+use crate::simd::LANES;
+use crate::soa::Soa3;
+use crate::system::{Phase, System, Topology};
+use std::ops::Range;
+use std::sync::{Arc, Barrier, Mutex};
+
+/// Marks a global automaton or bond that is not in the local system.
+const ABSENT: u32 = u32::MAX;
+
+/// Balanced index ranges of `n_real` automata over `ranks` ranks.
+pub fn slabs(n_real: usize, ranks: usize) -> Vec<Range<usize>> {
+    (0..ranks)
+        .map(|r| r * n_real / ranks..(r + 1) * n_real / ranks)
+        .collect()
+}
+
+/// The rank that owns global automaton `g` of the ranges `parts`.
+fn owner(parts: &[Range<usize>], g: usize) -> usize {
+    parts.partition_point(|p| p.end <= g)
+}
+
+/// One rank's part of the model: which global automata and bonds it holds, in which
+/// local order, and what it sends and receives in a halo exchange.
+#[derive(Clone, Debug)]
+pub struct Subdomain {
+    pub rank: usize,
+    pub ranks: usize,
+    /// Global indices of the owned real automata.
+    pub owned: Range<usize>,
+    /// Local indices of the owned automata (contiguous: the local order is the global one).
+    pub owned_local: Range<usize>,
+    /// Local real automaton → global real automaton, ascending.
+    pub real_global: Vec<u32>,
+    /// Local ghost k → global ghost, ascending.
+    pub ghost_global: Vec<u32>,
+    /// Local bond → global bond, ascending.
+    pub bond_global: Vec<u32>,
+    /// The schedule of the local bonds: the global phases and tasks cut to the kept groups.
+    pub phases: Vec<Phase>,
+    /// Per source rank, the local halo automata it fills, in ascending global order.
+    pub recv: Vec<(usize, Vec<u32>)>,
+    /// Per destination rank, the local owned automata it needs, in ascending global order.
+    pub send: Vec<(usize, Vec<u32>)>,
+}
+
+impl Subdomain {
+    /// Whether local bond `b` is owned here (its first end is owned): the bonds whose
+    /// state this rank reports.
+    pub fn owns_bond(&self, sys: &System, b: usize) -> bool {
+        self.owned_local.contains(&(sys.ends()[b][0] as usize))
+    }
+
+    /// Halo automata (local reals that another rank owns).
+    pub fn halo_len(&self) -> usize {
+        self.real_global.len() - self.owned_local.len()
+    }
+}
+
+/// Split a system into the subdomains of the index ranges `parts` (one per rank).
+pub fn split(sys: &System, parts: &[Range<usize>]) -> Vec<Subdomain> {
+    let ranks = parts.len();
+    let mut subs: Vec<Subdomain> = (0..ranks).map(|r| subdomain(sys, parts, r)).collect();
+    for r in 0..ranks {
+        for (src, list) in subs[r].recv.clone() {
+            let from = &subs[src];
+            let locals = list
+                .iter()
+                .map(|&l| {
+                    let g = subs[r].real_global[l as usize];
+                    let k = from
+                        .real_global
+                        .binary_search(&g)
+                        .expect("halo owner holds it");
+                    k as u32
+                })
+                .collect();
+            subs[src].send.push((r, locals));
+        }
+    }
+    for s in &mut subs {
+        s.send.sort_by_key(|x| x.0);
+    }
+    subs
+}
+
+/// The kept bonds, automata and schedule of rank `rank` (its send lists empty).
+fn subdomain(sys: &System, parts: &[Range<usize>], rank: usize) -> Subdomain {
+    let n = sys.n_real;
+    let ends = sys.ends();
+    let owned = parts[rank].clone();
+    let is_owned = |a: u32| owned.contains(&(a as usize));
+    // Whole groups of the kernels that touch an owned automaton.
+    let mut keep = vec![false; ends.len()];
+    for phase in sys.topology.phases() {
+        for task in &phase.tasks {
+            for b in task.clone().step_by(LANES) {
+                let group = b..(b + LANES).min(task.end);
+                if ends[group.clone()]
+                    .iter()
+                    .any(|&[i, j]| is_owned(i) || is_owned(j))
+                {
+                    keep[group].fill(true);
+                }
+            }
+        }
+    }
+    let bond_global: Vec<u32> = (0..ends.len() as u32)
+        .filter(|&b| keep[b as usize])
+        .collect();
+    let mut need = vec![false; sys.pos.len()];
+    need[owned.clone()].fill(true);
+    for &b in &bond_global {
+        let [i, j] = ends[b as usize];
+        need[i as usize] = true;
+        need[j as usize] = true;
+    }
+    for (k, g) in sys.ghosts.iter().enumerate() {
+        if need[n + k] {
+            need[g.source as usize] = true;
+        }
+    }
+    let real_global: Vec<u32> = (0..n as u32).filter(|&a| need[a as usize]).collect();
+    let ghost_global: Vec<u32> = (0..sys.ghosts.len() as u32)
+        .filter(|&k| need[n + k as usize])
+        .collect();
+    let local_of = |g: u32| real_global.partition_point(|&x| x < g);
+    let owned_local = local_of(owned.start as u32)..local_of(owned.end as u32);
+
+    let phases = sys
+        .topology
+        .phases()
+        .iter()
+        .filter_map(|p| {
+            let tasks: Vec<Range<usize>> = p
+                .tasks
+                .iter()
+                .map(|t| {
+                    let lo = bond_global.partition_point(|&b| (b as usize) < t.start);
+                    let hi = bond_global.partition_point(|&b| (b as usize) < t.end);
+                    lo..hi
+                })
+                .filter(|t| !t.is_empty())
+                .collect();
+            (!tasks.is_empty()).then_some(Phase {
+                parallel: p.parallel,
+                tasks,
+            })
+        })
+        .collect();
+
+    let mut recv: Vec<(usize, Vec<u32>)> = Vec::new();
+    for (l, &g) in real_global.iter().enumerate() {
+        if owned.contains(&(g as usize)) {
+            continue;
+        }
+        let src = owner(parts, g as usize);
+        match recv.iter_mut().find(|x| x.0 == src) {
+            Some(x) => x.1.push(l as u32),
+            None => recv.push((src, vec![l as u32])),
+        }
+    }
+    recv.sort_by_key(|x| x.0);
+    Subdomain {
+        rank,
+        ranks: parts.len(),
+        owned,
+        owned_local,
+        real_global,
+        ghost_global,
+        bond_global,
+        phases,
+        recv,
+        send: Vec::new(),
+    }
+}
+
+/// Dense global → local maps of a subdomain (automata: reals then ghosts; bonds).
+struct LocalMaps {
+    automaton: Vec<u32>,
+    bond: Vec<u32>,
+}
+
+impl LocalMaps {
+    fn new(sys: &System, sub: &Subdomain) -> LocalMaps {
+        let n = sys.n_real;
+        let mut automaton = vec![ABSENT; sys.pos.len()];
+        for (l, &g) in sub.real_global.iter().enumerate() {
+            automaton[g as usize] = l as u32;
+        }
+        let n_local = sub.real_global.len();
+        for (k, &g) in sub.ghost_global.iter().enumerate() {
+            automaton[n + g as usize] = (n_local + k) as u32;
+        }
+        let mut bond = vec![ABSENT; sys.n_bonds()];
+        for (l, &g) in sub.bond_global.iter().enumerate() {
+            bond[g as usize] = l as u32;
+        }
+        LocalMaps { automaton, bond }
+    }
+}
+
+fn gather(v: &[f64], at: impl Iterator<Item = usize>) -> Vec<f64> {
+    at.map(|i| v[i]).collect()
+}
+
+fn gather3(v: &Soa3, at: &[usize]) -> Soa3 {
+    if v.is_empty() {
+        return Soa3::default();
+    }
+    Soa3 {
+        x: gather(&v.x, at.iter().copied()),
+        y: gather(&v.y, at.iter().copied()),
+        z: gather(&v.z, at.iter().copied()),
+    }
+}
+
+/// The local system of a subdomain: the state of its automata and bonds copied from the
+/// global system, indices renumbered, the halo exchange `halo` installed.
+pub fn local_system(sys: &System, sub: &Subdomain, halo: Halo) -> Result<System, String> {
+    let n = sys.n_real;
+    let maps = LocalMaps::new(sys, sub);
+    let reals: Vec<usize> = sub.real_global.iter().map(|&g| g as usize).collect();
+    let all: Vec<usize> = reals
+        .iter()
+        .copied()
+        .chain(sub.ghost_global.iter().map(|&k| n + k as usize))
+        .collect();
+    let bonds: Vec<usize> = sub.bond_global.iter().map(|&b| b as usize).collect();
+    let local = |g: u32| maps.automaton[g as usize];
+    let ends: Vec<[u32; 2]> = bonds.iter().map(|&b| sys.ends()[b].map(local)).collect();
+    let image: Vec<u8> = bonds.iter().map(|&b| sys.topology.image()[b]).collect();
+    let topology = Topology::with_phases(reals.len(), all.len(), ends, image, sub.phases.clone())?;
+    let ghosts: Vec<Ghost> = sub
+        .ghost_global
+        .iter()
+        .map(|&k| {
+            let g = &sys.ghosts[k as usize];
+            Ghost {
+                source: local(g.source),
+                ..*g
+            }
+        })
+        .collect();
+    let pick = |v: &Vec<(u32, f64)>, map: &[u32]| -> Vec<(u32, f64)> {
+        v.iter()
+            .filter(|&&(i, _)| map[i as usize] != ABSENT)
+            .map(|&(i, w)| (map[i as usize], w))
+            .collect()
+    };
+    let local_sys = System {
+        n_real: reals.len(),
+        size: sys.size,
+        material: sys.material,
+        rotation: sys.rotation,
+        plane: sys.plane,
+        pos: gather3(&sys.pos, &all),
+        vel: gather3(&sys.vel, &all),
+        omega: gather3(&sys.omega, &all),
+        omega_macro: gather3(&sys.omega_macro, &all),
+        reaction: gather3(&sys.reaction, &all),
+        eps_v: gather(&sys.eps_v, all.iter().copied()),
+        theta: gather3(&sys.theta, &reals),
+        force: gather3(&sys.force, &reals),
+        moment: gather3(&sys.moment, &reals),
+        pos0: gather3(&sys.pos0, &reals),
+        inv_mass: gather(&sys.inv_mass, reals.iter().copied()),
+        inv_inertia: gather(&sys.inv_inertia, reals.iter().copied()),
+        inv_volume: gather(&sys.inv_volume, reals.iter().copied()),
+        a_inv: if sys.a_inv.is_empty() {
+            Vec::new()
+        } else {
+            reals.iter().map(|&i| sys.a_inv[i]).collect()
+        },
+        a_singular: sys
+            .a_singular
+            .iter()
+            .filter(|s| maps.automaton[s.0 as usize] != ABSENT)
+            .map(|&(i, a)| (local(i), a))
+            .collect(),
+        ghosts,
+        topology,
+        image_shifts: sys.image_shifts,
+        r0: gather(&sys.r0, bonds.iter().copied()),
+        area: gather(&sys.area, bonds.iter().copied()),
+        tau: gather3(&sys.tau, &bonds),
+        tau_couple: gather3(&sys.tau_couple, &bonds),
+        phi: gather3(&sys.phi, &bonds),
+        automaton_weights: pick(&sys.automaton_weights, &maps.automaton),
+        bond_weights: pick(&sys.bond_weights, &maps.bond),
+        damping: match &sys.damping {
+            crate::damping::Damping::Pair(p) => {
+                crate::damping::Damping::Pair(crate::damping::PairViscosity {
+                    coef: bonds.iter().map(|&b| p.coef[b]).collect(),
+                    ..p.clone()
+                })
+            }
+            d => d.clone(),
+        },
+        visc_force: Soa3::default(),
+        visc_moment: Soa3::default(),
+        completion: sys
+            .completion
+            .iter()
+            .filter(|c| maps.bond[c.bond as usize] != ABSENT)
+            .map(|c| crate::surface::CompletedBond {
+                bond: maps.bond[c.bond as usize],
+                ..*c
+            })
+            .collect(),
+        halo,
+    };
+    Ok(local_sys)
+}
+
+/// The automata of `list` that the subdomain owns, as local indices (with the positions in
+/// `list` they came from).
+fn owned_of(list: &[u32], sub: &Subdomain) -> Vec<u32> {
+    list.iter()
+        .filter(|&&g| sub.owned.contains(&(g as usize)))
+        .map(|&g| (sub.owned_local.start + (g as usize - sub.owned.start)) as u32)
+        .collect()
+}
+
+/// The constraints and loads of a simulation restricted to the owned automata of a
+/// subdomain (halo automata take their owners' values in the halo exchange).
+pub fn local_constraints(c: &Constraints, sub: &Subdomain) -> Constraints {
+    Constraints {
+        fixed: owned_of(&c.fixed, sub),
+        prescribed: c
+            .prescribed
+            .iter()
+            .map(|p| PrescribedMotion {
+                automata: owned_of(&p.automata, sub),
+                ..p.clone()
+            })
+            .collect(),
+        on_plane: c
+            .on_plane
+            .iter()
+            .filter(|&&(g, _)| sub.owned.contains(&(g as usize)))
+            .map(|&(g, m)| {
+                (
+                    (sub.owned_local.start + (g as usize - sub.owned.start)) as u32,
+                    m,
+                )
+            })
+            .collect(),
+    }
+}
+
+pub fn local_loads(loads: &[ForceLoad], sub: &Subdomain) -> Vec<ForceLoad> {
+    loads
+        .iter()
+        .map(|l| ForceLoad {
+            automata: owned_of(&l.automata, sub),
+            ..l.clone()
+        })
+        .collect()
+}
+
+/// The simulation of one subdomain of `global` (a simulation at its start), with the
+/// halo exchange `halo`. Every rank must build its own at the same time: the set-up
+/// computes the initial forces, which exchanges halos.
+pub fn local_simulation(
+    global: &Simulation,
+    sub: &Subdomain,
+    halo: Halo,
+) -> Result<Simulation, String> {
+    let sys = local_system(&global.sys, sub, halo)?;
+    let mut sim = Simulation::new(
+        sys,
+        local_constraints(&global.constraints, sub),
+        local_loads(&global.loads, sub),
+        global.dt,
+    );
+    sim.speed_limit = global.speed_limit;
+    Ok(sim)
+}
+
+/// The halo exchange of a system: none (one process), or between ranks.
+#[derive(Clone, Debug, Default)]
+pub enum Halo {
+    #[default]
+    None,
+    /// Ranks that are threads of one process (tests and the reference of the MPI path).
+    Threads(ThreadHalo),
+}
+
+impl Halo {
+    /// The local indices of the owned real automata (all of them without a halo).
+    pub fn owned(&self, n_real: usize) -> Range<usize> {
+        match self {
+            Halo::None => 0..n_real,
+            Halo::Threads(t) => t.owned.clone(),
+        }
+    }
+
+    /// Fill the halo slots of every array of `fields` (indexed by local automaton) with the
+    /// values of their owners. Every rank calls it with the same fields.
+    pub fn exchange(&self, fields: &mut [&mut [f64]]) {
+        match self {
+            Halo::None => {}
+            Halo::Threads(t) => t.exchange(fields),
+        }
+    }
+}
+
+/// Mailboxes between ranks that are threads: `boxes[src * ranks + dst]`.
+#[derive(Debug)]
+pub struct ThreadHub {
+    ranks: usize,
+    barrier: Barrier,
+    boxes: Vec<Mutex<Vec<f64>>>,
+}
+
+impl ThreadHub {
+    pub fn new(ranks: usize) -> Arc<ThreadHub> {
+        Arc::new(ThreadHub {
+            ranks,
+            barrier: Barrier::new(ranks),
+            boxes: (0..ranks * ranks).map(|_| Mutex::new(Vec::new())).collect(),
+        })
+    }
+}
+
+/// The halo exchange of one rank that is a thread.
+#[derive(Clone, Debug)]
+pub struct ThreadHalo {
+    hub: Arc<ThreadHub>,
+    rank: usize,
+    owned: Range<usize>,
+    send: Vec<(usize, Vec<u32>)>,
+    recv: Vec<(usize, Vec<u32>)>,
+}
+
+impl ThreadHalo {
+    pub fn halo(hub: &Arc<ThreadHub>, sub: &Subdomain) -> Halo {
+        Halo::Threads(ThreadHalo {
+            hub: hub.clone(),
+            rank: sub.rank,
+            owned: sub.owned_local.clone(),
+            send: sub.send.clone(),
+            recv: sub.recv.clone(),
+        })
+    }
+
+    fn exchange(&self, fields: &mut [&mut [f64]]) {
+        let hub = &*self.hub;
+        for (dst, list) in &self.send {
+            let mut b = hub.boxes[self.rank * hub.ranks + dst]
+                .lock()
+                .expect("mailbox");
+            b.clear();
+            for f in fields.iter() {
+                b.extend(list.iter().map(|&i| f[i as usize]));
+            }
+        }
+        hub.barrier.wait();
+        for (src, list) in &self.recv {
+            let b = hub.boxes[src * hub.ranks + self.rank]
+                .lock()
+                .expect("mailbox");
+            let mut at = 0;
+            for f in fields.iter_mut() {
+                for &i in list {
+                    f[i as usize] = b[at];
+                    at += 1;
+                }
+            }
+        }
+        // Nobody refills a mailbox before its reader has emptied it.
+        hub.barrier.wait();
+    }
+}
