@@ -11,7 +11,6 @@ use mdca::integrator::Simulation;
 use mdca::lattice::{FaceTopology, Packing};
 use mdca::rotation::RotationMode;
 use mdca::scenario::ScenarioText;
-use mdca::soa::Soa3;
 
 /// Run `steps` steps of `global` on `ranks` thread ranks, then the same steps in one
 /// process, and compare every owned value bit for bit.
@@ -55,60 +54,12 @@ fn same_as_one_process(mut global: Simulation, ranks: usize, steps: usize, what:
     }
 }
 
-fn bits3(v: &Soa3, i: usize) -> [u64; 3] {
-    v.get(i).to_array().map(f64::to_bits)
-}
-
 fn compare(global: &Simulation, local: &Simulation, sub: &Subdomain, what: &str) {
-    let (g, l) = (&global.sys, &local.sys);
-    let automaton: [(&str, &Soa3, &Soa3); 7] = [
-        ("position", &g.pos, &l.pos),
-        ("velocity", &g.vel, &l.vel),
-        ("omega", &g.omega, &l.omega),
-        ("omega_macro", &g.omega_macro, &l.omega_macro),
-        ("force", &g.force, &l.force),
-        ("moment", &g.moment, &l.moment),
-        ("theta", &g.theta, &l.theta),
-    ];
-    for li in sub.owned_local.clone() {
-        let gi = sub.real_global[li] as usize;
-        for (name, a, b) in automaton {
-            if a.is_empty() {
-                continue;
-            }
-            assert_eq!(
-                bits3(a, gi),
-                bits3(b, li),
-                "{what}: {name} of automaton {gi}: {} against {}",
-                a.get(gi),
-                b.get(li)
-            );
-        }
-        assert_eq!(
-            g.eps_v[gi].to_bits(),
-            l.eps_v[li].to_bits(),
-            "{what}: εv of automaton {gi}"
-        );
-    }
-    let bonds: [(&str, &Soa3, &Soa3); 3] = [
-        ("tau", &g.tau, &l.tau),
-        ("phi", &g.phi, &l.phi),
-        ("tau_couple", &g.tau_couple, &l.tau_couple),
-    ];
-    let mut owned_bonds = 0;
-    for lb in 0..l.n_bonds() {
-        if !sub.owns_bond(l, lb) {
-            continue;
-        }
-        owned_bonds += 1;
-        let gb = sub.bond_global[lb] as usize;
-        for (name, a, b) in bonds {
-            if a.is_empty() {
-                continue;
-            }
-            assert_eq!(bits3(a, gb), bits3(b, lb), "{what}: {name} of bond {gb}");
-        }
-    }
+    let d = domain::differences(&global.sys, &local.sys, sub, 5);
+    assert!(d.is_empty(), "{what}: {}", d.join("; "));
+    let owned_bonds = (0..local.sys.n_bonds())
+        .filter(|&b| sub.owns_bond(&local.sys, b))
+        .count();
     assert!(owned_bonds > 0, "{what}: owns no bond");
 }
 

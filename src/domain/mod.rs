@@ -21,6 +21,9 @@ use crate::system::{Phase, System, Topology};
 use std::ops::Range;
 use std::sync::{Arc, Barrier, Mutex};
 
+#[cfg(feature = "mpi")]
+pub mod mpi;
+
 /// Marks a global automaton or bond that is not in the local system.
 const ABSENT: u32 = u32::MAX;
 
@@ -401,6 +404,9 @@ pub enum Halo {
     None,
     /// Ranks that are threads of one process (tests and the reference of the MPI path).
     Threads(ThreadHalo),
+    /// Ranks that are MPI processes.
+    #[cfg(feature = "mpi")]
+    Mpi(std::sync::Arc<mpi::MpiHalo>),
 }
 
 impl Halo {
@@ -409,6 +415,8 @@ impl Halo {
         match self {
             Halo::None => 0..n_real,
             Halo::Threads(t) => t.owned.clone(),
+            #[cfg(feature = "mpi")]
+            Halo::Mpi(m) => m.owned.clone(),
         }
     }
 
@@ -418,6 +426,8 @@ impl Halo {
         match self {
             Halo::None => {}
             Halo::Threads(t) => t.exchange(fields),
+            #[cfg(feature = "mpi")]
+            Halo::Mpi(m) => m.exchange(fields),
         }
     }
 }
@@ -488,4 +498,64 @@ impl ThreadHalo {
         // Nobody refills a mailbox before its reader has emptied it.
         hub.barrier.wait();
     }
+}
+
+/// The first differences (at most `limit`) between the owned automata and bonds of a rank's
+/// local system and the one-process system, compared bit for bit.
+pub fn differences(global: &System, local: &System, sub: &Subdomain, limit: usize) -> Vec<String> {
+    let (g, l) = (global, local);
+    let mut out = Vec::new();
+    let bits = |v: &Soa3, i: usize| v.get(i).to_array().map(f64::to_bits);
+    let automaton: [(&str, &Soa3, &Soa3); 8] = [
+        ("position", &g.pos, &l.pos),
+        ("velocity", &g.vel, &l.vel),
+        ("omega", &g.omega, &l.omega),
+        ("omega_macro", &g.omega_macro, &l.omega_macro),
+        ("force", &g.force, &l.force),
+        ("moment", &g.moment, &l.moment),
+        ("theta", &g.theta, &l.theta),
+        ("reaction", &g.reaction, &l.reaction),
+    ];
+    for li in sub.owned_local.clone() {
+        let gi = sub.real_global[li] as usize;
+        for (name, a, b) in automaton {
+            if !a.is_empty() && bits(a, gi) != bits(b, li) {
+                out.push(format!(
+                    "{name} of automaton {gi}: {} against {}",
+                    a.get(gi),
+                    b.get(li)
+                ));
+            }
+        }
+        if g.eps_v[gi].to_bits() != l.eps_v[li].to_bits() {
+            out.push(format!(
+                "εv of automaton {gi}: {} against {}",
+                g.eps_v[gi], l.eps_v[li]
+            ));
+        }
+        if out.len() >= limit {
+            return out;
+        }
+    }
+    let bonds: [(&str, &Soa3, &Soa3); 3] = [
+        ("tau", &g.tau, &l.tau),
+        ("phi", &g.phi, &l.phi),
+        ("tau_couple", &g.tau_couple, &l.tau_couple),
+    ];
+    for lb in (0..l.n_bonds()).filter(|&b| sub.owns_bond(l, b)) {
+        let gb = sub.bond_global[lb] as usize;
+        for (name, a, b) in bonds {
+            if !a.is_empty() && bits(a, gb) != bits(b, lb) {
+                out.push(format!(
+                    "{name} of bond {gb}: {} against {}",
+                    a.get(gb),
+                    b.get(lb)
+                ));
+            }
+        }
+        if out.len() >= limit {
+            break;
+        }
+    }
+    out
 }
