@@ -52,14 +52,16 @@ fn main() {
     let Halo::Mpi(halo) = &local.sys.halo else {
         unreachable!()
     };
-    let (bytes, exchanges) = halo.traffic();
+    let (bytes, exchanges, wait) = halo.traffic();
     let mut total_bytes = 0u64;
     world.all_reduce_into(&bytes, &mut total_bytes, SystemOperation::sum());
+    let mut max_wait = 0.0f64;
+    world.all_reduce_into(&wait, &mut max_wait, SystemOperation::max());
     if rank == 0 {
         let n = global.sys.n_real;
         println!(
             "{} ranks, {} automata, {} steps: {}; halo {:.1} kB per step ({} exchanges per step); \
-             decomposed steps {:.3} s ({:.3e} automaton-steps/s)",
+             decomposed steps {:.3} s ({:.3e} automaton-steps/s), in messages up to {:.1} %",
             ranks,
             n,
             steps,
@@ -71,7 +73,8 @@ fn main() {
             total_bytes as f64 / steps.max(1) as f64 / 1e3,
             exchanges as f64 / steps.max(1) as f64,
             seconds,
-            (n * steps) as f64 / seconds
+            (n * steps) as f64 / seconds,
+            100.0 * max_wait / seconds
         );
     }
     if bad > 0 {

@@ -121,6 +121,11 @@ pub struct Simulation {
     pub dissipated_work: f64,
     /// Speeds above this count as a runaway (non-physical strain ~ v/vp ≥ 1).
     pub speed_limit: f64,
+    /// Keep the terms of each step's external work (loads, then prescribed motions, in list
+    /// order) in `work_terms`: a rank of a decomposed model sends them to rank 0, which adds
+    /// them in the order of the one-process run.
+    pub record_work_terms: bool,
+    pub work_terms: Vec<f64>,
     load_weights: Vec<Vec<f64>>,
     prescribed_weights: Vec<Vec<f64>>,
     /// Per prescribed automaton, the components whose work it books (1 or 0): the prescribed
@@ -179,6 +184,8 @@ impl Simulation {
             external_work: 0.0,
             dissipated_work: 0.0,
             speed_limit,
+            record_work_terms: false,
+            work_terms: Vec::new(),
             load_weights,
             prescribed_weights,
             prescribed_owned,
@@ -440,10 +447,17 @@ impl Simulation {
 
         // Load work: ½(F_n + F_{n+1})·Δx with Δx = Δt v_{n+½}.
         let mut work = 0.0;
+        let record = self.record_work_terms;
+        let mut terms = std::mem::take(&mut self.work_terms);
+        terms.clear();
         for (l, w) in self.loads.iter().zip(&self.load_weights) {
             let f = 0.5 * (l.force_at(self.time) + l.force_at(t_new));
             for (&i, &wi) in l.automata.iter().zip(w) {
-                work += wi * f.dot(self.sys.vel.get(i as usize)) * dt;
+                let term = wi * f.dot(self.sys.vel.get(i as usize)) * dt;
+                if record {
+                    terms.push(term);
+                }
+                work += term;
             }
         }
         for (p, vh) in self
@@ -503,10 +517,15 @@ impl Simulation {
                 // Only the components this motion prescribes (× 1.0 keeps the bits).
                 let c = own[k];
                 let dke = 0.5 * m * ((v_new * c).length_squared() - (v_old * c).length_squared());
-                work += w[k] * (dke - 0.5 * (f_old + f_new).dot(vh[k] * c) * dt);
+                let term = w[k] * (dke - 0.5 * (f_old + f_new).dot(vh[k] * c) * dt);
+                if record {
+                    terms.push(term);
+                }
+                work += term;
                 prev[k] = (f_new, v_new);
             }
         }
+        self.work_terms = terms;
         self.external_work += work;
         self.step += 1;
         self.time = t_new;
@@ -516,7 +535,8 @@ impl Simulation {
         status
     }
 
-    fn check_stability(&self) -> Result<(), Instability> {
+    /// The guard: the first owned automaton with a non-finite state or a runaway speed.
+    pub fn check_stability(&self) -> Result<(), Instability> {
         let sys = &self.sys;
         let limit2 = self.speed_limit * self.speed_limit;
         let own = sys.rotation.mode.has_own_dof();

@@ -18,7 +18,7 @@ use std::time::Instant;
 /// A line on stdout. A closed or full stdout (EPIPE, ENOSPC) is ignored: the exit code
 /// reports the run, not the terminal.
 macro_rules! say {
-    ($($arg:tt)*) => {{
+    ($($arg:tt)*) => {if ranks::first() {
         use std::io::Write as _;
         let line = format!($($arg)*);
         let _ = writeln!(std::io::stdout().lock(), "{line}");
@@ -28,12 +28,36 @@ macro_rules! say {
 
 /// A line on stderr; write errors are ignored as for `say!`.
 macro_rules! warn {
-    ($($arg:tt)*) => {{
+    ($($arg:tt)*) => {if ranks::first() {
         use std::io::Write as _;
         let line = format!($($arg)*);
         let _ = writeln!(std::io::stderr().lock(), "{line}");
         log_line(&line);
     }};
+}
+
+/// The MPI ranks of this process (one rank without the `mpi` feature or without mpirun):
+/// only rank 0 prints and writes files.
+mod ranks {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static RANK: AtomicUsize = AtomicUsize::new(0);
+    static RANKS: AtomicUsize = AtomicUsize::new(1);
+
+    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+    pub fn set(rank: usize, ranks: usize) {
+        RANK.store(rank, Ordering::Relaxed);
+        RANKS.store(ranks, Ordering::Relaxed);
+    }
+    pub fn first() -> bool {
+        RANK.load(Ordering::Relaxed) == 0
+    }
+    /// More than one rank: the model is decomposed.
+    pub fn decomposed() -> bool {
+        RANKS.load(Ordering::Relaxed) > 1
+    }
+    pub fn count() -> usize {
+        RANKS.load(Ordering::Relaxed)
+    }
 }
 
 /// The file of `--log`: every line of `say!` and `warn!` is appended to it as well.
@@ -358,6 +382,37 @@ fn checkpoint_plan(
     Ok((mdca::checkpoint::Plan { file, every, wall }, requested))
 }
 
+/// What a run on several MPI ranks cannot do yet (every rank refuses alike).
+fn refuse_decomposed(
+    setup: &mdca::scenario::Setup,
+    resume: bool,
+    flags: &CheckpointFlags,
+) -> Result<(), Failure> {
+    let n = ranks::count();
+    let no = |what: &str| {
+        Err(Failure::BadInput(format!(
+            "{what} on {n} MPI ranks: not supported yet; run it as one process (without mpirun)"
+        )))
+    };
+    if resume {
+        return no("--resume");
+    }
+    if setup.checkpoint.is_some()
+        || flags.file.is_some()
+        || flags.every.is_some()
+        || flags.wall.is_some()
+    {
+        return no("checkpoints ([checkpoint] or --checkpoint*)");
+    }
+    if !matches!(
+        setup.damping,
+        mdca::scenario::extensions::DampingRequest::None
+    ) {
+        return no("[damping]");
+    }
+    Ok(())
+}
+
 /// Open the checkpoint of `--resume` and check it against the scenario and the output file.
 fn open_resume(
     path: &Path,
@@ -411,6 +466,9 @@ fn cmd_run(
 ) -> Result<ExitCode, Failure> {
     set_threads(threads)?;
     let (text, mut setup) = load(scenario, set)?;
+    if ranks::decomposed() {
+        refuse_decomposed(&setup, resume.is_some(), flags)?;
+    }
     let fingerprint = mdca::checkpoint::fingerprint(&text.effective, &setup);
     let (resume, target_rule) = match &resume {
         Some(path) => {
@@ -499,12 +557,38 @@ fn run_prepared(
     // Installed before the temporary file exists, so that a signal during the build removes it.
     let stop = stop_on_signals();
     // Before the lattice is built: a path that cannot be written costs nothing.
-    let target = if resume.is_some() {
-        Target::existing(&file).map_err(|e| Failure::Run(e.message().to_string()))?
+    // Rank 0 alone prepares the file; the others learn from it whether the run goes on.
+    let target = if !ranks::first() {
+        None
+    } else if resume.is_some() {
+        Some(Target::existing(&file).map_err(|e| Failure::Run(e.message().to_string())))
     } else {
-        prepare_target(scenario, &text, &file, force_and_option)?
+        Some(prepare_target(scenario, &text, &file, force_and_option))
     };
+    if let Some(Err(_)) = &target {
+        decomposed_go(false);
+    }
+    let target = target.transpose()?;
     let built = setup.build().map_err(|e| bad(&text, scenario, e))?;
+    if ranks::decomposed() && !decomposed_go(true) {
+        // Rank 0 could not prepare the output and said why.
+        return Ok(ExitCode::from(2));
+    }
+    #[cfg(feature = "mpi")]
+    let mut engine: Box<dyn run::Engine> = if ranks::decomposed() {
+        let d = mdca::domain::mpi::Decomposed::new(&built.sim, &built.samplers)
+            .unwrap_or_else(|m| abort_all(&format!("the decomposition failed: {m}"), 1));
+        if !ranks::first() {
+            let code = d.follow(setup.steps, setup.output.every, &built.samplers, &stop);
+            return Ok(ExitCode::from(code));
+        }
+        Box::new(d)
+    } else {
+        Box::new(run::OneProcess)
+    };
+    #[cfg(not(feature = "mpi"))]
+    let mut engine: Box<dyn run::Engine> = Box::new(run::OneProcess);
+    let target = target.expect("rank 0 has the output");
     if stop.requested() {
         warn!(
             "mdca: interrupted by {} before the run started; nothing was written",
@@ -568,9 +652,16 @@ fn run_prepared(
         progress.as_mut(),
         &stop,
         &checkpoints,
+        engine.as_mut(),
     );
     let report = report.map_err(|e| {
         progress.finish();
+        if ranks::decomposed() {
+            abort_all(
+                &format!("error: {}", e.message),
+                if e.bad_input { 2 } else { 1 },
+            );
+        }
         if e.bad_input {
             Failure::BadInput(e.message)
         } else {
@@ -747,8 +838,48 @@ fn cmd_bench(o: BenchOptions) -> Result<ExitCode, Failure> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Rank 0 tells every rank whether the run goes on (`ok`); returns the answer. One rank:
+/// `ok` itself.
+fn decomposed_go(ok: bool) -> bool {
+    #[cfg(feature = "mpi")]
+    if ranks::decomposed() {
+        return mdca::domain::mpi::broadcast_flag(ok);
+    }
+    ok
+}
+
+/// A failure on one rank of a decomposed run ends every rank (MPI_Abort), so that none waits.
+fn abort_all(message: &str, code: i32) -> ! {
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stderr().lock(), "{message}");
+    #[cfg(feature = "mpi")]
+    if ranks::decomposed() {
+        mdca::domain::mpi::abort(code);
+    }
+    std::process::exit(code)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Under mpirun (feature `mpi`): MPI for `run`; a panic on any rank ends the job.
+    #[cfg(feature = "mpi")]
+    let _universe = match &cli.command {
+        Command::Run { .. } => {
+            let (universe, _) = mpi::initialize_with_threading(mpi::Threading::Funneled)
+                .unwrap_or_else(|| abort_all("error: MPI could not be initialised", 1));
+            let (rank, n) = mdca::domain::mpi::rank_and_size();
+            ranks::set(rank, n);
+            if n > 1 {
+                let default = std::panic::take_hook();
+                std::panic::set_hook(Box::new(move |info| {
+                    default(info);
+                    mdca::domain::mpi::abort(101);
+                }));
+            }
+            Some(universe)
+        }
+        _ => None,
+    };
     IGNORE_MEMORY_LIMIT.store(cli.ignore_memory_limit, Ordering::Relaxed);
     let result = match cli.command {
         Command::Run {

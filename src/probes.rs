@@ -194,6 +194,31 @@ impl SeriesLayout {
     }
 }
 
+impl Sampler {
+    /// A series is sampled at step 0, every `every` steps and at the last step.
+    pub fn due(&self, step: u64, last_step: u64) -> bool {
+        step.is_multiple_of(self.every) || step == last_step
+    }
+
+    /// Whether a sample reads the neighbours of its automata (the stress).
+    pub fn reads_neighbours(&self) -> bool {
+        matches!(&self.what, What::Probe(p) if p.fields.contains(&Field::Stress))
+    }
+
+    /// The automata whose state a sample reads.
+    pub fn automata(&self) -> &[u32] {
+        match &self.what {
+            What::Probe(p) => &p.automata,
+            What::Layer(l) => &l.automata,
+        }
+    }
+}
+
+/// Whether any of `samplers` is due at `step` of a run of `last_step` steps.
+pub fn any_due(samplers: &[Sampler], step: u64, last_step: u64) -> bool {
+    samplers.iter().any(|s| s.due(step, last_step))
+}
+
 /// A sampled series: a probe or a loading diagram.
 #[derive(Clone, Debug)]
 pub struct Sampler {
@@ -888,12 +913,17 @@ impl Sampling {
         &self.samplers
     }
 
+    /// Whether a series is due at `step`.
+    pub fn due(&self, step: u64) -> bool {
+        any_due(&self.samplers, step, self.last_step)
+    }
+
     /// Capture every series due at the current step. Returns whether a block is full.
     pub fn sample(&mut self, sim: &Simulation) -> bool {
         let step = sim.step;
         let mut full = false;
         for (k, s) in self.samplers.iter().enumerate() {
-            if !(step.is_multiple_of(s.every) || step == self.last_step) {
+            if !s.due(step, self.last_step) {
                 continue;
             }
             let b = &mut self.current[k];

@@ -2,7 +2,7 @@
 
 use crate::counters::{Counters, Stage};
 use crate::energy::Balance;
-use crate::integrator::Instability;
+use crate::integrator::{Instability, Simulation};
 use crate::output::h5md::{H5mdWriter, OutputError};
 use crate::output::target::Target;
 use crate::output::{self};
@@ -107,6 +107,40 @@ impl Progress for Silent {
 }
 
 /// Checkpoints of a run (`checkpoint`): where they go, when, and what they carry.
+/// What advances the model of a run: the simulation itself (one process), or the ranks of
+/// a decomposed model, which bring into it the state that the output reads before it reads
+/// it (`domain::mpi`). The run loop calls each method at the same steps on every rank.
+pub trait Engine {
+    /// Advance one step (the model, its step, time and books).
+    fn step(&mut self, sim: &mut Simulation) -> Result<(), Instability>;
+    /// Whether the run is to stop before the next step (`local`: a signal reached this
+    /// process).
+    fn stop_requested(&mut self, local: bool) -> bool;
+    /// Before series are sampled at the current step: the state of their automata.
+    fn before_samples(&mut self, sim: &mut Simulation);
+    /// Before a frame and at the end: the whole state.
+    fn before_frame(&mut self, sim: &mut Simulation);
+    /// Whether checkpoints can be written.
+    fn checkpoints(&self) -> bool;
+}
+
+/// One process: the simulation steps itself.
+pub struct OneProcess;
+
+impl Engine for OneProcess {
+    fn step(&mut self, sim: &mut Simulation) -> Result<(), Instability> {
+        sim.step()
+    }
+    fn stop_requested(&mut self, local: bool) -> bool {
+        local
+    }
+    fn before_samples(&mut self, _: &mut Simulation) {}
+    fn before_frame(&mut self, _: &mut Simulation) {}
+    fn checkpoints(&self) -> bool {
+        true
+    }
+}
+
 pub struct Checkpointing {
     pub plan: crate::checkpoint::Plan,
     /// Whether checkpoints were asked for (`[checkpoint]` or a flag): then one is also
@@ -120,6 +154,7 @@ pub struct Checkpointing {
 /// Run a built setup to the end, writing the H5MD file to `target` (see
 /// output::target: the file gets its final name once the first frame is on disk). With a
 /// checkpoint to resume from, the state is set from it and the existing file is continued.
+#[allow(clippy::too_many_arguments)]
 pub fn execute(
     text: &ScenarioText,
     setup: &Setup,
@@ -128,6 +163,7 @@ pub fn execute(
     progress: &mut dyn Progress,
     stop: &StopRequest,
     checkpoints: &Checkpointing,
+    engine: &mut dyn Engine,
 ) -> Result<RunReport, OutputError> {
     let meta = report::run_metadata(text, setup, &built);
     let output_path = std::path::absolute(target.path()).unwrap_or(target.path().to_path_buf());
@@ -238,18 +274,21 @@ pub fn execute(
     // The balance before the last step's off-grid frame, for the extension of a finished run.
     let mut balance_on_grid: Option<Balance> = None;
     while sim.step < setup.steps {
-        if stop.requested() {
+        if engine.stop_requested(stop.requested()) {
             outcome = Outcome::Interrupted(stop.signal());
             break;
         }
-        if let Err(e) = sim.step() {
+        if let Err(e) = engine.step(sim) {
             outcome = Outcome::Unstable(e);
             break;
         }
         let frame = sim.step.is_multiple_of(every) || sim.step == setup.steps;
         if !sampling.is_empty() {
             let t0 = Instant::now();
-            let full = sampling.sample(sim);
+            let full = sampling.due(sim.step) && {
+                engine.before_samples(sim);
+                sampling.sample(sim)
+            };
             if full || frame {
                 flush_samples(&mut sampling, &mut writer, !frame)?;
             }
@@ -257,6 +296,7 @@ pub fn execute(
         }
         if frame {
             let t0 = Instant::now();
+            engine.before_frame(sim);
             if !sim.step.is_multiple_of(every) {
                 balance_on_grid = Some(balance.clone());
             }
@@ -272,7 +312,7 @@ pub fn execute(
                 .plan
                 .wall
                 .is_some_and(|w| last_wall_checkpoint.elapsed() >= w);
-        if due && sim.step < setup.steps {
+        if due && sim.step < setup.steps && engine.checkpoints() {
             let t0 = Instant::now();
             last_checkpoint = Some(checkpoint(sim, &mut sampling, &mut writer, &balance, None)?);
             last_wall_checkpoint = Instant::now();
@@ -285,6 +325,7 @@ pub fn execute(
     }
     progress.finish();
     let t0 = Instant::now();
+    engine.before_frame(sim);
     // A stop by a signal always leaves a checkpoint; a completed run leaves one when
     // checkpoints were asked for (a resume with a later end time extends it).
     let final_checkpoint = match outcome {
@@ -292,7 +333,7 @@ pub fn execute(
         Outcome::Completed => checkpoints.requested,
         Outcome::Unstable(_) => false,
     };
-    if final_checkpoint && last_checkpoint != Some(sim.step) {
+    if final_checkpoint && last_checkpoint != Some(sim.step) && engine.checkpoints() {
         let extend = matches!(outcome, Outcome::Completed)
             .then(|| balance_on_grid.clone().unwrap_or_else(|| balance.clone()));
         last_checkpoint = Some(checkpoint(

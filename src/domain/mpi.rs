@@ -3,6 +3,9 @@
 //! Only the thread that steps the model calls MPI (`Threading::Funneled` suffices).
 
 use super::{Halo, Subdomain};
+use crate::integrator::Simulation;
+use crate::soa::Soa3;
+use crate::system::System;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use std::ops::Range;
@@ -25,6 +28,8 @@ pub struct MpiHalo {
     buffers: Mutex<Buffers>,
     bytes_sent: AtomicU64,
     exchanges: AtomicU64,
+    /// Time spent in the sends and receives (waiting for the neighbours), ns.
+    wait_ns: AtomicU64,
 }
 
 impl MpiHalo {
@@ -39,14 +44,17 @@ impl MpiHalo {
             }),
             bytes_sent: AtomicU64::new(0),
             exchanges: AtomicU64::new(0),
+            wait_ns: AtomicU64::new(0),
         }))
     }
 
-    /// Bytes this rank has sent, and the number of exchanges.
-    pub fn traffic(&self) -> (u64, u64) {
+    /// Bytes this rank has sent, the number of exchanges and the seconds spent in the
+    /// messages.
+    pub fn traffic(&self) -> (u64, u64, f64) {
         (
             self.bytes_sent.load(Ordering::Relaxed),
             self.exchanges.load(Ordering::Relaxed),
+            self.wait_ns.load(Ordering::Relaxed) as f64 * 1e-9,
         )
     }
 
@@ -65,6 +73,7 @@ impl MpiHalo {
         for ((_, list), b) in self.recv.iter().zip(recv.iter_mut()) {
             b.resize(list.len() * fields.len(), 0.0);
         }
+        let t0 = std::time::Instant::now();
         mpi::request::multiple_scope(send.len() + recv.len(), |scope, requests| {
             for ((src, _), b) in self.recv.iter().zip(recv.iter_mut()) {
                 let p = world.process_at_rank(*src as i32);
@@ -77,6 +86,8 @@ impl MpiHalo {
             let mut done = Vec::new();
             requests.wait_all(&mut done);
         });
+        self.wait_ns
+            .fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
         for ((_, list), b) in self.recv.iter().zip(recv.iter()) {
             let mut at = 0;
             for f in fields.iter_mut() {
@@ -88,5 +99,439 @@ impl MpiHalo {
         }
         self.bytes_sent.fetch_add(bytes, Ordering::Relaxed);
         self.exchanges.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+/// The rank and the number of ranks of this process (0 and 1 without MPI).
+pub fn rank_and_size() -> (usize, usize) {
+    let world = SimpleCommunicator::world();
+    (world.rank() as usize, world.size() as usize)
+}
+
+/// Rank 0's `flag`, on every rank.
+pub fn broadcast_flag(flag: bool) -> bool {
+    let world = SimpleCommunicator::world();
+    let mut v = u8::from(flag);
+    world.process_at_rank(0).broadcast_into(&mut v);
+    v != 0
+}
+
+/// End every rank of the job with `code` (a failed rank must not leave the others waiting).
+pub fn abort(code: i32) -> ! {
+    SimpleCommunicator::world().abort(code)
+}
+
+/// Which local values a rank sends to rank 0, and which global slots they fill there.
+#[derive(Clone, Debug, Default)]
+struct Lists {
+    reals: (Vec<u32>, Vec<u32>),
+    ghosts: (Vec<u32>, Vec<u32>),
+    bonds: (Vec<u32>, Vec<u32>),
+    samples: (Vec<u32>, Vec<u32>),
+}
+
+/// The lists of every rank: owned reals, the ghosts of which it is the lowest holder, its
+/// owned bonds (first end owned) and the owned automata that the samplers read.
+fn lists(global: &System, subs: &[Subdomain], sampled: &[u32]) -> Vec<Lists> {
+    let n = global.n_real;
+    let mut holder = vec![usize::MAX; global.ghosts.len()];
+    for s in subs.iter().rev() {
+        for &k in &s.ghost_global {
+            holder[k as usize] = s.rank;
+        }
+    }
+    subs.iter()
+        .map(|s| {
+            let local_of = |g: u32| (s.owned_local.start + (g as usize - s.owned.start)) as u32;
+            let n_local = s.real_global.len();
+            let mut l = Lists::default();
+            for g in s.owned.clone() {
+                l.reals.0.push(local_of(g as u32));
+                l.reals.1.push(g as u32);
+            }
+            for (k, &g) in s.ghost_global.iter().enumerate() {
+                if holder[g as usize] == s.rank {
+                    l.ghosts.0.push((n_local + k) as u32);
+                    l.ghosts.1.push((n + g as usize) as u32);
+                }
+            }
+            for (b, &g) in s.bond_global.iter().enumerate() {
+                if s.owned.contains(&(global.ends()[g as usize][0] as usize)) {
+                    l.bonds.0.push(b as u32);
+                    l.bonds.1.push(g);
+                }
+            }
+            for &g in sampled {
+                if s.owned.contains(&(g as usize)) {
+                    l.samples.0.push(local_of(g));
+                    l.samples.1.push(g);
+                }
+            }
+            l
+        })
+        .collect()
+}
+
+fn flat3(v: &Soa3) -> [&[f64]; 3] {
+    [&v.x, &v.y, &v.z]
+}
+
+/// The per-automaton arrays that the output reads, real slots (theta, force and moment
+/// exist for reals only).
+fn real_arrays(s: &System) -> Vec<&[f64]> {
+    let mut a: Vec<&[f64]> = Vec::new();
+    for v in [
+        &s.pos,
+        &s.vel,
+        &s.omega,
+        &s.omega_macro,
+        &s.reaction,
+        &s.theta,
+        &s.force,
+        &s.moment,
+    ] {
+        if !v.is_empty() {
+            a.extend(flat3(v));
+        }
+    }
+    a.push(&s.eps_v);
+    a
+}
+
+fn real_arrays_mut(s: &mut System) -> Vec<&mut [f64]> {
+    let System {
+        pos,
+        vel,
+        omega,
+        omega_macro,
+        reaction,
+        theta,
+        force,
+        moment,
+        eps_v,
+        ..
+    } = s;
+    let mut a: Vec<&mut [f64]> = Vec::new();
+    for v in [pos, vel, omega, omega_macro, reaction, theta, force, moment] {
+        if !v.is_empty() {
+            a.extend([&mut v.x[..], &mut v.y[..], &mut v.z[..]]);
+        }
+    }
+    a.push(eps_v);
+    a
+}
+
+fn ghost_arrays(s: &System) -> Vec<&[f64]> {
+    let mut a: Vec<&[f64]> = Vec::new();
+    for v in [&s.pos, &s.vel, &s.omega, &s.omega_macro, &s.reaction] {
+        if !v.is_empty() {
+            a.extend(flat3(v));
+        }
+    }
+    a.push(&s.eps_v);
+    a
+}
+
+fn ghost_arrays_mut(s: &mut System) -> Vec<&mut [f64]> {
+    let System {
+        pos,
+        vel,
+        omega,
+        omega_macro,
+        reaction,
+        eps_v,
+        ..
+    } = s;
+    let mut a: Vec<&mut [f64]> = Vec::new();
+    for v in [pos, vel, omega, omega_macro, reaction] {
+        if !v.is_empty() {
+            a.extend([&mut v.x[..], &mut v.y[..], &mut v.z[..]]);
+        }
+    }
+    a.push(eps_v);
+    a
+}
+
+fn bond_arrays(s: &System) -> Vec<&[f64]> {
+    let mut a: Vec<&[f64]> = Vec::new();
+    for v in [&s.tau, &s.phi, &s.tau_couple] {
+        if !v.is_empty() {
+            a.extend(flat3(v));
+        }
+    }
+    a
+}
+
+fn bond_arrays_mut(s: &mut System) -> Vec<&mut [f64]> {
+    let System {
+        tau,
+        phi,
+        tau_couple,
+        ..
+    } = s;
+    let mut a: Vec<&mut [f64]> = Vec::new();
+    for v in [tau, phi, tau_couple] {
+        if !v.is_empty() {
+            a.extend([&mut v.x[..], &mut v.y[..], &mut v.z[..]]);
+        }
+    }
+    a
+}
+
+fn pack(arrays: &[&[f64]], at: &[u32], out: &mut Vec<f64>) {
+    for a in arrays {
+        out.extend(at.iter().map(|&i| a[i as usize]));
+    }
+}
+
+fn unpack(arrays: &mut [&mut [f64]], at: &[u32], data: &[f64], from: &mut usize) {
+    for a in arrays.iter_mut() {
+        for &i in at {
+            a[i as usize] = data[*from];
+            *from += 1;
+        }
+    }
+}
+
+/// What a gather brings to rank 0.
+#[derive(Clone, Copy, PartialEq)]
+enum Gather {
+    /// The sampled automata.
+    Samples,
+    /// Every owned automaton, held ghost and owned bond.
+    Full,
+}
+
+/// A rank's values of a gather, packed.
+fn pack_gather(local: &System, l: &Lists, what: Gather, out: &mut Vec<f64>) {
+    out.clear();
+    match what {
+        Gather::Samples => pack(&real_arrays(local), &l.samples.0, out),
+        Gather::Full => {
+            pack(&real_arrays(local), &l.reals.0, out);
+            pack(&ghost_arrays(local), &l.ghosts.0, out);
+            pack(&bond_arrays(local), &l.bonds.0, out);
+        }
+    }
+}
+
+fn unpack_gather(global: &mut System, l: &Lists, what: Gather, data: &[f64]) {
+    let mut at = 0;
+    match what {
+        Gather::Samples => unpack(&mut real_arrays_mut(global), &l.samples.1, data, &mut at),
+        Gather::Full => {
+            unpack(&mut real_arrays_mut(global), &l.reals.1, data, &mut at);
+            unpack(&mut ghost_arrays_mut(global), &l.ghosts.1, data, &mut at);
+            unpack(&mut bond_arrays_mut(global), &l.bonds.1, data, &mut at);
+        }
+    }
+    assert_eq!(at, data.len(), "gathered values and slots differ");
+}
+
+/// Flags of the collective after every step.
+const UNSTABLE: u8 = 1;
+const STOP: u8 = 2;
+
+/// The part of a decomposed run that every rank runs: its local simulation and the step
+/// protocol (the collective flags, the work terms, the gathers to rank 0).
+pub struct Decomposed {
+    local: Simulation,
+    lists: Vec<Lists>,
+    rank: usize,
+    /// Gather the whole state for samples (a sampler reads the stress).
+    full_samples: bool,
+    buffer: Vec<f64>,
+    /// Every rank stops before the next step (a signal reached one of them).
+    stop: bool,
+    /// A signal reached this rank (it goes into the next collective).
+    signalled: bool,
+}
+
+impl Decomposed {
+    /// Split `global` (a simulation at its start, built alike on every rank) over the
+    /// ranks of `MPI_COMM_WORLD` and set up this rank's part.
+    pub fn new(global: &Simulation, samplers: &[crate::probes::Sampler]) -> Result<Self, String> {
+        let (rank, ranks) = rank_and_size();
+        let parts = super::slabs(global.sys.n_real, ranks);
+        let subs = super::split(&global.sys, &parts);
+        let mut sampled: Vec<u32> = samplers
+            .iter()
+            .flat_map(|s| s.automata().iter().copied())
+            .collect();
+        sampled.sort_unstable();
+        sampled.dedup();
+        let lists = lists(&global.sys, &subs, &sampled);
+        let mut local = super::local_simulation(global, &subs[rank], MpiHalo::halo(&subs[rank]))?;
+        local.record_work_terms = true;
+        Ok(Decomposed {
+            local,
+            lists,
+            rank,
+            full_samples: samplers.iter().any(|s| s.reads_neighbours()),
+            buffer: Vec::new(),
+            stop: false,
+            signalled: false,
+        })
+    }
+
+    /// One step and its collective: returns the flags of all ranks.
+    fn step_local(&mut self, stop_here: bool) -> (u8, Option<crate::integrator::Instability>) {
+        let status = self.local.step();
+        let mine = (u8::from(status.is_err()) * UNSTABLE) | (u8::from(stop_here) * STOP);
+        let mut all = 0u8;
+        SimpleCommunicator::world().all_reduce_into(
+            &mine,
+            &mut all,
+            mpi::collective::SystemOperation::bitwise_or(),
+        );
+        self.stop = all & STOP != 0;
+        (all, status.err())
+    }
+
+    /// Send this rank's part of a gather to rank 0 (ranks other than 0).
+    fn send(&mut self, what: Gather) {
+        pack_gather(
+            &self.local.sys,
+            &self.lists[self.rank],
+            what,
+            &mut self.buffer,
+        );
+        SimpleCommunicator::world()
+            .process_at_rank(0)
+            .send(&self.buffer[..]);
+    }
+
+    fn send_terms(&self) {
+        SimpleCommunicator::world()
+            .process_at_rank(0)
+            .send(&self.local.work_terms[..]);
+    }
+
+    /// Rank 0: bring every rank's part of a gather into `global`.
+    fn gather(&mut self, global: &mut Simulation, what: Gather) {
+        let world = SimpleCommunicator::world();
+        pack_gather(&self.local.sys, &self.lists[0], what, &mut self.buffer);
+        unpack_gather(&mut global.sys, &self.lists[0], what, &self.buffer);
+        for r in 1..self.lists.len() {
+            let (data, _) = world.process_at_rank(r as i32).receive_vec::<f64>();
+            unpack_gather(&mut global.sys, &self.lists[r], what, &data);
+        }
+        global.counters = self.local.counters.clone();
+    }
+
+    /// Rank 0: the external work of the step, its terms added in the order of the
+    /// one-process run (loads, then prescribed motions, each in list order).
+    fn add_work(&mut self, global: &mut Simulation) {
+        let world = SimpleCommunicator::world();
+        let mut streams = vec![self.local.work_terms.clone()];
+        for r in 1..self.lists.len() {
+            streams.push(world.process_at_rank(r as i32).receive_vec::<f64>().0);
+        }
+        let owners: Vec<Range<usize>> = self
+            .lists
+            .iter()
+            .map(|l| {
+                let lo = l.reals.1.first().map_or(0, |&g| g as usize);
+                lo..lo + l.reals.1.len()
+            })
+            .collect();
+        let mut next = vec![0usize; streams.len()];
+        let mut work = 0.0;
+        let lists = global
+            .loads
+            .iter()
+            .map(|l| &l.automata)
+            .chain(global.constraints.prescribed.iter().map(|p| &p.automata));
+        for list in lists {
+            for &a in list {
+                let r = owners.partition_point(|o| o.end <= a as usize);
+                work += streams[r][next[r]];
+                next[r] += 1;
+            }
+        }
+        global.external_work += work;
+    }
+
+    /// The loop of a rank other than 0: the same steps, collectives and gathers as
+    /// `run::execute` makes through the engine on rank 0.
+    pub fn follow(
+        mut self,
+        steps: u64,
+        frame_every: u64,
+        samplers: &[crate::probes::Sampler],
+        stop: &crate::run::StopRequest,
+    ) -> u8 {
+        let mut code = 0;
+        while self.local.step < steps {
+            if self.stop {
+                break;
+            }
+            let (flags, _) = self.step_local(stop.requested());
+            self.send_terms();
+            if flags & UNSTABLE != 0 {
+                self.send(Gather::Full);
+                code = 1;
+                break;
+            }
+            let step = self.local.step;
+            if crate::probes::any_due(samplers, step, steps) {
+                self.send(if self.full_samples {
+                    Gather::Full
+                } else {
+                    Gather::Samples
+                });
+            }
+            if step.is_multiple_of(frame_every) || step == steps {
+                self.send(Gather::Full);
+            }
+        }
+        if self.stop && code == 0 {
+            code = 128 + stop.signal().unwrap_or(15) as u8;
+        }
+        self.send(Gather::Full);
+        code
+    }
+}
+
+/// Rank 0's engine: its part steps, and the output's simulation receives what it reads.
+impl crate::run::Engine for Decomposed {
+    fn step(&mut self, sim: &mut Simulation) -> Result<(), crate::integrator::Instability> {
+        let (flags, mine) = self.step_local(self.signalled);
+        self.add_work(sim);
+        sim.step = self.local.step;
+        sim.time = self.local.time;
+        if flags & UNSTABLE != 0 {
+            self.gather(sim, Gather::Full);
+            // The one-process guard on the gathered state names the automaton it would.
+            return Err(sim
+                .check_stability()
+                .err()
+                .or(mine)
+                .expect("a rank found the step unstable"));
+        }
+        Ok(())
+    }
+
+    fn stop_requested(&mut self, local: bool) -> bool {
+        // This rank's signal goes into the next collective; every rank stops after it.
+        self.signalled = local;
+        self.stop
+    }
+
+    fn before_samples(&mut self, sim: &mut Simulation) {
+        let what = if self.full_samples {
+            Gather::Full
+        } else {
+            Gather::Samples
+        };
+        self.gather(sim, what);
+    }
+
+    fn before_frame(&mut self, sim: &mut Simulation) {
+        self.gather(sim, Gather::Full);
+    }
+
+    fn checkpoints(&self) -> bool {
+        false
     }
 }
