@@ -669,7 +669,15 @@ fn run_prepared(
         }
     })?;
     if !quiet {
-        say!("{}", report.performance_line());
+        if ranks::decomposed() {
+            say!(
+                "{} on each of {} MPI ranks",
+                report.performance_line(),
+                ranks::count()
+            );
+        } else {
+            say!("{}", report.performance_line());
+        }
         say!("{}", report.counters);
         say!(
             "wrote {} frames to {}; ended {}",
@@ -838,6 +846,19 @@ fn cmd_bench(o: BenchOptions) -> Result<ExitCode, Failure> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The number of ranks that a launcher (mpirun, srun) started, from its environment.
+#[cfg(not(feature = "mpi"))]
+fn launched_ranks() -> Option<usize> {
+    [
+        "OMPI_COMM_WORLD_SIZE",
+        "PMI_SIZE",
+        "PMIX_SIZE",
+        "MPI_LOCALNRANKS",
+    ]
+    .iter()
+    .find_map(|k| std::env::var(k).ok()?.parse().ok())
+}
+
 /// Rank 0 tells every rank whether the run goes on (`ok`); returns the answer. One rank:
 /// `ok` itself.
 fn decomposed_go(ok: bool) -> bool {
@@ -880,6 +901,18 @@ fn main() -> ExitCode {
         }
         _ => None,
     };
+    // A build without MPI started as several ranks would run the whole model on each and
+    // write one file from all of them.
+    #[cfg(not(feature = "mpi"))]
+    if let Command::Run { .. } = &cli.command
+        && let Some(n) = launched_ranks()
+        && n > 1
+    {
+        warn!(
+            "error: mdca was started as {n} MPI ranks, but this build has no MPI: build it with `cargo build --release --features mpi`, or run one process"
+        );
+        return ExitCode::from(2);
+    }
     IGNORE_MEMORY_LIMIT.store(cli.ignore_memory_limit, Ordering::Relaxed);
     let result = match cli.command {
         Command::Run {

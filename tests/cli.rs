@@ -611,3 +611,36 @@ fn the_output_file_may_come_from_the_option_alone() {
     assert!(out.exists(), "no {}", out.display());
     assert_eq!(entries(tmp.path()), vec!["from_option.h5".to_string()]);
 }
+
+/// A build without the `mpi` feature started by a launcher as several ranks refuses to run
+/// (each rank would run the whole model and write the same file).
+#[test]
+fn a_build_without_mpi_refuses_to_run_as_several_ranks() {
+    let tmp = tempdir();
+    let out = tmp.path().join("ranks.h5");
+    for var in ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE"] {
+        let o = run(mdca()
+            .arg("run")
+            .arg(scenario("quick.toml"))
+            .arg("-o")
+            .arg(&out)
+            .env(var, "3"));
+        assert_eq!(o.status.code(), Some(2), "{var}: {}", describe(&o));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("started as 3 MPI ranks") && err.contains("--features mpi"),
+            "{err}"
+        );
+        assert!(entries(tmp.path()).is_empty(), "{var}: a file was left");
+    }
+    // One rank is an ordinary run.
+    let o = run(mdca()
+        .arg("run")
+        .arg(scenario("quick.toml"))
+        .arg("-o")
+        .arg(&out)
+        .arg("--quiet")
+        .args(["--set", r#"time.end="1 us""#])
+        .env("OMPI_COMM_WORLD_SIZE", "1"));
+    assert!(o.status.success(), "{}", describe(&o));
+}

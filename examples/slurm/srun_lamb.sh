@@ -1,0 +1,26 @@
+#!/bin/bash
+# The Lamb run decomposed over MPI ranks (the `mpi` build), hybrid: each rank runs rayon
+# threads on the cores SLURM gives its task. The file equals the one-process file, bit for
+# bit, apart from /parameters/provenance; rank 0 writes it.
+#
+#   cargo build --release --features mpi     # against the cluster's MPI (module load openmpi)
+#   sbatch examples/slurm/srun_lamb.sh
+#
+# Not yet under MPI: checkpoints and --resume, [damping] (each is refused with a message).
+# Every rank builds the whole model before it keeps its part, so each task needs the memory
+# of the whole model (about 0.5 kB per automaton): give it --mem-per-cpu accordingly.
+#
+#SBATCH --job-name=lamb-mpi
+#SBATCH --nodes=2
+#SBATCH --ntasks-per-node=4
+#SBATCH --cpus-per-task=8
+#SBATCH --mem-per-cpu=2G
+#SBATCH --time=01:00:00
+#SBATCH --output=runs/%x-%j.log
+set -euo pipefail
+mkdir -p runs
+SCENARIO=${SCENARIO:-scenarios/lamb.toml}
+OUT=${OUT:-runs/lamb-mpi.h5}
+# --cpu-bind=cores keeps each rank's threads on its own cores.
+srun --cpu-bind=cores mdca run "$SCENARIO" -o "$OUT" -j "${SLURM_CPUS_PER_TASK:-1}" \
+    --log "${OUT%.h5}.mdca.log"
