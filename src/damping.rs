@@ -1,4 +1,4 @@
-//! Damping for quasi-static tests (physics.md §7.3). Off by default: wave runs are undamped,
+//! Damping for quasi-static tests (docs/theory.md §7.3). Off by default: wave runs are undamped,
 //! and with `Damping::None` the step is bit-identical to the undamped code.
 //!
 //! * **Pair viscosity** (`Pair`): a viscous force inside the bond force, so Newton's third law
@@ -6,7 +6,7 @@
 //!   gather stays deterministic. On i, from the half-step velocities of pass C:
 //!   `F_v = c_n (n·Δv) n + c_t [Δv⊥ − ½(ω̃_i + ω̃_j) × r]`, `Δv = v_j − v_i`,
 //!   with `c = 2ξ √(k m_eff)` per bond, `k_n = S(λ+2G)/r0`, `k_t = 2GS/r0`,
-//!   `m_eff = m_i m_j/(m_i + m_j)`. This is physics.md's `η dε/dt` added to σ_ij and
+//!   `m_eff = m_i m_j/(m_i + m_j)`. This is the `η dε/dt` of docs/theory.md §7.3 added to σ_ij and
 //!   `η dl/dt / r` added to τ_ij with `η = 2ξ r √(k m_eff)/S` (evaluated at r = r0).
 //!   Its moment about each centre is `(r/2) × F_v`, as for the elastic force; in mode
 //!   `independent` a rotational part `K_v = −[c_rt P_n + c_rb (𝟙 − P_n)] (ω_i − ω_j)` with

@@ -1,4 +1,4 @@
-//! Velocity-Verlet time integration (physics.md §7.1), the stability estimate (§7.2), the
+//! Velocity-Verlet time integration (docs/theory.md §7.1), the stability estimate (§7.2), the
 //! instability guard and the accounting of external work.
 //!
 //! One step:
@@ -24,7 +24,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 use std::fmt;
 
-/// Gershgorin bound on the highest angular frequency of the assembly (physics.md §7.2).
+/// Gershgorin bound on the highest angular frequency of the assembly (docs/theory.md §7.2).
 #[derive(Clone, Copy, Debug)]
 pub struct StabilityEstimate {
     pub omega_translation: f64,
@@ -254,7 +254,7 @@ impl Simulation {
 
     /// A half kick; returns the energy that the damping in the kicks took out (0 without).
     fn kick(sys: &mut System, h: f64, half: HalfKick, ledger: &mut Ledger) -> f64 {
-        // Local and global damping act in the kicks (physics.md §7.3); off by default.
+        // Local and global damping act in the kicks (docs/theory.md §7.3); off by default.
         if crate::damping::kicks(&sys.damping) {
             let special = ledger.kick_correction(sys, h, half);
             let all = crate::damping::kick(sys, h, half, ledger.parts()).unwrap_or(0.0);

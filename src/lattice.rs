@@ -8,7 +8,7 @@
 //! the mirror images of real automata within one layer.
 //!
 //! Two-dimensional packings (square, hexagonal) lie in the plane z = 0 with a single layer
-//! along z and in-plane bonds only; cell data are per unit thickness (physics.md §1.3).
+//! along z and in-plane bonds only; cell data are per unit thickness (docs/theory.md §1.3).
 //! Hexagonal packing: rows along x with spacing d, alternate rows offset by d/2, row spacing
 //! (√3/2)d, i.e. the grid (i·d/2, j·(√3/2)d) with i + j even. A mirror x = const maps the
 //! lattice onto itself only through a grid column (i → 2i₀ − i keeps the parity of i + j);
@@ -74,7 +74,7 @@ impl Packing {
             (Packing::Hexagonal, _) => d,
         }
     }
-    /// Voronoi cell volume (physics.md §1.3); the cell area (m², per unit thickness) in 2D.
+    /// Voronoi cell volume (docs/theory.md §1.3); the cell area (m², per unit thickness) in 2D.
     pub fn cell_volume(self, d: f64) -> f64 {
         match self {
             Packing::Cubic => d * d * d,
@@ -83,7 +83,7 @@ impl Packing {
             Packing::Hexagonal => 0.5 * 3f64.sqrt() * d * d,
         }
     }
-    /// Voronoi contact (face) area (physics.md §1.3); the contact length (m, per unit
+    /// Voronoi contact (face) area (docs/theory.md §1.3); the contact length (m, per unit
     /// thickness) in 2D: the cell side d (square) or d/√3 (hexagon side).
     pub fn contact_area(self, d: f64) -> f64 {
         match self {
@@ -816,7 +816,7 @@ mod tests {
 
     #[test]
     fn voronoi_identity_holds_in_every_full_shell() {
-        // (1/V) Σ q S n⊗n = 𝟙 (physics.md §1.3) for automata with a full shell.
+        // (1/V) Σ q S n⊗n = 𝟙 (docs/theory.md §1.3) for automata with a full shell.
         for p in [Packing::Cubic, Packing::Fcc] {
             let l = Lattice::build(&spec(p, 6, [[Symmetry, Open]; 3])).unwrap();
             let (v, s) = (p.cell_volume(1.0), p.contact_area(1.0));
@@ -920,7 +920,7 @@ mod tests {
 
     #[test]
     fn voronoi_identity_holds_for_interior_planar_automata() {
-        // (1/V) Σ q S n⊗n = 𝟙₂ in the plane (physics.md §1.3), nothing along z.
+        // (1/V) Σ q S n⊗n = 𝟙₂ in the plane (docs/theory.md §1.3), nothing along z.
         for p in [Packing::Square, Packing::Hexagonal] {
             let l = Lattice::build(&spec_2d(p, [8, 8], [[Open; 2]; 2])).unwrap();
             let (v, s) = (p.cell_volume(1.0), p.contact_area(1.0));
@@ -1039,7 +1039,7 @@ mod tests {
         };
         let w = DVec3::new(1.0, 2.0, 3.0);
         assert_eq!(g.polar(w), DVec3::new(-1.0, 2.0, 3.0));
-        // Mirror x: ω_x kept, ω_y and ω_z flipped (physics.md §5.5).
+        // Mirror x: ω_x kept, ω_y and ω_z flipped (docs/theory.md §5.5).
         assert_eq!(g.axial(w), DVec3::new(1.0, -2.0, -3.0));
     }
 

@@ -13,7 +13,7 @@ pub enum TimeFunction {
     Bell { duration: f64 },
     /// f = t/T_r up to T_r, then 1.
     Ramp { rise: f64 },
-    /// f = (1 − cos(π t/T_r))/2 up to T_r, then 1 (quasi-static loading, physics.md §7.3).
+    /// f = (1 − cos(π t/T_r))/2 up to T_r, then 1 (quasi-static loading, docs/theory.md §7.3).
     SmoothRamp { rise: f64 },
 }
 

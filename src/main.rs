@@ -654,6 +654,7 @@ fn run_prepared(
         &checkpoints,
         engine.as_mut(),
     );
+    let decomposition = report.is_ok().then(|| engine.summary()).flatten();
     let report = report.map_err(|e| {
         progress.finish();
         if ranks::decomposed() {
@@ -679,6 +680,9 @@ fn run_prepared(
             say!("{}", report.performance_line());
         }
         say!("{}", report.counters);
+        if let Some(line) = &decomposition {
+            say!("{line}");
+        }
         say!(
             "wrote {} frames to {}; ended {}",
             report.frames,
@@ -890,6 +894,7 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|| abort_all("error: MPI could not be initialised", 1));
             let (rank, n) = mdca::domain::mpi::rank_and_size();
             ranks::set(rank, n);
+            mdca::provenance::set_ranks(n);
             if n > 1 {
                 let default = std::panic::take_hook();
                 std::panic::set_hook(Box::new(move |info| {

@@ -12,7 +12,7 @@ pub struct Material {
     pub bulk_modulus: f64,
 }
 
-/// How a two-dimensional model treats the out-of-plane direction (physics.md §2.5).
+/// How a two-dimensional model treats the out-of-plane direction (docs/theory.md §2.5).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Plane {
     /// ε_zz = 0 (σ_zz = ν(σ_xx + σ_yy)): the EV form with the areal strain and λ unchanged.
@@ -119,7 +119,7 @@ impl Material {
     pub fn vs(&self) -> f64 {
         (self.shear_modulus / self.density).sqrt()
     }
-    /// λ* = 2Gλ/(λ + 2G): the Lamé constant of plane stress (physics.md §2.5).
+    /// λ* = 2Gλ/(λ + 2G): the Lamé constant of plane stress (docs/theory.md §2.5).
     pub fn plane_stress_lambda(&self) -> f64 {
         let (g, l) = (self.shear_modulus, self.lambda());
         2.0 * g * l / (l + 2.0 * g)
@@ -133,7 +133,7 @@ impl Material {
             _ => self.lambda(),
         }
     }
-    /// The many-body coefficient D = λ/K (physics.md §2.2; not the printed 1 − 2G/K).
+    /// The many-body coefficient D = λ/K (docs/theory.md §2.2; not the printed 1 − 2G/K).
     pub fn many_body_d(&self) -> f64 {
         self.lambda() / self.bulk_modulus
     }
@@ -222,7 +222,7 @@ mod tests {
 
     #[test]
     fn paper_steel_constants() {
-        // physics.md §6.
+        // docs/theory.md §6.
         let m = Material::from_vp_vs(7800.0, 5950.0, 3190.0).unwrap();
         assert!(close(m.shear_modulus, 79.37e9, 1e-3));
         assert!(close(m.p_wave_modulus(), 276.14e9, 1e-4));

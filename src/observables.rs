@@ -151,7 +151,7 @@ pub fn angular_momentum(sys: &System) -> DVec3 {
 }
 
 /// Homogenised (Love–Weber) stress tensor of automaton i: σ^{αβ} = (1/V) Σ q n^α F^β
-/// (physics.md §1.8). Returned as a matrix with `col(β)[α] = σ^{αβ}`.
+/// (docs/theory.md §1.8). Returned as a matrix with `col(β)[α] = σ^{αβ}`.
 pub fn automaton_stress(sys: &System, i: usize) -> DMat3 {
     let p = ElasticParams::of(sys);
     let mut s = DMat3::ZERO;
@@ -179,7 +179,7 @@ pub fn automaton_stress(sys: &System, i: usize) -> DMat3 {
 
 /// Symmetric part of the automaton stress as (xx, yy, zz, xy, xz, yz). In plane strain
 /// the out-of-plane stress is σzz = λ εs_i = ν(σxx + σyy) for homogeneous strain
-/// (physics.md §2.5); in plane stress it is zero.
+/// (docs/theory.md §2.5); in plane stress it is zero.
 pub fn symmetric_stress(sys: &System, i: usize) -> [f64; 6] {
     let s = automaton_stress(sys, i);
     let e = |a: usize, b: usize| 0.5 * (s.col(b)[a] + s.col(a)[b]);

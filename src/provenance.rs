@@ -1,8 +1,17 @@
 //! How an output file was made: the mdca version and git commit of the build, the command
-//! line, the host, the dates (UTC), the thread count, the wall time and the HDF5 library.
+//! line, the host, the dates (UTC), the thread and MPI rank counts, the wall time and the
+//! HDF5 library.
 //! Written to `/parameters/provenance` (docs/output.md) and to the log.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+/// MPI ranks of this run (1 for one process); set once by the CLI under mpirun.
+static RANKS: AtomicUsize = AtomicUsize::new(1);
+
+pub fn set_ranks(ranks: usize) {
+    RANKS.store(ranks.max(1), Ordering::Relaxed);
+}
 
 /// Facts fixed when the run starts; the end date and wall time are added when it ends.
 #[derive(Clone, Debug)]
@@ -12,7 +21,10 @@ pub struct Provenance {
     pub command_line: String,
     pub host: String,
     pub start_utc: String,
+    /// Threads per rank.
     pub threads: usize,
+    /// MPI ranks (1 for one process).
+    pub ranks: usize,
     pub hdf5_version: String,
     /// Names this run's output file; a checkpoint carries it so that a resume finds its file.
     pub run_id: String,
@@ -29,6 +41,7 @@ impl Provenance {
             host: host_name(),
             start_utc: utc_now(),
             threads,
+            ranks: RANKS.load(Ordering::Relaxed),
             hdf5_version: format!("{a}.{b}.{c}"),
             run_id: run_id(),
             started: Instant::now(),
@@ -42,9 +55,14 @@ impl Provenance {
 
     /// One line for the log.
     pub fn line(&self) -> String {
+        let workers = if self.ranks > 1 {
+            format!("{} MPI ranks × {} threads", self.ranks, self.threads)
+        } else {
+            format!("{} threads", self.threads)
+        };
         format!(
-            "mdca {} (commit {}), HDF5 {}, host {}, {} threads, started {}",
-            self.version, self.commit, self.hdf5_version, self.host, self.threads, self.start_utc
+            "mdca {} (commit {}), HDF5 {}, host {}, {workers}, started {}",
+            self.version, self.commit, self.hdf5_version, self.host, self.start_utc
         )
     }
 }

@@ -84,7 +84,7 @@ pub fn derived_constants(setup: &Setup, built: &Built) -> Vec<(String, f64, Stri
             1.0 / sys.inv_volume[0],
             1.0 / sys.inv_inertia[0],
         );
-        // physics.md §4.3–4.4: ω0² = 4α/J with J = J_i/V_i (any isotropic second-order fabric).
+        // docs/theory.md §4.3–4.4: ω0² = 4α/J with J = J_i/V_i (any isotropic second-order fabric).
         v.push(("alpha_c", alpha, "Pa"));
         v.push((
             "cosserat_cutoff_omega0",

@@ -1,4 +1,4 @@
-//! The rotation modes of the founding paper (physics.md §3): one tangential law with two
+//! The rotation modes of the founding paper (docs/theory.md §3): one tangential law with two
 //! switches. The mode decides the rotation rate ω̃ that drives the shear increment, whether
 //! Euler's equation is integrated, and which moments exist.
 

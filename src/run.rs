@@ -122,6 +122,10 @@ pub trait Engine {
     fn before_frame(&mut self, sim: &mut Simulation);
     /// Whether checkpoints can be written.
     fn checkpoints(&self) -> bool;
+    /// After the run, on every rank: a line about the decomposition for the log (rank 0).
+    fn summary(&mut self) -> Option<String> {
+        None
+    }
 }
 
 /// One process: the simulation steps itself.

@@ -390,7 +390,7 @@ pub struct System {
     /// sums the moment M_i of the shares of τ that enter through Ω, then it becomes
     /// W_i = A_i⁻¹ M_i, and the ghosts take the W of their sources (the halo step).
     pub reaction: Soa3,
-    /// Volumetric strain εv (physics.md §2.4).
+    /// Volumetric strain εv (docs/theory.md §2.4).
     pub eps_v: Vec<f64>,
 
     // Per real automaton.
@@ -913,7 +913,7 @@ fn symmetric_det(a: [f64; 6]) -> f64 {
 }
 
 /// Moore–Penrose pseudo-inverse of a symmetric 3×3 matrix by Jacobi eigen-decomposition;
-/// eigenvalues below 1e-10 of the largest count as zero (physics.md §3c: singular A).
+/// eigenvalues below 1e-10 of the largest count as zero (docs/theory.md §3c: singular A).
 pub fn symmetric_pseudo_inverse(mut a: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
     let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     for _ in 0..50 {

@@ -178,6 +178,7 @@ def validate(c, f, path, scenario_path, scenario_text):
         c.check(bool(iso.match(as_str(a.get("end_utc", "")))), f"end_utc of a finished run is {a.get('end_utc')!r}")
         c.check(as_str(a.get("start_utc", "")) <= as_str(a.get("end_utc", "")), "end_utc is before start_utc")
         c.check(int(a.get("threads", 0)) >= 1, f"threads is {a.get('threads')!r}")
+        c.check(int(a.get("mpi_ranks", 0)) >= 1, f"mpi_ranks is {a.get('mpi_ranks')!r}")
         c.check(float(a.get("wall_seconds", -1)) > 0, f"wall_seconds is {a.get('wall_seconds')!r}")
         c.check(" run " in f" {as_str(a.get('command_line', ''))} ", f"command_line is {a.get('command_line')!r}")
         commit = as_str(a.get("git_commit", ""))

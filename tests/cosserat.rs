@@ -1,4 +1,4 @@
-//! The `cosserat` rotation mode (physics.md §3d, §4.3–4.5): its two limits and the
+//! The `cosserat` rotation mode (docs/theory.md §3d, §4.3–4.5): its two limits and the
 //! longitudinal micro-rotation waves against the exact lattice dispersion and the
 //! micropolar cutoff ω0 and speed c4.
 
@@ -206,7 +206,7 @@ fn longitudinal_rotation_frequency(
     ((num / den).sqrt() / dt, max_v)
 }
 
-/// physics.md §4.5, longitudinal rotation along [100] of the sc lattice:
+/// docs/theory.md §4.5, longitudinal rotation along [100] of the sc lattice:
 /// J ω² = 4 α d³ + 2 k_t (1 − cos kd), k_t = c_t S r = c_t d³ (α = G in mode b).
 fn exact_longitudinal(alpha: f64, s: f64) -> f64 {
     let m = steel();
@@ -220,7 +220,8 @@ fn longitudinal_rotation_wave_matches_the_micropolar_dispersion() {
     let m = steel();
     let g = m.shear_modulus;
     let n = 24;
-    // Micropolar constants of the sc lattice (physics.md §4.4): J = ρ d²/6 (cube), β + 2γ = c_t d².
+    // Micropolar constants of the sc lattice (docs/theory.md §4.4): J = ρ d²/6 (cube),
+    // β + 2γ = c_t d².
     let j_density = m.density * D * D / 6.0;
     let c4 = (g * D * D / j_density).sqrt();
     for (mode, alpha) in [

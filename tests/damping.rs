@@ -1,4 +1,4 @@
-//! Damping for quasi-static tests (physics.md §7.3): pair viscosity conserves momentum and
+//! Damping for quasi-static tests (docs/theory.md §7.3): pair viscosity conserves momentum and
 //! angular momentum exactly and leaves rigid motion undamped; every damping drains the
 //! energy of an agitated free block; without damping nothing changes (tests/golden_undamped.rs).
 

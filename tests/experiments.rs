@@ -1,4 +1,4 @@
-//! Loading experiments against theory (physics.md §6): the scenarios simple_shear*.toml and
+//! Loading experiments against theory (docs/theory.md §6): the scenarios simple_shear*.toml and
 //! uniaxial_{tension,compression}.toml run through the `mdca` binary (reduced sizes via
 //! `--set`), their loading diagrams are read from the HDF5 output and the slopes after the
 //! ramp are compared with G, 2G, E and ν of the paper's steel.
@@ -15,7 +15,7 @@ use cli_common::*;
 use record::{Claim, record};
 use std::path::Path;
 
-// The paper's steel of the scenarios (physics.md §6): ρ, vp, vs, and the moduli from them.
+// The paper's steel of the scenarios (docs/theory.md §6): ρ, vp, vs, and the moduli from them.
 const RHO: f64 = 7800.0;
 const VP: f64 = 5950.0;
 const VS: f64 = 3190.0;
@@ -306,7 +306,7 @@ fn check_shear_with_rotation(name: &str, base: usize) {
         );
     }
     // Rotation: u_x = γ z has the spin θ_y = ½(∂u_x/∂z − ∂u_z/∂x) = +γ/2 (the mirror image of
-    // physics.md §3b, u_x = γ y → θ_z = −γ/2). In the middle half of the taller column the
+    // docs/theory.md §3b, u_x = γ y → θ_z = −γ/2). In the middle half of the taller column the
     // automata rotate by half the local shear: measured 0.99992 (cubic, 24 layers), 0.99997
     // (FCC, 32); in the 12-layer (16 FCC) column the middle half begins three layers from the
     // grip and still sees the tail of the rotational boundary layer: 0.9936 (0.9968), hence

@@ -128,7 +128,7 @@ fn momentum_and_angular_momentum_are_conserved() {
 
 #[test]
 fn the_papers_averaged_law_does_not_conserve_angular_momentum() {
-    // physics.md §3c: the paper's law discards the moments of the tangential forces, so L
+    // docs/theory.md §3c: the paper's law discards the moments of the tangential forces, so L
     // is only approximate. This guards against a test above that could not fail. (The
     // paper's cosserat law keeps the moments of mode b and conserves L.)
     for m in [RotationMode::Averaged] {
@@ -152,7 +152,7 @@ fn the_papers_averaged_law_does_not_conserve_angular_momentum() {
 
 #[test]
 fn energy_drift_of_an_undamped_free_block() {
-    // physics.md §7.2: no energy drift over 10^4 steps at Δt = 0.2 d/vp. Random velocities
+    // docs/theory.md §7.2: no energy drift over 10^4 steps at Δt = 0.2 d/vp. Random velocities
     // excite every lattice mode, and velocity Verlet's energy at full steps oscillates about
     // the conserved shadow energy by B = (Δt²/8)(Σ|F|²/m + Σ|M|²/J) (2–3 % of E0 here), so
     // the test follows the shadow energy E − B. What E − B leaves of the modified energy

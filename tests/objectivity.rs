@@ -3,7 +3,7 @@
 //! σ1 = R σ0 Rᵀ, in every mode with rotation, Cosserat at 0 < α_c < G included
 //! (common::rotation uses α_c = G/4). Mode `none` is the negative control: its tangential
 //! law follows the relative translation only, so the rotation adds a stress of order
-//! 2G·angle (physics.md §2.6).
+//! 2G·angle (docs/theory.md §2.6).
 //!
 //! Error budget: the positions are set exactly (R(t) applied to the pre-strained
 //! configuration) and the normal stress is secant (exact). The tangential increment of a

@@ -1,4 +1,5 @@
-//! The fast kernels against the plain reference implementation of physics.md.
+//! The fast kernels against the plain reference implementation of the pair law of
+//! docs/theory.md (src/interaction/reference.rs).
 
 mod common;
 

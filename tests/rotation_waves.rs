@@ -1,4 +1,4 @@
-//! The paper's rotation waves (Fig. 2; physics.md §3d, §4.3) through the `mdca` binary:
+//! The paper's rotation waves (Fig. 2; docs/theory.md §3d, §4.3) through the `mdca` binary:
 //! scenarios/rotation_wave_plane.toml against the exact lattice chain and the micropolar
 //! speed c4, and the sign behaviour of the plane and the spherical (point-source) waves.
 //! Needs python3 with h5py and numpy, like tests/cli.rs.

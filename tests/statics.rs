@@ -1,4 +1,4 @@
-//! Homogeneous deformations against continuum theory (physics.md §2.2, §2.6, §3, §6):
+//! Homogeneous deformations against continuum theory (docs/theory.md §2.2, §2.6, §3, §6):
 //! the automaton stress (Love–Weber, §1.8) of interior automata under a kinematically
 //! imposed affine motion. Strains are ~1e-4, so geometric nonlinearity is O(1e-4) relative;
 //! the tolerance 2e-3 leaves a margin of 20 while catching any modulus error above 0.2 %.
@@ -169,7 +169,7 @@ fn hydrostatic_strain_gives_the_bulk_modulus() {
             s,
             &format!("{p:?} hydrostatic"),
         );
-        // The trace identity σm = K εv of physics.md §2.3 holds automaton by automaton.
+        // The trace identity σm = K εv of docs/theory.md §2.3 holds automaton by automaton.
         let i = blk.interior[0];
         assert!(
             (blk.sys.eps_v[i] - ev).abs() < 1e-3 * ev,
@@ -240,7 +240,7 @@ fn simple_shear_slope_is_g_with_rotation_and_2g_without() {
 
 #[test]
 fn rotation_by_half_the_shear_angle_is_the_equilibrium() {
-    // physics.md §3b: rotational balance in simple shear gives θ = −γ/2. With that spin the
+    // docs/theory.md §3b: rotational balance in simple shear gives θ = −γ/2. With that spin the
     // interior moments vanish; without any rotation they do not (so this test can fail).
     let g = steel().shear_modulus;
     for p in [Packing::Cubic, Packing::Fcc] {
@@ -272,7 +272,7 @@ fn rotation_by_half_the_shear_angle_is_the_equilibrium() {
 
 #[test]
 fn rigid_rotation_is_stress_free_except_without_rotation() {
-    // Objectivity (physics.md §1.6): a rigid rotation by 0.05 rad leaves no stress in modes
+    // Objectivity (docs/theory.md §1.6): a rigid rotation by 0.05 rad leaves no stress in modes
     // with rotation; without rotation it produces the spurious stress 2G·angle (§2.6).
     let g = steel().shear_modulus;
     let angle = 0.05;
@@ -331,7 +331,8 @@ fn rigid_rotation_is_stress_free_except_without_rotation() {
 
 #[test]
 fn tau_points_along_the_motion_of_j_relative_to_i() {
-    // physics.md §1.6 sign test: translate j by +t ⊥ n relative to i; the shear force on i is along +t.
+    // docs/theory.md §1.6 sign test: translate j by +t ⊥ n relative to i; the shear force on i
+    // is along +t.
     let mut sys = system(
         Packing::Cubic,
         RotationMode::None,
@@ -368,7 +369,7 @@ fn tau_points_along_the_motion_of_j_relative_to_i() {
 #[test]
 fn cosserat_simple_shear_carries_the_skew_stress_of_the_relative_rotation() {
     // u_x = γ y in mode cosserat (α_c = G/4). Micropolar theory with μ = G, α = α_c
-    // (physics.md §4.4), σ = 2μ ε + 2α (skew ∇u − φ): with the micro-rotation φ held at 0
+    // (docs/theory.md §4.4), σ = 2μ ε + 2α (skew ∇u − φ): with the micro-rotation φ held at 0
     // while the macro-rotation is Ω = −γ/2, σ^{yx} = (G + α_c) γ and σ^{xy} = (G − α_c) γ
     // (face normal first), a skew stress α_c γ from φ − Ω = γ/2; with φ = Ω it is
     // symmetric, G γ.

@@ -1,4 +1,4 @@
-//! Two-dimensional packings (square, hexagonal; physics.md §1.3, §2.5, §2.6, §3c): Voronoi
+//! Two-dimensional packings (square, hexagonal; docs/theory.md §1.3, §2.5, §2.6, §3c): Voronoi
 //! data, homogeneous deformations against plane-strain and plane-stress elasticity, rotation
 //! modes, in-plane kinematics and the invariants of the 3D tests.
 //!
@@ -327,7 +327,7 @@ fn areal_strain_gives_the_2d_bulk_modulus() {
 
 #[test]
 fn simple_shear_slope_is_g_with_rotation_and_2g_without() {
-    // u_x = γ y: without rotation σ_yx = 2Gγ, σ_xy = 0 (physics.md §2.6); with rotation
+    // u_x = γ y: without rotation σ_yx = 2Gγ, σ_xy = 0 (docs/theory.md §2.6); with rotation
     // σ_xy = σ_yx = Gγ (automata turned by −γ/2 about z: imposed in mode independent,
     // computed from the neighbours in mode averaged).
     let g = steel().shear_modulus;
@@ -541,7 +541,7 @@ fn momentum_and_angular_momentum_are_conserved() {
                 assert!(dl < 1e-11 * scale_l, "{p:?} {mode:?}: ΔL = {dl:e}");
             }
         }
-        // The paper's law of the averaged mode discards those moments (physics.md §3c): L
+        // The paper's law of the averaged mode discards those moments (docs/theory.md §3c): L
         // is not exactly conserved, which guards the test above against being vacuous.
         let mut sim = agitated(p, RotationMode::Averaged, 10, FaceTopology::Open, 2.0);
         sim.sys.set_conservative(false);
@@ -560,7 +560,7 @@ fn momentum_and_angular_momentum_are_conserved() {
 
 #[test]
 fn energy_drift_of_an_undamped_2d_block() {
-    // physics.md §7.2: drift < 1 % over 10⁴ steps at Δt = 0.2 d/vp, measured as the change
+    // docs/theory.md §7.2: drift < 1 % over 10⁴ steps at Δt = 0.2 d/vp, measured as the change
     // of the mean over the first and the last 1000 steps (the full-step energy of velocity
     // Verlet oscillates about the shadow energy). Free faces in every mode (10⁵ steps in
     // tests/energy_free.rs).
@@ -679,7 +679,8 @@ fn stability_estimate_counts_2d_neighbours() {
 
 #[test]
 fn fast_kernels_match_the_reference_in_2d() {
-    // The fast kernels against the plain reference of physics.md (src/interaction/reference.rs)
+    // The fast kernels against the plain reference of docs/theory.md
+    // (src/interaction/reference.rs)
     // on 2D blocks with symmetry ghosts at x_min and y_min, in plane strain and plane stress.
     use mdca::interaction::reference;
     let max_len = |v: &[DVec3]| v.iter().map(|x| x.length()).fold(0.0, f64::max);

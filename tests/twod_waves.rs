@@ -1,4 +1,4 @@
-//! Plane waves in the 2D packings (physics.md §1.3, §2.5, §2.6, §4.5, §7.2): exact lattice
+//! Plane waves in the 2D packings (docs/theory.md §1.3, §2.5, §2.6, §4.5, §7.2): exact lattice
 //! dispersion, long-wave speeds in every direction, the stability bound against the exact
 //! highest frequency, and simulated plane-wave speeds.
 //!
@@ -35,7 +35,7 @@
 //!   long wave ω² → (K_uu − |K_uθ|²/K_θθ)/m = Gk²/ρ in both (vs).
 //!
 //! So without rotation the hexagonal packing carries S at √2·vs along y exactly as the
-//! homogenised medium σ = λ tr(∇u)𝟙 + 2G(∇u)ᵀ of physics.md §2.6 predicts; the long-wave
+//! homogenised medium σ = λ tr(∇u)𝟙 + 2G(∇u)ᵀ of docs/theory.md §2.6 predicts; the long-wave
 //! test checks that in every direction (the second-order fabric of both packings is
 //! isotropic, so both are isotropic in the long-wave limit, with and without rotation).
 
@@ -157,7 +157,7 @@ impl Mul<f64> for C {
 }
 
 // ---------------------------------------------------------------------------------------
-// Exact linearised Bloch analysis of the 2D pair law (written from physics.md §1.4–1.7,
+// Exact linearised Bloch analysis of the 2D pair law (written from docs/theory.md §1.4–1.7,
 // §2.4–2.5, §3, independently of the simulator): DOF (u_x, u_y, θ_z) per automaton.
 
 struct Bloch2 {
@@ -502,7 +502,7 @@ fn closed_forms_along_y() {
 #[test]
 fn long_wave_speeds_are_isotropic() {
     // ka = 1e-3 in 12 directions: P at vp (plane strain) or √((λ*+2G)/ρ) (plane stress);
-    // S at vs with rotation, at √2·vs without (physics.md §2.6), for both packings.
+    // S at vs with rotation, at √2·vs without (docs/theory.md §2.6), for both packings.
     let m = steel();
     let (g, rho) = (m.shear_modulus, m.density);
     for packing in [Packing::Square, Packing::Hexagonal] {
@@ -1036,7 +1036,7 @@ fn s_wave_square_averaged_conservative() {
     ));
 }
 
-/// The paper's 2D close packing without rotation: S at √2·vs (physics.md §2.6).
+/// The paper's 2D close packing without rotation: S at √2·vs (docs/theory.md §2.6).
 #[test]
 fn s_wave_hexagonal_without_rotation_is_root2_vs() {
     let vs = steel().vs();

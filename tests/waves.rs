@@ -1,4 +1,4 @@
-//! Plane-wave speeds of the MCA compared with theory (physics.md §2.6, §4.5, §7).
+//! Plane-wave speeds of the MCA compared with theory (docs/theory.md §2.6, §4.5, §7).
 //!
 //! Set-up of every simulation test: a steel bar along z, periodic in x and y (so that a
 //! uniformly driven face launches an exact plane wave: every (001) layer moves as a rigid
@@ -18,13 +18,13 @@
 //! printed as `c_lat(rx)`, computed with the spectrum recorded at the first receiver).
 //! `v_g(k)` is the exact group velocity of the lattice *and* of the velocity-Verlet
 //! integrator: the central-difference scheme maps the lattice frequency ω_lat(k) to
-//! `ω(k) = (2/Δt) asin(ω_lat Δt/2)` (physics.md §7.1). At Δt = 0.2 d/vp this moves c_lat by
+//! `ω(k) = (2/Δt) asin(ω_lat Δt/2)` (docs/theory.md §7.1). At Δt = 0.2 d/vp this moves c_lat by
 //! ≈ 2 % of its lattice dispersion correction; `c_lat(space)` without it is printed too.
 //!
 //! The lattice dispersion ω_lat(k) along [001] comes from an exact linearised Bloch analysis
-//! of the pair law of physics.md §1.4–§1.7, §2.4, §3 (`BlochModel`, written independently of
-//! the simulator). For simple cubic (s = k d) it reproduces the closed forms of physics.md
-//! §4.5 (checked in `bloch_analysis_reproduces_physics_md_4_5`):
+//! of the pair law of docs/theory.md §1.4–§1.7, §2.4, §3 (`BlochModel`, written independently of
+//! the simulator). For simple cubic (s = k d) it reproduces the closed forms of
+//! docs/theory.md §4.5 (checked in `bloch_analysis_reproduces_theory_4_5`):
 //!
 //! * P, EV form:               ρω²d² = 4G(1 − cos s) + λ sin² s           (all rotation modes)
 //! * S, no rotation:           ρω²d² = 4G(1 − cos s)
@@ -97,7 +97,7 @@ use std::time::Instant;
 
 /// Automaton size d (m).
 const D: f64 = 2.5e-3;
-/// Time step in units of d/vp (physics.md §0.5, §7.2).
+/// Time step in units of d/vp (docs/theory.md §0.5, §7.2).
 const COURANT: f64 = 0.2;
 /// Drive amplitude (m/s): strain ~ v0/c ≈ 2e-7, linear.
 const V0: f64 = 1e-3;
@@ -260,7 +260,7 @@ impl Mul<f64> for CV {
 // ---------------------------------------------------------------------------------------
 // Exact linearised Bloch analysis of the pair law (independent of the simulator's code).
 
-/// The linearised MCA law of identical automata on a perfect lattice (physics.md §1.4–1.7,
+/// The linearised MCA law of identical automata on a perfect lattice (docs/theory.md §1.4–1.7,
 /// §2.4 EV form, §3 modes a–c), for Bloch waves `u_j = U e^{ik·R_j}`, `θ_j = Θ e^{ik·R_j}`.
 struct BlochModel {
     /// Neighbour vectors r (|r| = d).
@@ -274,10 +274,10 @@ struct BlochModel {
     lambda: f64,
     c_t: f64,
     c_b: f64,
-    /// Cosserat couple modulus α_c (physics.md §3d).
+    /// Cosserat couple modulus α_c (docs/theory.md §3d).
     alpha: f64,
     mode: RotationMode,
-    /// A⁻¹ with A = Σ (r²𝟙 − r⊗r) (physics.md §3c).
+    /// A⁻¹ with A = Σ (r²𝟙 − r⊗r) (docs/theory.md §3c).
     a_inv: DMat3,
     /// The share of the G part of τ whose moment acts back through Ω (the gradient of the
     /// shear energy; 0 for the paper's law): 1 averaged, 1 − α_c/G cosserat.
@@ -351,9 +351,9 @@ impl BlochModel {
         let (d, s, g, lam) = (self.d, self.area, self.g, self.lambda);
         let q = 0.5 * d;
         let phases: Vec<C> = self.neighbours.iter().map(|r| C::cis(k.dot(*r))).collect();
-        // εv_0 = (1/V) Σ_j q S ε_0j  (physics.md §2.4); εv_j = p_j εv_0.
+        // εv_0 = (1/V) Σ_j q S ε_0j  (docs/theory.md §2.4); εv_j = p_j εv_0.
         let mut ev = C::default();
-        // Σ_j r × (u_j − u_0) for the averaged rotation Ω_0 (physics.md §3c).
+        // Σ_j r × (u_j − u_0) for the averaged rotation Ω_0 (docs/theory.md §3c).
         let mut ang = CV::ZERO;
         for (r, &p) in self.neighbours.iter().zip(&phases) {
             let du = u.scale(p - C::ONE);
@@ -909,7 +909,7 @@ fn fcc(name: &'static str, mode: RotationMode, wave: Wave, c: f64, pulse_layers:
 // Tests.
 
 #[test]
-fn bloch_analysis_reproduces_physics_md_4_5() {
+fn bloch_analysis_reproduces_theory_4_5() {
     let m = steel();
     let (g, lam, rho) = (m.shear_modulus, m.lambda(), m.density);
     let d = D;
@@ -918,7 +918,7 @@ fn bloch_analysis_reproduces_physics_md_4_5() {
         RotationMode::Independent,
         RotationMode::Averaged,
     ] {
-        // physics.md §4.5 is the paper's force law of the averaged mode.
+        // docs/theory.md §4.5 is the paper's force law of the averaged mode.
         let mut rot = rotation(Packing::Cubic, mode);
         rot.conservative = false;
         let model = BlochModel::new(Packing::Cubic, d, m, rot);
@@ -934,7 +934,7 @@ fn bloch_analysis_reproduces_physics_md_4_5() {
                     g * (4.0 * (1.0 - s.cos()) - 0.5 * (1.0 - (2.0 * s).cos()))
                 }
                 RotationMode::Independent => {
-                    // physics.md §4.5, 2×2 Hermitian problem (S = d², q = d/2, m = ρd³,
+                    // docs/theory.md §4.5, 2×2 Hermitian problem (S = d², q = d/2, m = ρd³,
                     // J = m d²/6, k_b = c_b S d).
                     let (area, q, mass) = (d * d, 0.5 * d, rho * d * d * d);
                     let j = mass * d * d / 6.0;
@@ -1117,7 +1117,7 @@ fn p_wave_cubic_averaged_rotation() {
     ));
 }
 
-/// The paper's claim (physics.md §2.6): without rotation the S wave travels at √2·vs.
+/// The paper's claim (docs/theory.md §2.6): without rotation the S wave travels at √2·vs.
 #[test]
 fn s_wave_without_rotation_is_root2_vs() {
     let vs = steel().vs();
@@ -1231,7 +1231,7 @@ fn s_wave_cubic_cosserat() {
 
 #[test]
 fn cosserat_bloch_branches_against_the_micropolar_theory() {
-    // physics.md §4.3–4.4 for the sc lattice along [100]: μ = G, α = α_c, J = ρd²/6,
+    // docs/theory.md §4.3–4.4 for the sc lattice along [100]: μ = G, α = α_c, J = ρd²/6,
     // γ + ε = c_b d² − α_c d²/2 (lattice correction of the tangential coupling).
     let m = steel();
     let (g, rho, d) = (m.shear_modulus, m.density, D);

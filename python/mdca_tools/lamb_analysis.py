@@ -1,4 +1,4 @@
-"""Measure the wave field of an mdca Lamb run (physics.md 5) against theory.
+"""Measure the wave field of an mdca Lamb run (docs/theory.md §5) against theory.
 
     python3 -m mdca_tools.lamb_analysis FILE.h5 [--frame -1] [--json out.json] [--plot out.png]
 

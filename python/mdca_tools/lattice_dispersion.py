@@ -1,4 +1,4 @@
-"""Bloch-wave dispersion of the simple-cubic MCA lattice (physics.md 2.4, 3, 4.5)
+"""Bloch-wave dispersion of the simple-cubic MCA lattice (docs/theory.md §2.4, §3, §4.5)
 and the lattice-dispersed shape of a pulse, for deriving test tolerances.
 
 Linearised interior law for identical automata (spacing d, S = d^2, q = d/2,
@@ -30,7 +30,7 @@ def sc_stiffness(k, d, G, lam, mode, c_t=None, c_b=None, conservative=True):
     rotations for independent) so that w^2 m U = (K x)_U, w^2 J Th = (K x)_Th.
     averaged: `conservative` adds the Omega-reaction of mdca's default law (the
     gradient of the shear energy through Omega, docs/physics-notes.md); False is
-    the paper's law of physics.md 4.5."""
+    the paper's law of docs/theory.md §4.5."""
     c_t = G if c_t is None else c_t
     c_b = G if c_b is None else c_b
     S = d * d

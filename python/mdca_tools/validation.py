@@ -29,7 +29,7 @@ from .lamb import lamb_sine_dome_surface_w
 from .lamb_analysis import LambRun, _jsonable, _text, analyse, fit_peak
 from .rayleigh import rayleigh_speed
 
-# paper steel (physics.md 6)
+# paper steel (docs/theory.md §6)
 RHO, VP, VS = 7800.0, 5950.0, 3190.0
 G = RHO * VS**2
 M = RHO * VP**2
@@ -49,7 +49,7 @@ LOADING = [
     ("uniaxial_strain", "uniaxial strain: slope λ+2G", "λ+2G", M),
 ]
 
-# sc, cube inertia J = m d^2/6, c_t = G (physics.md 4.5): J w^2 = 4 G d^3 + 2 k_t (1 - cos s)
+# sc, cube inertia J = m d^2/6, c_t = G (docs/theory.md §4.5): J w^2 = 4 G d^3 + 2 k_t (1 - cos s)
 C4_SC = math.sqrt(6.0) * VS
 
 def _h5py():

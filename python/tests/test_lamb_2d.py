@@ -1,6 +1,6 @@
 """The paper's 2D Lamb runs (scenarios/lamb_2d_hex*.toml, full size: 11,500 automata, 40 us,
 about 2 s each) checked against theory: the S pulse on the 45° ray travels at vs with an own
-rotation and at √2·vs without (physics.md 2.6), measured as in docs/validation.md
+rotation and at √2·vs without (docs/theory.md §2.6), measured as in docs/validation.md
 (mdca_tools.validation.lamb2d_s_peak: the peak of √R u_T, with the line-source pulse delay t*).
 
 Tolerance 2 %: a bound, not derived. The 2D close packing's S-branch dispersion at the pulse

@@ -1,4 +1,4 @@
-"""Reduced Lamb problem (physics.md 5) run through mdca and compared with theory.
+"""Reduced Lamb problem (docs/theory.md §5) run through mdca and compared with theory.
 
 A quarter block of 56^3 cubic automata (d = 2.5 mm, 0.14 m) with the paper's load
 (10 kN full-space vertical force, 5 us sine dome) run to t = 20 us, so that the P
@@ -16,7 +16,7 @@ mdca_tools.lamb_analysis computes):
   effects of the same size, so the prediction models both instead of widening
   the tolerance: the near field (exact half-space axis solution,
   mdca_tools.lamb_axis: -2.4 mm; near-field/P ratio ~ 2 vp T/(pi R) = 0.18) and
-  the lattice dispersion of the sc P branch at the pulse scale (physics.md 4.5:
+  the lattice dispersion of the sc P branch at the pulse scale (docs/theory.md §4.5:
   the 29.8 mm pulse is 12 d, c/vp = 0.975 at kd = 0.52), applied to the load
   history on its way along the axis (a further -1.6 mm; the two interact, the
   sum of the separate shifts would be -4.9 mm, 0.9 mm too far). The 1-D model
@@ -61,11 +61,11 @@ mdca_tools.lamb_analysis computes):
   the band where the prediction is within 10 % of its maximum (10 % shape
   error moves the maximum anywhere in there).
 * No rotation: the long-wave limit is rho u'' = 2G lap u + lambda grad div u
-  (physics.md 2.6), S at sqrt 2 vs, same S tolerance rule. Its free surface
+  (docs/theory.md §2.6), S at sqrt 2 vs, same S tolerance rule. Its free surface
   (traction 2G du_x/dz) has no Rayleigh wave: the secular equation reduces to
   X^2 - 3X + 3 - kappa = 0 (X = c^2/2vs^2, kappa = 2vs^2/vp^2 = 0.575), whose
   discriminant 4 kappa - 3 < 0. So on the support of the exact Rayleigh pulse
-  only body waves remain, a few per cent of the Rayleigh pulse (physics.md 5.4):
+  only body waves remain, a few per cent of the Rayleigh pulse (docs/theory.md §5.4):
   below 10 % of the exact peak, and the trace explains < 20 % of the exact
   trace's energy (RMS difference >= 0.9 RMS of the exact trace).
 """

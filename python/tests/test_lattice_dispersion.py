@@ -1,4 +1,4 @@
-"""Tests for mdca_tools.lattice_dispersion against physics.md 4.5 and basic limits."""
+"""Tests for mdca_tools.lattice_dispersion against docs/theory.md §4.5 and basic limits."""
 
 import math
 
@@ -22,14 +22,14 @@ def speed(direction, pol, mode, s=S, **kw):
 
 
 def test_physics_table_4_5():
-    # P, EV form (physics.md 4.5 text) and the S columns of its table
+    # P, EV form (docs/theory.md §4.5 text) and the S columns of its table
     p = [0.9962, 0.9748, 0.9141, 0.7989, 0.4827]
     assert np.allclose(speed([1, 0, 0], [1, 0, 0], "independent") / VP, p, atol=6e-5)
     table = {"none": [1.4119, 1.3983, 1.3583, 1.2732, 0.9003],
              "averaged": [1.0033, 1.0209, 1.0615, 1.1027, 0.9003],
              "independent": [1.0049, 1.0301, 1.0816, 1.1222, 0.9003]}
     for mode, ref in table.items():
-        # physics.md 4.5 is the paper's law of the averaged mode
+        # docs/theory.md §4.5 is the paper's law of the averaged mode
         kw = {"conservative": False} if mode == "averaged" else {}
         assert np.allclose(speed([1, 0, 0], [0, 1, 0], mode, **kw) / VS, ref, atol=6e-5), mode
 
@@ -65,7 +65,7 @@ def test_long_waves_and_no_rotation_speed():
     s = np.array([1e-3])
     assert abs(speed([1, 0, 1], [1, 0, -1], "independent", s)[0] / VS - 1) < 1e-5
     assert abs(speed([1, 1, 1], [1, 1, 1], "independent", s)[0] / VP - 1) < 1e-5
-    # without rotation the S speed is sqrt 2 vs in every direction (physics.md 2.6)
+    # without rotation the S speed is sqrt 2 vs in every direction (docs/theory.md §2.6)
     for n, pol in (([1, 0, 0], [0, 0, 1]), ([1, 0, 1], [1, 0, -1]), ([1, 1, 0], [0, 0, 1])):
         assert abs(speed(n, pol, "none", s)[0] / (math.sqrt(2) * VS) - 1) < 1e-5
 

@@ -489,7 +489,40 @@ impl Decomposed {
             code = 128 + stop.signal().unwrap_or(15) as u8;
         }
         self.send(Gather::Full);
+        self.traffic_summary();
         code
+    }
+
+    /// On every rank after the run: the halo bytes of all ranks per step, and the largest
+    /// share of a rank's step time spent in the halo messages (the line, on rank 0).
+    fn traffic_summary(&self) -> Option<String> {
+        let world = SimpleCommunicator::world();
+        let Halo::Mpi(halo) = &self.local.sys.halo else {
+            return None;
+        };
+        let (bytes, _, wait) = halo.traffic();
+        let steps = self.local.step.max(1);
+        let step_seconds = self.local.counters.total().as_secs_f64().max(1e-12);
+        let share = wait / step_seconds;
+        let mut all_bytes = 0u64;
+        let mut max_share = 0.0f64;
+        let sum = mpi::collective::SystemOperation::sum();
+        world.all_reduce_into(&bytes, &mut all_bytes, sum);
+        world.all_reduce_into(
+            &share,
+            &mut max_share,
+            mpi::collective::SystemOperation::max(),
+        );
+        (self.rank == 0).then(|| {
+            format!(
+                "decomposition: {} ranks, {} halo automata on rank 0, halo {:.1} kB per step \
+                 over all ranks, at most {:.1} % of a rank's step time in the halo messages",
+                self.lists.len(),
+                self.local.sys.n_real - self.lists[0].reals.0.len(),
+                all_bytes as f64 / steps as f64 / 1e3,
+                100.0 * max_share
+            )
+        })
     }
 }
 
@@ -533,5 +566,9 @@ impl crate::run::Engine for Decomposed {
 
     fn checkpoints(&self) -> bool {
         false
+    }
+
+    fn summary(&mut self) -> Option<String> {
+        self.traffic_summary()
     }
 }

@@ -1,4 +1,4 @@
-//! `mca_elastic`: the many-body elastic MCA law (physics.md §1.4–1.8, §2.4, §3).
+//! `mca_elastic`: the many-body elastic MCA law (docs/theory.md §1.4–1.8, §2.4, §3).
 //!
 //! * Normal specific force, explicit volumetric-strain form (no lagged mean stress):
 //!   `σ_ij = 2G ε_ij + λ (εv_i + εv_j)/2`, `ε_ij = (r_ij − r0)/r0`,
@@ -9,7 +9,7 @@
 //!   τ rotated with the pair axis and by the mean spin before the increment is added.
 //! * Relative-rotation moment (independent mode): `K_ij = −S r [c_t P_n + c_b (𝟙 − P_n)] Δφ`,
 //!   `Δφ = ∫ (ω_i − ω_j) dt`, rotated like τ.
-//! * Cosserat (physics.md §3d): ω̃ = Ω (the averaged macro-rotation) in Δl, plus the couple
+//! * Cosserat (docs/theory.md §3d): ω̃ = Ω (the averaged macro-rotation) in Δl, plus the couple
 //!   increment `(2α_c/r) Δl_c`, `Δl_c = −(r/2)[(φ̇_i − Ω_i) + (φ̇_j − Ω_j)] Δt × n`; φ̇ (the own
 //!   DOF in `omega`) drives Δφ and the Euler equation as in mode (b). α_c = G is mode (b).
 //! * Force on i `F_ij = S (σ n + τ)`; moments `M_i = q_ij n × F + K`, `M_j = q_ji n × F − K`.
@@ -86,7 +86,7 @@ pub fn bond_force<const OWN: bool>(
     (force, arm, k)
 }
 
-/// Elastic energy stored in one bond: normal, shear and relative rotation (physics.md §2.4).
+/// Elastic energy stored in one bond: normal, shear and relative rotation (docs/theory.md §2.4).
 #[inline]
 pub fn bond_energy(
     p: &ElasticParams,

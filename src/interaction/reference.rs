@@ -1,5 +1,5 @@
 //! A plain, serial reference implementation of the `mca_elastic` passes B and C, written
-//! straight from physics.md (§1.4–1.7, §3) with no algebraic shortcuts: Rodrigues rotation
+//! straight from docs/theory.md (§1.4–1.7, §3) with no algebraic shortcuts: Rodrigues rotation
 //! of the stored vectors, explicit normals, per-bond forces scattered to both ends. The
 //! fast kernels are tested against it (tests/reference.rs).
 
@@ -45,7 +45,7 @@ pub fn update_bonds(sys: &mut System, dt: f64) {
             RotationMode::Cosserat => (sys.omega_macro.get(i), sys.omega_macro.get(j)),
             _ => (sys.omega.get(i), sys.omega.get(j)),
         };
-        // Pair-axis rate ω_ij = n × (v_j − v_i)/r and the contact-point slip (physics.md §1.4).
+        // Pair-axis rate ω_ij = n × (v_j − v_i)/r and the contact-point slip (docs/theory.md §1.4).
         let w_pair = n_mid.cross(dv) / r_mid.length();
         let dl = ((w_pair - wi) * q_i + (w_pair - wj) * q_j).cross(n_mid) * dt;
         let mut spin = 0.5 * (wi + wj).dot(n_mid) * dt;
@@ -59,8 +59,8 @@ pub fn update_bonds(sys: &mut System, dt: f64) {
         t += dl / (q_i / (2.0 * g) + q_j / (2.0 * g));
         let alpha = sys.rotation.alpha_c;
         if cosserat && alpha > 0.0 {
-            // Couple part, physics.md §3d: [q_ij(Ω_i − φ̇_i) + q_ji(Ω_j − φ̇_j)] × n Δt over the
-            // series compliance q_ij/(2α) + q_ji/(2α), stored apart (its own energy).
+            // Couple part, docs/theory.md §3d: [q_ij(Ω_i − φ̇_i) + q_ji(Ω_j − φ̇_j)] × n Δt over
+            // the series compliance q_ij/(2α) + q_ji/(2α), stored apart (its own energy).
             let dl_c =
                 ((wi - sys.omega.get(i)) * q_i + (wj - sys.omega.get(j)) * q_j).cross(n_mid) * dt;
             let mut c = rodrigues(rotate_between(sys.tau_couple.get(b), n_old, n), n, spin);

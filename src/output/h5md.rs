@@ -642,6 +642,11 @@ impl State {
             .create("threads")?
             .write_scalar(&(p.threads as i64))?;
         provenance
+            .new_attr::<i64>()
+            .shape(())
+            .create("mpi_ranks")?
+            .write_scalar(&(p.ranks as i64))?;
+        provenance
             .new_attr::<f64>()
             .shape(())
             .create("wall_seconds")?

@@ -157,7 +157,7 @@ impl<'de> Deserialize<'de> for ProbeSpec {
 #[derive(Debug)]
 pub enum DampingSpec {
     None,
-    /// Pair viscosity with damping ratios ξ (physics.md §7.3).
+    /// Pair viscosity with damping ratios ξ (docs/theory.md §7.3).
     Pair {
         /// ξ for every part not given separately.
         ratio: Option<f64>,
