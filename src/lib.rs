@@ -1,8 +1,8 @@
 // Axis loops (for a in 0..3) index several arrays at once; iterators would obscure them.
 #![allow(clippy::needless_range_loop)]
 
-//! mdca: the movable cellular automaton (MCA) method for waves, deformation and fracture
-//! in solids. The engine is a library over flat arrays; the `mdca` binary is a thin CLI.
+//! mdca: the movable cellular automaton (MCA) method for waves and deformation in solids.
+//! The engine is a library over flat arrays; the `mdca` binary is a thin CLI.
 
 pub mod bench;
 pub mod boundary;

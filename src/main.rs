@@ -570,6 +570,14 @@ fn run_prepared(
     }
     let target = target.transpose()?;
     let built = setup.build().map_err(|e| bad(&text, scenario, e))?;
+    // Every rank knows the count: all refuse alike, before rank 0 would say go.
+    if ranks::decomposed() && built.sim.sys.n_real < ranks::count() {
+        return Err(Failure::BadInput(format!(
+            "{} MPI ranks for {} automata: each rank needs at least one automaton",
+            ranks::count(),
+            built.sim.sys.n_real
+        )));
+    }
     if ranks::decomposed() && !decomposed_go(true) {
         // Rank 0 could not prepare the output and said why.
         return Ok(ExitCode::from(2));
