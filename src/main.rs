@@ -711,6 +711,16 @@ fn run_prepared(
             );
             ExitCode::from(1)
         }
+        Outcome::Interrupted(signal) if report.checkpoint.is_none() => {
+            // A decomposed run writes no checkpoint yet.
+            warn!(
+                "mdca: interrupted by {}; the {} frames written so far are kept in {}; no checkpoint was written",
+                signal.map_or_else(|| "a request".into(), run::signal_name),
+                report.frames,
+                file.display(),
+            );
+            interrupted_code(signal)
+        }
         Outcome::Interrupted(signal) => {
             let at = report.checkpoint.as_ref().map_or(0, |c| c.1);
             warn!(

@@ -357,11 +357,15 @@ pub fn execute(
         Outcome::Interrupted(signal) => (
             "interrupted",
             format!(
-                "stopped by {} at step {} (t = {:e} s); checkpoint {}",
+                "stopped by {} at step {} (t = {:e} s); {}",
                 signal.map_or_else(|| "a request".to_string(), signal_name),
                 sim.step,
                 sim.time,
-                checkpoints.plan.file.display()
+                if last_checkpoint.is_some() {
+                    format!("checkpoint {}", checkpoints.plan.file.display())
+                } else {
+                    "no checkpoint".to_string()
+                }
             ),
         ),
     };
