@@ -4,7 +4,6 @@
 
 use super::{Halo, Subdomain};
 use crate::integrator::Simulation;
-use crate::soa::Soa3;
 use crate::system::System;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
@@ -172,33 +171,23 @@ fn lists(global: &System, subs: &[Subdomain], sampled: &[u32]) -> Vec<Lists> {
         .collect()
 }
 
-fn flat3(v: &Soa3) -> [&[f64]; 3] {
-    [&v.x, &v.y, &v.z]
-}
-
-/// The per-automaton arrays that the output reads, real slots (theta, force and moment
-/// exist for reals only).
-fn real_arrays(s: &System) -> Vec<&[f64]> {
+/// The per-automaton arrays that the output reads: those of every slot, then (`reals`) θ,
+/// the force and the moment, which exist for real automata only; εv last.
+fn automaton_arrays(s: &System, reals: bool) -> Vec<&[f64]> {
+    let mut v = vec![&s.pos, &s.vel, &s.omega, &s.omega_macro, &s.reaction];
+    if reals {
+        v.extend([&s.theta, &s.force, &s.moment]);
+    }
     let mut a: Vec<&[f64]> = Vec::new();
-    for v in [
-        &s.pos,
-        &s.vel,
-        &s.omega,
-        &s.omega_macro,
-        &s.reaction,
-        &s.theta,
-        &s.force,
-        &s.moment,
-    ] {
-        if !v.is_empty() {
-            a.extend(flat3(v));
-        }
+    for x in v.into_iter().filter(|x| !x.is_empty()) {
+        a.extend([&x.x[..], &x.y[..], &x.z[..]]);
     }
     a.push(&s.eps_v);
     a
 }
 
-fn real_arrays_mut(s: &mut System) -> Vec<&mut [f64]> {
+/// `automaton_arrays`, writable, in the same order.
+fn automaton_arrays_mut(s: &mut System, reals: bool) -> Vec<&mut [f64]> {
     let System {
         pos,
         vel,
@@ -211,42 +200,13 @@ fn real_arrays_mut(s: &mut System) -> Vec<&mut [f64]> {
         eps_v,
         ..
     } = s;
-    let mut a: Vec<&mut [f64]> = Vec::new();
-    for v in [pos, vel, omega, omega_macro, reaction, theta, force, moment] {
-        if !v.is_empty() {
-            a.extend([&mut v.x[..], &mut v.y[..], &mut v.z[..]]);
-        }
+    let mut v = vec![pos, vel, omega, omega_macro, reaction];
+    if reals {
+        v.extend([theta, force, moment]);
     }
-    a.push(eps_v);
-    a
-}
-
-fn ghost_arrays(s: &System) -> Vec<&[f64]> {
-    let mut a: Vec<&[f64]> = Vec::new();
-    for v in [&s.pos, &s.vel, &s.omega, &s.omega_macro, &s.reaction] {
-        if !v.is_empty() {
-            a.extend(flat3(v));
-        }
-    }
-    a.push(&s.eps_v);
-    a
-}
-
-fn ghost_arrays_mut(s: &mut System) -> Vec<&mut [f64]> {
-    let System {
-        pos,
-        vel,
-        omega,
-        omega_macro,
-        reaction,
-        eps_v,
-        ..
-    } = s;
     let mut a: Vec<&mut [f64]> = Vec::new();
-    for v in [pos, vel, omega, omega_macro, reaction] {
-        if !v.is_empty() {
-            a.extend([&mut v.x[..], &mut v.y[..], &mut v.z[..]]);
-        }
+    for x in v.into_iter().filter(|x| !x.is_empty()) {
+        a.extend([&mut x.x[..], &mut x.y[..], &mut x.z[..]]);
     }
     a.push(eps_v);
     a
@@ -256,7 +216,7 @@ fn bond_arrays(s: &System) -> Vec<&[f64]> {
     let mut a: Vec<&[f64]> = Vec::new();
     for v in [&s.tau, &s.phi, &s.tau_couple] {
         if !v.is_empty() {
-            a.extend(flat3(v));
+            a.extend([&v.x[..], &v.y[..], &v.z[..]]);
         }
     }
     a
@@ -306,10 +266,10 @@ enum Gather {
 fn pack_gather(local: &System, l: &Lists, what: Gather, out: &mut Vec<f64>) {
     out.clear();
     match what {
-        Gather::Samples => pack(&real_arrays(local), &l.samples.0, out),
+        Gather::Samples => pack(&automaton_arrays(local, true), &l.samples.0, out),
         Gather::Full => {
-            pack(&real_arrays(local), &l.reals.0, out);
-            pack(&ghost_arrays(local), &l.ghosts.0, out);
+            pack(&automaton_arrays(local, true), &l.reals.0, out);
+            pack(&automaton_arrays(local, false), &l.ghosts.0, out);
             pack(&bond_arrays(local), &l.bonds.0, out);
         }
     }
@@ -318,10 +278,25 @@ fn pack_gather(local: &System, l: &Lists, what: Gather, out: &mut Vec<f64>) {
 fn unpack_gather(global: &mut System, l: &Lists, what: Gather, data: &[f64]) {
     let mut at = 0;
     match what {
-        Gather::Samples => unpack(&mut real_arrays_mut(global), &l.samples.1, data, &mut at),
+        Gather::Samples => unpack(
+            &mut automaton_arrays_mut(global, true),
+            &l.samples.1,
+            data,
+            &mut at,
+        ),
         Gather::Full => {
-            unpack(&mut real_arrays_mut(global), &l.reals.1, data, &mut at);
-            unpack(&mut ghost_arrays_mut(global), &l.ghosts.1, data, &mut at);
+            unpack(
+                &mut automaton_arrays_mut(global, true),
+                &l.reals.1,
+                data,
+                &mut at,
+            );
+            unpack(
+                &mut automaton_arrays_mut(global, false),
+                &l.ghosts.1,
+                data,
+                &mut at,
+            );
             unpack(&mut bond_arrays_mut(global), &l.bonds.1, data, &mut at);
         }
     }
@@ -341,6 +316,12 @@ pub struct Decomposed {
     /// Gather the whole state for samples (a sampler reads the stress).
     full_samples: bool,
     buffer: Vec<f64>,
+    /// Rank 0: the rank of every external-work term, in the one-process order (loads, then
+    /// prescribed motions, each in list order), the receive buffers of the other ranks'
+    /// terms and the cursors into them.
+    term_owner: Vec<u32>,
+    terms: Vec<Vec<f64>>,
+    next: Vec<usize>,
     /// Every rank stops before the next step (a signal reached one of them).
     stop: bool,
     /// A signal reached this rank (it goes into the next collective).
@@ -363,7 +344,21 @@ impl Decomposed {
         let lists = lists(&global.sys, &subs, &sampled);
         let mut local = super::local_simulation(global, &subs[rank], MpiHalo::halo(&subs[rank]))?;
         local.record_work_terms = true;
+        let term_owner: Vec<u32> = global
+            .loads
+            .iter()
+            .map(|l| &l.automata)
+            .chain(global.constraints.prescribed.iter().map(|p| &p.automata))
+            .flatten()
+            .map(|&a| super::owner(&parts, a as usize) as u32)
+            .collect();
+        let terms = (0..ranks)
+            .map(|r| vec![0.0; term_owner.iter().filter(|&&o| o as usize == r).count()])
+            .collect();
         Ok(Decomposed {
+            term_owner,
+            terms,
+            next: vec![0; ranks],
             local,
             lists,
             rank,
@@ -423,31 +418,20 @@ impl Decomposed {
     /// one-process run (loads, then prescribed motions, each in list order).
     fn add_work(&mut self, global: &mut Simulation) {
         let world = SimpleCommunicator::world();
-        let mut streams = vec![self.local.work_terms.clone()];
-        for r in 1..self.lists.len() {
-            streams.push(world.process_at_rank(r as i32).receive_vec::<f64>().0);
+        for (r, buf) in self.terms.iter_mut().enumerate().skip(1) {
+            world.process_at_rank(r as i32).receive_into(&mut buf[..]);
         }
-        let owners: Vec<Range<usize>> = self
-            .lists
-            .iter()
-            .map(|l| {
-                let lo = l.reals.1.first().map_or(0, |&g| g as usize);
-                lo..lo + l.reals.1.len()
-            })
-            .collect();
-        let mut next = vec![0usize; streams.len()];
+        self.next.fill(0);
         let mut work = 0.0;
-        let lists = global
-            .loads
-            .iter()
-            .map(|l| &l.automata)
-            .chain(global.constraints.prescribed.iter().map(|p| &p.automata));
-        for list in lists {
-            for &a in list {
-                let r = owners.partition_point(|o| o.end <= a as usize);
-                work += streams[r][next[r]];
-                next[r] += 1;
-            }
+        for &r in &self.term_owner {
+            let r = r as usize;
+            let stream = if r == 0 {
+                &self.local.work_terms
+            } else {
+                &self.terms[r]
+            };
+            work += stream[self.next[r]];
+            self.next[r] += 1;
         }
         global.external_work += work;
     }
