@@ -135,6 +135,13 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Write the XDMF sidecars of an output file again (`run.xdmf`, `run.probes.xdmf`), for
+    /// ParaView and VTK: for a file whose run was killed, or one that was moved or renamed.
+    /// A run writes them itself when it ends and at each checkpoint.
+    Xdmf {
+        /// The H5MD output file.
+        file: PathBuf,
+    },
     /// Measure throughput (automaton-steps/s, bond-steps/s, bytes per automaton, bytes
     /// moved per automaton-step and the share of the memory bound from a STREAM triad
     /// measured in the same run) on periodic steel blocks.
@@ -961,6 +968,14 @@ fn main() -> ExitCode {
             )
         }),
         Command::Check { scenario, set } => cmd_check(&scenario, &set),
+        Command::Xdmf { file } => mdca::output::xdmf::write_for(&file)
+            .map(|written| {
+                for path in written {
+                    say!("wrote {}", path.display());
+                }
+                ExitCode::SUCCESS
+            })
+            .map_err(Failure::BadInput),
         Command::Bench {
             quick,
             threads,

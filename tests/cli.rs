@@ -12,8 +12,9 @@ use std::process::{Command, Output};
 use std::fs;
 use std::path::{Path, PathBuf};
 
+/// The names in `dir`, sorted.
 fn entries(dir: &Path) -> Vec<String> {
-    fs::read_dir(dir)
+    let mut names: Vec<String> = fs::read_dir(dir)
         .expect("read temp dir")
         .map(|e| {
             e.expect("dir entry")
@@ -21,7 +22,9 @@ fn entries(dir: &Path) -> Vec<String> {
                 .to_string_lossy()
                 .into_owned()
         })
-        .collect()
+        .collect();
+    names.sort();
+    names
 }
 
 /// The `# expect: ...` fragments at the top of a bad scenario.
@@ -150,7 +153,11 @@ fn refuses_to_overwrite_without_force() {
         fs::read(&out).unwrap() == before,
         "the refused run changed the file"
     );
-    assert_eq!(entries(tmp.path()), vec!["q.h5".to_string()]);
+    // The file and its XDMF sidecar.
+    assert_eq!(
+        entries(tmp.path()),
+        vec!["q.h5".to_string(), "q.xdmf".into()]
+    );
 
     let forced = run(mdca()
         .arg("run")
@@ -497,7 +504,7 @@ fn h5md_end_to_end_2d() {
     let attrs = python(
         "import h5py, sys; g = h5py.File(sys.argv[1])['particles/automata']; \
          print(int(g.attrs['dimension_of_model']), int(g['box'].attrs['dimension']), \
-         g['position/value'].shape[2], g['mass'].attrs['unit'])",
+         g['position/value'].shape[2], g['mass'].attrs['unit'].decode())",
         &[out.to_str().unwrap()],
     );
     assert_eq!(attrs.trim(), "2 3 3 kg m-1", "{attrs}");
@@ -609,7 +616,10 @@ fn the_output_file_may_come_from_the_option_alone() {
         .arg("--quiet"));
     assert!(o.status.success(), "{}", describe(&o));
     assert!(out.exists(), "no {}", out.display());
-    assert_eq!(entries(tmp.path()), vec!["from_option.h5".to_string()]);
+    assert_eq!(
+        entries(tmp.path()),
+        vec!["from_option.h5".to_string(), "from_option.xdmf".into()]
+    );
 }
 
 /// A build without the `mpi` feature started by a launcher as several ranks refuses to run

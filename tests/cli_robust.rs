@@ -225,7 +225,11 @@ fn two_runs_on_one_output_one_is_refused() {
         "{}",
         describe(loser)
     );
-    assert_eq!(entries(tmp.path()), vec!["same.h5".to_string()]);
+    // The winner's file and its XDMF sidecar.
+    assert_eq!(
+        entries(tmp.path()),
+        vec!["same.h5".to_string(), "same.xdmf".into()]
+    );
     let s = python(
         "import h5py, sys; print(h5py.File(sys.argv[1])['parameters'].attrs['status'])",
         &[out.to_str().unwrap()],
@@ -313,8 +317,16 @@ fn force_replaces_only_an_output_file_of_mdca() {
     assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
     assert!(fs::metadata(&empty).unwrap().len() > 0);
 
+    // The replaced files come with their XDMF sidecars.
     let mut want: Vec<String> = [
-        "adir.h5", "empty.h5", "fifo.h5", "good.h5", "link.h5", "notes.h5",
+        "adir.h5",
+        "empty.h5",
+        "empty.xdmf",
+        "fifo.h5",
+        "good.h5",
+        "good.xdmf",
+        "link.h5",
+        "notes.h5",
     ]
     .map(String::from)
     .to_vec();
@@ -424,7 +436,11 @@ fn full_disk_case(name: &str, kib: u64) {
         "{}",
         python(CHECK_FULL, &[out.to_str().unwrap(), &frames.to_string()])
     );
-    assert_eq!(entries(&disk.path), vec!["out.h5".to_string()]);
+    // No temporary file: the output and its XDMF sidecars (the probes' one only if the disk
+    // had room for it once the reserve was given back).
+    let left = entries(&disk.path);
+    let without_probes: Vec<&String> = left.iter().filter(|n| *n != "out.probes.xdmf").collect();
+    assert_eq!(without_probes, ["out.h5", "out.xdmf"], "{left:?}");
 }
 
 #[test]

@@ -3,18 +3,22 @@
 //! simulation checked against theory (python/tests/test_lamb_simulation.py). The binary under
 //! test is handed over in MDCA_BIN.
 //!
-//! Needs python3 with numpy, scipy, h5py, pytest and matplotlib
-//! (`pip install h5py numpy scipy pytest matplotlib`); without them the test fails saying so.
+//! Needs python3 with numpy, scipy, h5py, pytest, matplotlib, vtk and MDAnalysis
+//! (`scripts/install-deps --python` puts them in the repository's .venv); without them the
+//! test fails saying so.
 
 use std::process::Command;
 
-const INSTALL: &str = "pip install h5py numpy scipy pytest matplotlib";
+const INSTALL: &str = "pip install h5py numpy scipy pytest matplotlib vtk MDAnalysis";
 
 #[test]
 fn python_tests_pass() {
     let root = env!("CARGO_MANIFEST_DIR");
     let probe = Command::new("python3")
-        .args(["-c", "import h5py, numpy, scipy, pytest, matplotlib"])
+        .args([
+            "-c",
+            "import h5py, numpy, scipy, pytest, matplotlib, vtk, MDAnalysis",
+        ])
         .output()
         .unwrap_or_else(|e| {
             panic!("python3 is needed for the Python tests but cannot be started ({e}); install Python 3 and run `{INSTALL}`")

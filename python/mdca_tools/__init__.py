@@ -1,6 +1,7 @@
 """Analytical reference solutions for validating the mdca simulator."""
 
 from .rayleigh import rayleigh_speed, rayleigh_xi
+from .reader import open
 from .lamb_axis import lamb_sine_dome_axis_w, lamb_step_axis_w
 from .lamb import (
     LambConstants,
@@ -22,6 +23,7 @@ __all__ = [
     "lamb_sine_dome_surface_w",
     "lamb_step_axis_w",
     "lamb_step_surface_w",
+    "open",
     "rayleigh_speed",
     "rayleigh_xi",
 ]

@@ -6,6 +6,11 @@
     mdca-tools convergence-record ...              the record of the Lamb convergence study
     mdca-tools lamb-convergence ...                the convergence study itself
     mdca-tools surface-laws ...                    the surface-law comparison
+    mdca-tools traces RUN.h5 [PROBE] ...           time traces of a probe (CSV or figure)
+    mdca-tools plot-plane RUN.h5 PROBE --out F     a map over a plane probe
+    mdca-tools check-h5md RUN.h5                   the layout against H5MD 1.1
+
+Reading a run from Python: `mdca_tools.open("run.h5")` (mdca_tools.reader).
 
 Each command is the `main` of its module (`python -m mdca_tools.<module>` does the same);
 the modules import h5py and matplotlib only when a command needs them, so `--help` works
@@ -23,6 +28,9 @@ COMMANDS = {
     "convergence-record": "convergence_record",
     "lamb-convergence": "lamb_convergence",
     "surface-laws": "surface_laws",
+    "traces": "traces",
+    "plot-plane": "plot_plane",
+    "check-h5md": "h5md_check",
 }
 
 

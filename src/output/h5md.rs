@@ -143,6 +143,70 @@ fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
         .write_scalar(&vlu(value))
 }
 
+/// A fixed-length ASCII string attribute, scalar (one value) or of shape [values]: the type
+/// H5MD 1.1 gives its own string attributes (names, versions, units, the box boundary).
+/// Characters outside ASCII become '?'.
+fn fixed_attr(loc: &hdf5::Location, name: &str, values: &[&str], scalar: bool) -> hdf5::Result<()> {
+    const MOST: usize = 255;
+    let ascii: Vec<String> = values
+        .iter()
+        .map(|v| {
+            v.chars()
+                .map(|c| if c.is_ascii() && c != '\0' { c } else { '?' })
+                .take(MOST)
+                .collect()
+        })
+        .collect();
+    let size = ascii.iter().map(String::len).max().unwrap_or(0).max(1);
+    let file_type =
+        hdf5::Datatype::from_descriptor(&hdf5::types::TypeDescriptor::FixedAscii(size))?;
+    let data = ascii
+        .iter()
+        .map(|v| hdf5::types::FixedAscii::<MOST>::from_ascii(v.as_bytes()))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| hdf5::Error::from(e.to_string()))?;
+    let builder = loc.new_attr_builder().empty_as(&file_type);
+    if scalar {
+        builder.shape(()).create(name)?.write_scalar(&data[0])
+    } else {
+        builder.shape(data.len()).create(name)?.write(&data)
+    }
+}
+
+/// A `unit` attribute: fixed-length as H5MD asks, except in the MDAnalysis mode, whose
+/// reader looks units up as Python str (h5py gives bytes for fixed-length strings).
+fn unit_attr(loc: &hdf5::Location, unit: &str, settings: &OutputSettings) -> hdf5::Result<()> {
+    if settings.mdanalysis_compat {
+        str_attr(loc, "unit", unit)
+    } else {
+        fixed_attr(loc, "unit", &[unit], true)
+    }
+}
+
+/// The text of a string attribute of either kind (files before 0.1 wrote variable-length).
+pub fn read_text_attr(attr: &hdf5::Attribute) -> hdf5::Result<String> {
+    if let Ok(v) = attr.read_scalar::<VarLenUnicode>() {
+        return Ok(v.as_str().to_string());
+    }
+    if let Ok(v) = attr.read_scalar::<hdf5::types::VarLenAscii>() {
+        return Ok(v.as_str().to_string());
+    }
+    Ok(attr
+        .read_scalar::<hdf5::types::FixedAscii<255>>()?
+        .as_str()
+        .to_string())
+}
+
+/// An object reference to `/particles/automata`: H5MD 1.1 names the group of a particle list
+/// this way.
+fn particles_group_attr(loc: &hdf5::Location, file: &File) -> hdf5::Result<()> {
+    let target: hdf5::ObjectReference1 = file.reference("particles/automata")?;
+    loc.new_attr::<hdf5::ObjectReference1>()
+        .shape(())
+        .create("particles_group")?
+        .write_scalar(&target)
+}
+
 fn f64_attr(loc: &hdf5::Location, name: &str, value: f64) -> hdf5::Result<()> {
     if loc.attr(name).is_ok() {
         return loc.attr(name)?.write_scalar(&value);
@@ -195,6 +259,9 @@ struct State {
     layouts: Vec<SeriesLayout>,
     /// SWMR write mode is on: no object or attribute may be created, no series cut.
     swmr: bool,
+    /// The box edges as written with every frame in the MDAnalysis mode (its reader wants
+    /// time-dependent edges).
+    box_edges: [f64; 3],
 }
 
 /// The open file and its datasets (by name: `open_parts`).
@@ -205,6 +272,8 @@ struct Parts {
     time: Dataset,
     fields: Vec<Series>,
     observables: Vec<Dataset>,
+    /// `box/edges/value` in the MDAnalysis mode.
+    edges: Option<Dataset>,
     parameters: Group,
     provenance: Group,
     started: std::time::Instant,
@@ -228,6 +297,7 @@ impl Parts {
             scratch: Vec::new(),
             layouts: layouts.to_vec(),
             swmr: false,
+            box_edges: [0.0; 3],
         }
     }
 }
@@ -248,6 +318,7 @@ impl State {
             Ok(parts) => {
                 let mut state = parts.into_state(target, settings, &meta.series);
                 state.swmr = settings.live;
+                state.box_edges = compat_box_edges(meta, settings);
                 Ok(state)
             }
             Err(e) => Err((target, e)),
@@ -266,6 +337,7 @@ impl State {
             frames,
             wall_before,
             layouts,
+            box_edges,
             ..
         } = self;
         let counts: Vec<(usize, usize)> = h.series.iter().map(|s| (s.samples, s.pending)).collect();
@@ -294,6 +366,7 @@ impl State {
         state.frames = frames;
         state.wall_before = wall_before;
         state.swmr = swmr;
+        state.box_edges = box_edges;
         for (s, (samples, pending)) in state.h.series.iter_mut().zip(counts) {
             (s.samples, s.pending) = (samples, pending);
         }
@@ -334,6 +407,7 @@ impl State {
             Err(e) => return Err((target, e)),
         };
         let mut state = parts.into_state(target, settings, &meta.series);
+        state.box_edges = compat_box_edges(meta, settings);
         match state.resume_at(meta, lengths, resumed_at) {
             Ok(()) if settings.live => state.reopened(true),
             Ok(()) => Ok(state),
@@ -432,17 +506,17 @@ impl State {
             .write(&[1, 1])?;
         let author = h5md.create_group("author")?;
         let user = std::env::var("USER").unwrap_or_else(|_| "unknown".into());
-        str_attr(&author, "name", &user)?;
+        fixed_attr(&author, "name", &[&user], true)?;
         let creator = h5md.create_group("creator")?;
-        str_attr(&creator, "name", "mdca")?;
-        str_attr(&creator, "version", env!("CARGO_PKG_VERSION"))?;
+        fixed_attr(&creator, "name", &["mdca"], true)?;
+        fixed_attr(&creator, "version", &[env!("CARGO_PKG_VERSION")], true)?;
         let units = h5md.create_group("modules/units")?;
         units
             .new_attr::<i32>()
             .shape(2)
             .create("version")?
             .write(&[1, 0])?;
-        str_attr(&units, "system", "SI")?;
+        fixed_attr(&units, "system", &["SI"], true)?;
 
         let automata = file.create_group("particles/automata")?;
         let bx = automata.create_group("box")?;
@@ -450,21 +524,17 @@ impl State {
             .shape(())
             .create("dimension")?
             .write_scalar(&3)?;
-        let boundary: Vec<VarLenUnicode> = meta
-            .periodic
-            .iter()
-            .map(|&p| vlu(if p { "periodic" } else { "none" }))
-            .collect();
-        bx.new_attr::<VarLenUnicode>()
-            .shape(3)
-            .create("boundary")?
-            .write(&boundary)?;
-        let edges = meta.box_hi - meta.box_lo;
-        let e = bx.new_dataset::<f64>().shape(3).create("edges")?;
-        e.write(&edges.to_array())?;
-        length_unit(&e, settings)?;
+        let boundary = meta.periodic.map(|p| if p { "periodic" } else { "none" });
+        fixed_attr(&bx, "boundary", &boundary, false)?;
+        let scale = settings.length_scale();
+        if !settings.mdanalysis_compat {
+            let edges = meta.box_hi - meta.box_lo;
+            let e = bx.new_dataset::<f64>().shape(3).create("edges")?;
+            e.write(&edges.to_array())?;
+            length_unit(&e, settings)?;
+        }
         let o = bx.new_dataset::<f64>().shape(3).create("offset")?;
-        o.write(&meta.box_lo.to_array())?;
+        o.write(&(meta.box_lo * scale).to_array())?;
         length_unit(&o, settings)?;
 
         // Time series: the first field owns step/time, the others hard-link them.
@@ -480,7 +550,7 @@ impl State {
             .shape((0..,))
             .chunk(1024)
             .create("time")?;
-        str_attr(&time, "unit", "s")?;
+        unit_attr(&time, "s", settings)?;
         for (k, &f) in settings.fields.iter().enumerate() {
             let g = if k == 0 {
                 master.clone()
@@ -518,18 +588,35 @@ impl State {
             if f.unit() == "m" {
                 length_unit(&value, settings)?;
             } else {
-                str_attr(&value, "unit", f.unit())?;
+                unit_attr(&value, f.unit(), settings)?;
             }
             if f == Field::Stress {
                 str_attr(&value, "components", "xx yy zz xy xz yz (symmetric part)")?;
             }
         }
 
+        if settings.mdanalysis_compat {
+            // A time-dependent element sharing the frames' step and time.
+            bx.create_group("edges")?;
+            for clock in ["step", "time"] {
+                automata.link_hard(
+                    &format!("{}/{clock}", first.name()),
+                    &format!("box/edges/{clock}"),
+                )?;
+            }
+            let v = bx
+                .new_dataset::<f64>()
+                .shape((0.., 3))
+                .chunk((1024, 3))
+                .create("edges/value")?;
+            length_unit(&v, settings)?;
+        }
+
         // Per-automaton constants.
         let flat: Vec<f64> = meta
             .initial_position
             .iter()
-            .flat_map(|p| p.to_array())
+            .flat_map(|p| (*p * scale).to_array())
             .collect();
         let ip = automata
             .new_dataset_builder()
@@ -542,12 +629,12 @@ impl State {
             .create("mass")?;
         // 2D models are per unit thickness.
         let two_d = meta.dimension == 2;
-        str_attr(&m, "unit", if two_d { "kg m-1" } else { "kg" })?;
+        unit_attr(&m, if two_d { "kg m-1" } else { "kg" }, settings)?;
         let j = automata
             .new_dataset_builder()
             .with_data(&meta.inertia)
             .create("moment_of_inertia")?;
-        str_attr(&j, "unit", if two_d { "kg m" } else { "kg m+2" })?;
+        unit_attr(&j, if two_d { "kg m" } else { "kg m+2" }, settings)?;
         let ids: Vec<i64> = (0..n as i64).collect();
         automata
             .new_dataset_builder()
@@ -568,7 +655,7 @@ impl State {
                 .collect();
             let arr = ndarray::Array2::from_shape_vec((list.len(), 2), flat).expect("shape");
             let ds = group.new_dataset_builder().with_data(&arr).create(name)?;
-            str_attr(&ds, "particles_group", "/particles/automata")?;
+            particles_group_attr(&ds, &file)?;
             str_attr(&ds, "description", what)
         };
         pairs(
@@ -601,7 +688,7 @@ impl State {
                 unit
             };
             if !unit.is_empty() {
-                str_attr(&v, "unit", unit)?;
+                unit_attr(&v, unit, settings)?;
             }
         }
 
@@ -734,10 +821,26 @@ impl State {
             ds.resize(t + 1)?;
             ds.write_slice(&[v], t..t + 1)?;
         }
+        if let Some(e) = &self.h.edges {
+            e.resize((t + 1, 3))?;
+            let row = ndarray::ArrayView2::from_shape((1, 3), &self.box_edges).expect("shape");
+            e.write_slice(row, (t..t + 1, ..))?;
+        }
         self.h.file.flush()?;
         self.frames += 1;
         self.commit_pending();
         Ok(())
+    }
+
+    /// The XDMF sidecars of the frames on disk, once the file has its final name. They are
+    /// a view of the HDF5 file: a failure to write them is reported, and the run goes on.
+    fn write_sidecars(&self) {
+        if !self.target.is_published() {
+            return;
+        }
+        if let Err(e) = super::xdmf::write_sidecars(&self.h.file, self.target.path()) {
+            eprintln!("warning: {e}");
+        }
     }
 
     fn commit_pending(&mut self) {
@@ -820,6 +923,9 @@ impl State {
         for ds in &self.h.observables {
             cut(ds, t);
         }
+        if let Some(e) = &self.h.edges {
+            cut(e, t);
+        }
         for s in &self.h.series {
             cut(&s.step, s.samples);
             cut(&s.time, s.samples);
@@ -854,6 +960,9 @@ impl State {
         // A dataset that cannot be cut keeps a partial last sample; the status still says why.
         let trimmed = this.trim();
         let recorded = this.finish("failed", &status).and(trimmed);
+        if recorded.is_ok() {
+            this.write_sidecars();
+        }
         let kept = if !this.target.is_published() {
             format!("{path} is left as it was")
         } else if recorded.is_ok() {
@@ -871,13 +980,19 @@ impl State {
     }
 }
 
+/// The box edges of the MDAnalysis mode, in its length unit.
+fn compat_box_edges(meta: &RunMetadata, settings: &OutputSettings) -> [f64; 3] {
+    ((meta.box_hi - meta.box_lo) * settings.length_scale()).to_array()
+}
+
 fn length_unit(ds: &Dataset, settings: &OutputSettings) -> hdf5::Result<()> {
-    // MDAnalysis rejects "m"; its users set mdanalysis_compat and load with convert_units=False.
-    if settings.mdanalysis_compat {
-        Ok(())
+    // MDAnalysis knows no metres: its mode stores lengths in nanometres (`length_scale`).
+    let unit = if settings.mdanalysis_compat {
+        "nm"
     } else {
-        str_attr(ds, "unit", "m")
-    }
+        "m"
+    };
+    unit_attr(ds, unit, settings)
 }
 
 /// Open a file read-write. SWMR files need the 1.10 format bounds; `clear_flags` clears the
@@ -955,7 +1070,7 @@ fn write_parameter_data(parameters: &Group, meta: &RunMetadata) -> hdf5::Result<
             .create(name.as_str())?;
         ds.write_scalar(value)?;
         if !unit.is_empty() {
-            str_attr(&ds, "unit", unit)?;
+            fixed_attr(&ds, "unit", &[unit], true)?;
         }
     }
     for (name, value) in &meta.counts {
@@ -1033,6 +1148,11 @@ fn open_parts(
         .first()
         .copied()
         .unwrap_or(0);
+    let edges = if settings.mdanalysis_compat {
+        Some(file.dataset("particles/automata/box/edges/value")?)
+    } else {
+        None
+    };
     let parameters = file.group("parameters")?;
     let provenance = parameters.group("provenance")?;
     Ok(Parts {
@@ -1042,6 +1162,7 @@ fn open_parts(
         time,
         fields,
         observables,
+        edges,
         parameters,
         provenance,
         started,
@@ -1072,8 +1193,11 @@ pub fn output_run_id(path: &Path) -> Result<String, String> {
 /// value, the first owning step/time and the others hard-linking them.
 fn create_series(obs: &Group, l: &SeriesLayout, settings: &OutputSettings) -> hdf5::Result<()> {
     let g = obs.create_group(&l.name)?;
+    let file = obs.file()?;
     for (name, v) in &l.attrs {
         match v {
+            // The probes name the group by its path; H5MD wants an object reference.
+            AttrValue::Text(_) if name == "particles_group" => particles_group_attr(&g, &file)?,
             AttrValue::Text(t) => str_attr(&g, name, t)?,
             AttrValue::Float(x) => f64_attr(&g, name, *x)?,
             AttrValue::Int(i) => g
@@ -1086,9 +1210,13 @@ fn create_series(obs: &Group, l: &SeriesLayout, settings: &OutputSettings) -> hd
     for (name, data) in &l.fixed {
         match data {
             FixedData::Int(v) => {
-                g.new_dataset_builder()
+                let ds = g
+                    .new_dataset_builder()
                     .with_data(v.as_slice())
                     .create(name.as_str())?;
+                if name == "automaton" {
+                    particles_group_attr(&ds, &file)?;
+                }
             }
             FixedData::Float { data, shape, unit } => {
                 let ds = g
@@ -1103,7 +1231,7 @@ fn create_series(obs: &Group, l: &SeriesLayout, settings: &OutputSettings) -> hd
                 if *unit == "m" {
                     length_unit(&ds, settings)?;
                 } else if !unit.is_empty() {
-                    str_attr(&ds, "unit", unit)?;
+                    unit_attr(&ds, unit, settings)?;
                 }
             }
         }
@@ -1121,7 +1249,7 @@ fn create_series(obs: &Group, l: &SeriesLayout, settings: &OutputSettings) -> hd
         .shape((0..,))
         .chunk(t_chunk)
         .create("time")?;
-    str_attr(&time, "unit", "s")?;
+    unit_attr(&time, "s", settings)?;
     let mut values = Vec::new();
     for (k, e) in l.elements.iter().enumerate() {
         let eg = if k == 0 {
@@ -1169,7 +1297,7 @@ fn create_series(obs: &Group, l: &SeriesLayout, settings: &OutputSettings) -> hd
         if e.unit == "m" {
             length_unit(&value, settings)?;
         } else {
-            str_attr(&value, "unit", e.unit)?;
+            unit_attr(&value, e.unit, settings)?;
         }
         if let Some(c) = e.components {
             str_attr(&value, "components", c)?;
@@ -1203,6 +1331,7 @@ fn run(
             }
             Msg::Publish(done) => {
                 state.target.publish()?;
+                state.write_sidecars();
                 let _ = done.send(());
             }
             Msg::Sync(reply) => {
@@ -1210,6 +1339,7 @@ fn run(
                     return Err(state.fail(e));
                 }
                 state.commit_pending();
+                state.write_sidecars();
                 let _ = reply.send(OutputLengths {
                     frames: state.frames as u64,
                     samples: state.h.series.iter().map(|s| s.samples as u64).collect(),
@@ -1226,7 +1356,10 @@ fn run(
                     .write_balance(&balance)
                     .and_then(|()| state.finish(&status, &message));
                 return match recorded {
-                    Ok(()) => Ok(()),
+                    Ok(()) => {
+                        state.write_sidecars();
+                        Ok(())
+                    }
                     Err(e) => Err(state.fail(e)),
                 };
             }

@@ -4,6 +4,7 @@
 pub mod h5md;
 pub mod target;
 pub mod template;
+pub mod xdmf;
 
 use crate::energy::Books;
 use crate::observables::{self, Energies};
@@ -75,6 +76,11 @@ impl OutputSettings {
             self.f64_fields
         }
     }
+    /// Factor from metres to the length unit of the file: the MDAnalysis mode writes
+    /// nanometres, the smallest-scaled length its reader knows in common with SI.
+    pub fn length_scale(&self) -> f64 {
+        if self.mdanalysis_compat { 1e9 } else { 1.0 }
+    }
     /// Bytes of one frame of the per-automaton fields.
     pub fn frame_bytes(&self, n: usize) -> usize {
         self.fields
@@ -134,13 +140,14 @@ fn flatten(
     }
 }
 
-/// The first n vectors of `a` (minus those of `b`, if given) as rows of 3 values, in the
-/// buffer of `spare` when it fits.
+/// The first n vectors of `a` (minus those of `b`, if given) times `scale` as rows of 3
+/// values, in the buffer of `spare` when it fits.
 fn interleave(
     n: usize,
     wide: bool,
     a: &crate::soa::Soa3,
     b: Option<&crate::soa::Soa3>,
+    scale: f64,
     spare: Option<FieldData>,
 ) -> FieldData {
     const ROWS: usize = 4096;
@@ -148,9 +155,10 @@ fn interleave(
         (&a.component(k)[..n], b.map(|b| &b.component(k)[..n]))
     };
     let (cx, cy, cz) = (comps(0), comps(1), comps(2));
+    // A scale of 1 leaves every bit as it is.
     let value = |c: &(&[f64], Option<&[f64]>), i: usize| match c.1 {
-        Some(b) => c.0[i] - b[i],
-        None => c.0[i],
+        Some(b) => (c.0[i] - b[i]) * scale,
+        None => c.0[i] * scale,
     };
     macro_rules! fill {
         ($t:ty, $spare:expr) => {{
@@ -210,6 +218,7 @@ pub fn capture_into(
     spare: Option<Frame>,
 ) -> Frame {
     let n = sys.n_real;
+    let length = settings.length_scale();
     let mut spare = spare.map(|f| f.fields.into_iter()).into_iter().flatten();
     let fields = settings
         .fields
@@ -218,11 +227,13 @@ pub fn capture_into(
             let spare = spare.next();
             let wide = settings.is_f64(f);
             match f {
-                Field::Position => interleave(n, wide, &sys.pos, None, spare),
-                Field::Velocity => interleave(n, wide, &sys.vel, None, spare),
-                Field::AngularVelocity => interleave(n, wide, &sys.omega, None, spare),
-                Field::Rotation => interleave(n, wide, &sys.theta, None, spare),
-                Field::Displacement => interleave(n, wide, &sys.pos, Some(&sys.pos0), spare),
+                Field::Position => interleave(n, wide, &sys.pos, None, length, spare),
+                Field::Velocity => interleave(n, wide, &sys.vel, None, 1.0, spare),
+                Field::AngularVelocity => interleave(n, wide, &sys.omega, None, 1.0, spare),
+                Field::Rotation => interleave(n, wide, &sys.theta, None, 1.0, spare),
+                Field::Displacement => {
+                    interleave(n, wide, &sys.pos, Some(&sys.pos0), length, spare)
+                }
                 Field::Stress => {
                     let s: Vec<[f64; 6]> = (0..n)
                         .into_par_iter()

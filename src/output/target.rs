@@ -101,9 +101,9 @@ fn replaceable(path: &Path) -> Result<(), PathError> {
     let creator = h5
         .group("h5md/creator")
         .and_then(|g| g.attr("name"))
-        .and_then(|a| a.read_scalar::<hdf5::types::VarLenUnicode>());
+        .and_then(|a| super::h5md::read_text_attr(&a));
     match creator {
-        Ok(name) if name.as_str() == "mdca" => Ok(()),
+        Ok(name) if name == "mdca" => Ok(()),
         _ => Err(refuse(
             "was not written by mdca (no /h5md/creator@name = \"mdca\")",
         )),
