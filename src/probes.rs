@@ -30,7 +30,6 @@ use crate::integrator::Simulation;
 use crate::lattice::Lattice;
 use crate::observables;
 use crate::output::Field;
-use crate::scenario::ScenarioError;
 use crate::system::System;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -240,12 +239,38 @@ pub struct Block {
     pub values: Vec<Vec<f64>>,
 }
 
+/// A probe request that does not fit the scenario or the lattice: the scenario key it is
+/// about and what is wrong. Its own type so that probes does not depend on scenario, which
+/// turns it into a `ScenarioError` with the same key and message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProbeError {
+    pub key: String,
+    pub message: String,
+}
+
+impl ProbeError {
+    fn at(key: impl Into<String>, message: impl Into<String>) -> Self {
+        ProbeError {
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+}
+
+impl std::fmt::Display for ProbeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "`{}`: {}", self.key, self.message)
+    }
+}
+
+impl std::error::Error for ProbeError {}
+
 /// Most points (receivers, or points of a line with `n`) one probe may have: each costs
 /// about 100 bytes to resolve and a row in every sample.
 pub const MAX_PROBE_POINTS: usize = 10_000_000;
 
 /// Refuse probes with more points than `MAX_PROBE_POINTS`, before anything is allocated.
-pub fn check_request_counts(requests: &[ProbeRequest]) -> Result<(), ScenarioError> {
+pub fn check_request_counts(requests: &[ProbeRequest]) -> Result<(), ProbeError> {
     for r in requests {
         let (key, n) = match &r.shape {
             ProbeShape::Points(p) => (format!("{}.points", r.key), p.len()),
@@ -253,7 +278,7 @@ pub fn check_request_counts(requests: &[ProbeRequest]) -> Result<(), ScenarioErr
             _ => continue,
         };
         if n > MAX_PROBE_POINTS {
-            return Err(ScenarioError::at(
+            return Err(ProbeError::at(
                 key,
                 format!("{n} points is more than a probe may have ({MAX_PROBE_POINTS})"),
             ));
@@ -403,13 +428,13 @@ fn probe_layout(
     }
 }
 
-fn check_inside(key: &str, p: DVec3, lat: &Lattice) -> Result<(), ScenarioError> {
+fn check_inside(key: &str, p: DVec3, lat: &Lattice) -> Result<(), ProbeError> {
     let d = lat.size;
     let inside = (0..3).all(|a| p[a] >= lat.box_lo[a] - d && p[a] <= lat.box_hi[a] + d);
     if inside {
         Ok(())
     } else {
-        Err(ScenarioError::at(
+        Err(ProbeError::at(
             key,
             format!(
                 "the point {} m is outside the specimen box ({:e}..{:e}, {:e}..{:e}, {:e}..{:e}) m",
@@ -426,7 +451,7 @@ fn check_inside(key: &str, p: DVec3, lat: &Lattice) -> Result<(), ScenarioError>
 }
 
 /// Resolve a probe on the lattice: which automata it samples.
-pub fn resolve_probe(req: &ProbeRequest, lat: &Lattice, dt: f64) -> Result<Sampler, ScenarioError> {
+pub fn resolve_probe(req: &ProbeRequest, lat: &Lattice, dt: f64) -> Result<Sampler, ProbeError> {
     let h = lat.packing.layer_spacing(lat.size);
     let x = &lat.positions[..lat.n_real];
     let (automata, layout, description) = match &req.shape {
@@ -504,7 +529,7 @@ pub fn resolve_probe(req: &ProbeRequest, lat: &Lattice, dt: f64) -> Result<Sampl
                         .collect();
                     if picked.is_empty() {
                         let i = lat.nearest(*from);
-                        return Err(ScenarioError::at(
+                        return Err(ProbeError::at(
                             format!("{}.from", req.key),
                             format!(
                                 "no automaton lies within half a layer ({:.3e} m) of the segment; the automaton nearest to `from` is at {} m: move the line onto a row of automata or give `n`",
@@ -540,7 +565,7 @@ pub fn resolve_probe(req: &ProbeRequest, lat: &Lattice, dt: f64) -> Result<Sampl
         ProbeShape::Plane { axis, at } => {
             let a = *axis;
             if !(*at >= lat.box_lo[a] - h && *at <= lat.box_hi[a] + h) {
-                return Err(ScenarioError::at(
+                return Err(ProbeError::at(
                     format!("{}.at", req.key),
                     format!(
                         "{} = {:e} m is outside the specimen ({:e}..{:e} m)",

@@ -68,6 +68,13 @@ impl fmt::Display for ScenarioError {
 
 impl std::error::Error for ScenarioError {}
 
+/// Same key and message; the span is found later from the key (`ScenarioText::locate`).
+impl From<crate::probes::ProbeError> for ScenarioError {
+    fn from(e: crate::probes::ProbeError) -> Self {
+        ScenarioError::at(e.key, e.message)
+    }
+}
+
 /// 1-based line and column (in characters) of a byte offset.
 pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
