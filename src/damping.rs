@@ -23,7 +23,9 @@
 //! forces of constrained layers (`probes`) stay `m a − F`, and damping a constrained automaton
 //! is undone by its constraint anyway.
 
-use crate::system::System;
+// What needs a whole `System` (the coefficients per bond, the rate bound, the damped kick)
+// is in `system::damped`, so that this module does not depend on `System`.
+
 use glam::DVec3;
 
 /// The damping of a run.
@@ -97,50 +99,6 @@ impl Damping {
     }
 }
 
-impl PairViscosity {
-    /// Coefficients for every bond of `sys` (ghost ends take the mass of their source).
-    pub fn new(sys: &System, normal: f64, tangential: f64, rotational: f64) -> Self {
-        let m = &sys.material;
-        let (kn_mod, g2) = (m.p_wave_modulus(), 2.0 * m.shear_modulus);
-        let (ct, cb) = (sys.rotation.c_t, sys.rotation.c_b);
-        let n = sys.n_real;
-        let real = |j: usize| {
-            if j < n {
-                j
-            } else {
-                sys.ghosts[j - n].source as usize
-            }
-        };
-        let reduced = |a: f64, b: f64| {
-            // From inverse masses: m_eff = 1/(1/m_i + 1/m_j).
-            1.0 / (a + b)
-        };
-        let coef = sys
-            .ends()
-            .iter()
-            .enumerate()
-            .map(|(b, e)| {
-                let (i, j) = (e[0] as usize, real(e[1] as usize));
-                let (r0, s) = (sys.r0[b], sys.area[b]);
-                let m_eff = reduced(sys.inv_mass[i], sys.inv_mass[j]);
-                let j_eff = reduced(sys.inv_inertia[i], sys.inv_inertia[j]);
-                [
-                    2.0 * normal * (s * kn_mod / r0 * m_eff).sqrt(),
-                    2.0 * tangential * (s * g2 / r0 * m_eff).sqrt(),
-                    2.0 * rotational * (s * r0 * ct * j_eff).sqrt(),
-                    2.0 * rotational * (s * r0 * cb * j_eff).sqrt(),
-                ]
-            })
-            .collect();
-        PairViscosity {
-            ratio_normal: normal,
-            ratio_tangential: tangential,
-            ratio_rotational: rotational,
-            coef,
-        }
-    }
-}
-
 /// Viscous force on i, its moment about each centre and the rotational viscous moment on i,
 /// for pair vector r, relative velocity Δv = v_j − v_i and the rotation rates of both ends.
 /// `spin` (ω̃ in the slip) and `own` (rotational part) are constants of the calling kernel.
@@ -173,42 +131,6 @@ pub fn pair_viscous(
     (f, arm, k)
 }
 
-/// Largest stable time step with damping, from the undamped Gershgorin bound ω_max and a
-/// bound γ_max on the damping rates (row sums of the damping matrix, like the stiffness
-/// bound): central differences with a damping ratio ξ = γ/(2ω) are stable for
-/// `Δt ≤ (2/ω)(√(1+ξ²) − ξ) = 2/(γ/2 + √(ω² + γ²/4))`. Local damping (α < 1) only scales
-/// forces down and keeps the undamped limit.
-pub fn dt_limit(sys: &System, omega_max: f64) -> f64 {
-    let gamma = damping_rate_bound(sys);
-    2.0 / (0.5 * gamma + (omega_max * omega_max + 0.25 * gamma * gamma).sqrt())
-}
-
-/// Upper bound on the damping rates γ (1/s) of the assembly.
-pub fn damping_rate_bound(sys: &System) -> f64 {
-    match &sys.damping {
-        Damping::None | Damping::Local { .. } => 0.0,
-        Damping::Global { c } => *c,
-        Damping::Pair(p) => {
-            let own = sys.rotation.mode.has_own_dof();
-            let mut g: f64 = 0.0;
-            for i in 0..sys.n_real {
-                let (mut gt, mut gr) = (0.0, 0.0);
-                for (b, _) in sys.bonds_of(i) {
-                    let c = &p.coef[b];
-                    let q = 0.5 * sys.r0[b];
-                    gt += c[0].max(c[1]);
-                    gr += q * q * c[1] + c[2].max(c[3]);
-                }
-                g = g.max(2.0 * gt * sys.inv_mass[i]);
-                if own {
-                    g = g.max(2.0 * gr * sys.inv_inertia[i]);
-                }
-            }
-            g
-        }
-    }
-}
-
 /// Per component: f − α |f| sgn(v), with sgn(0) = 0.
 #[inline(always)]
 fn local(f: DVec3, v: DVec3, alpha: f64) -> DVec3 {
@@ -224,7 +146,7 @@ fn local(f: DVec3, v: DVec3, alpha: f64) -> DVec3 {
     DVec3::new(d(f.x, v.x), d(f.y, v.y), d(f.z, v.z))
 }
 
-/// Whether the damping acts in the kicks (local and global damping).
+/// Whether the damping acts in the kicks (local and global damping; `System::damped_kick`).
 pub fn kicks(d: &Damping) -> bool {
     matches!(d, Damping::Local { .. } | Damping::Global { .. })
 }
@@ -254,7 +176,14 @@ fn impulse_work(d: DVec3, f: DVec3, v: DVec3, hm: f64, h: f64, half: HalfKick) -
 /// A local-damping half kick of one velocity: the new velocity and the damping work per
 /// component.
 #[inline(always)]
-fn kicked_local(f: DVec3, v: DVec3, im: f64, h: f64, alpha: f64, half: HalfKick) -> (DVec3, DVec3) {
+pub(crate) fn kicked_local(
+    f: DVec3,
+    v: DVec3,
+    im: f64,
+    h: f64,
+    alpha: f64,
+    half: HalfKick,
+) -> (DVec3, DVec3) {
     let g = local(f, v, alpha);
     let hm = h * im;
     (v + g * hm, impulse_work(g - f, f, v, hm, h, half))
@@ -262,7 +191,14 @@ fn kicked_local(f: DVec3, v: DVec3, im: f64, h: f64, alpha: f64, half: HalfKick)
 
 /// A global-damping half kick of one velocity (F − c m v), as `kicked_local`.
 #[inline(always)]
-fn kicked_global(f: DVec3, v: DVec3, im: f64, h: f64, c: f64, half: HalfKick) -> (DVec3, DVec3) {
+pub(crate) fn kicked_global(
+    f: DVec3,
+    v: DVec3,
+    im: f64,
+    h: f64,
+    c: f64,
+    half: HalfKick,
+) -> (DVec3, DVec3) {
     let d = v * (-c / im);
     (
         v + (f * im - v * c) * h,
@@ -277,49 +213,6 @@ pub fn kick_work(d: &Damping, f: DVec3, v: DVec3, im: f64, h: f64, half: HalfKic
         Damping::Local { alpha } => kicked_local(f, v, im, h, alpha, half).1,
         Damping::Global { c } => kicked_global(f, v, im, h, c, half).1,
         Damping::None | Damping::Pair(_) => DVec3::ZERO,
-    }
-}
-
-/// A damped half kick `v += h F_damped/m` (and ω), for local and global damping. Returns the
-/// work done by the damping impulses on all real automata (unweighted, ≤ 0 up to round-off;
-/// `parts`: at least `soa::chunks(n)` partial sums), or None (and does nothing) when the
-/// damping does not act in the kicks.
-pub fn kick(sys: &mut System, h: f64, half: HalfKick, parts: &mut [f64]) -> Option<f64> {
-    let n = sys.n_real;
-    let own = sys.rotation.mode.has_own_dof();
-    let sum = |w: DVec3| w.x + w.y + w.z;
-    match sys.damping {
-        Damping::Local { alpha } => {
-            let (f, im) = (&sys.force, &sys.inv_mass);
-            let mut work = crate::soa::par_map_sum(&mut sys.vel, n, parts, |i, v| {
-                let (v, w) = kicked_local(f.get(i), v, im[i], h, alpha, half);
-                (v, sum(w))
-            });
-            if own {
-                let (m, ij) = (&sys.moment, &sys.inv_inertia);
-                work += crate::soa::par_map_sum(&mut sys.omega, n, parts, |i, w| {
-                    let (w, e) = kicked_local(m.get(i), w, ij[i], h, alpha, half);
-                    (w, sum(e))
-                });
-            }
-            Some(work)
-        }
-        Damping::Global { c } => {
-            let (f, im) = (&sys.force, &sys.inv_mass);
-            let mut work = crate::soa::par_map_sum(&mut sys.vel, n, parts, |i, v| {
-                let (v, w) = kicked_global(f.get(i), v, im[i], h, c, half);
-                (v, sum(w))
-            });
-            if own {
-                let (m, ij) = (&sys.moment, &sys.inv_inertia);
-                work += crate::soa::par_map_sum(&mut sys.omega, n, parts, |i, w| {
-                    let (w, e) = kicked_global(m.get(i), w, ij[i], h, c, half);
-                    (w, sum(e))
-                });
-            }
-            Some(work)
-        }
-        Damping::None | Damping::Pair(_) => None,
     }
 }
 

@@ -8,7 +8,7 @@
 //! `shadow_correction`, B = (Δt²/8)(Σ|F|²/m + Σ|M|²/J). The trapezoid work of the loads is
 //! the external work W (`integrator`), that of the pair viscosity is booked here as
 //! dissipated work D, and so are the damping impulses of the kicks (the impulse times the
-//! mean velocity across it, `damping::kick`); prescribed components book their kinetic
+//! mean velocity across it, `System::damped_kick`); prescribed components book their kinetic
 //! energy change into W. So the balance error e = E + D − W − E(0) is B(t) − B(0) plus what
 //! the trapezoid work of the elastic forces misses of the change of the elastic energy: 0
 //! for a linear law, independent of Δt and of the order of the bond strain times the energy
@@ -148,7 +148,7 @@ impl Ledger {
     }
 
     /// What the special automata change in the damping work of the coming half kick
-    /// (`damping::kick` sums every component with weight 1): Σ (w − 1) · work, from the
+    /// (`System::damped_kick` sums every component with weight 1): Σ (w − 1) · work, from the
     /// velocities before the kick.
     pub fn kick_correction(&self, sys: &System, h: f64, half: HalfKick) -> f64 {
         let own = sys.rotation.mode.has_own_dof();

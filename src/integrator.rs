@@ -257,7 +257,7 @@ impl Simulation {
         // Local and global damping act in the kicks (docs/theory.md §7.3); off by default.
         if crate::damping::kicks(&sys.damping) {
             let special = ledger.kick_correction(sys, h, half);
-            let all = crate::damping::kick(sys, h, half, ledger.parts()).unwrap_or(0.0);
+            let all = sys.damped_kick(h, half, ledger.parts()).unwrap_or(0.0);
             return -(all + special);
         }
         let n = sys.n_real;

@@ -12,6 +12,8 @@ use crate::rotation::{Rotation, RotationMode};
 use crate::soa::Soa3;
 use glam::DVec3;
 
+mod damped;
+
 /// High bit of an adjacency entry: the automaton is the bond's second end `j`.
 pub const SECOND_END: u32 = 1 << 31;
 

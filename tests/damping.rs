@@ -40,7 +40,7 @@ fn damped(packing: Packing, mode: RotationMode, n: usize, speed: f64, kind: &str
     // The scenario check (scenario::build) rejects a step above the damped stability limit;
     // the Gershgorin bound is strict for rotational viscosity with sphere inertia (FCC).
     let est = stability_estimate(&sys);
-    let limit = mdca::damping::dt_limit(&sys, est.omega_translation.max(est.omega_rotation));
+    let limit = sys.damped_dt_limit(est.omega_translation.max(est.omega_rotation));
     Simulation::new(sys, sim.constraints, sim.loads, sim.dt.min(0.9 * limit))
 }
 

@@ -415,7 +415,7 @@ impl Setup {
         // Damping (scenario::extensions) and its stability limit.
         let sys = self.damping.apply(sys);
         let omega_max = stability.omega_translation.max(stability.omega_rotation);
-        let dt_limit_damped = crate::damping::dt_limit(&sys, omega_max).min(limit);
+        let dt_limit_damped = sys.damped_dt_limit(omega_max).min(limit);
         if self.dt > dt_limit_damped {
             let msg = format!(
                 "with this damping ({}) the time step {:.4e} s is above the damped stability limit {:.4e} s \
@@ -423,7 +423,7 @@ impl Setup {
                 sys.damping.describe(),
                 self.dt,
                 dt_limit_damped,
-                crate::damping::damping_rate_bound(&sys),
+                sys.damping_rate_bound(),
                 omega_max,
                 dt_limit_damped,
                 dt_limit_damped * self.material.vp() / self.lattice.size
