@@ -4,7 +4,7 @@ rotation and at √2·vs without (docs/theory.md §2.6), measured as in docs/val
 (mdca_tools.validation.lamb2d_s_peak: the peak of √R u_T, with the line-source pulse delay t*).
 
 Tolerance 2 %: a bound, not derived. The 2D close packing's S-branch dispersion at the pulse
-scale has no model here (its Bloch model is in tests/twod_waves.rs, on plane waves); the
+scale has no model here (its Bloch model is in tests/twod_waves_common/bloch.rs, on plane waves); the
 measured deviations are −0.57 % (rotation) and −1.04 % (none), and 2 % is twice the larger.
 The test still separates the paper's two cases: vs and √2·vs differ by 41 %, and each run is
 also required to be more than 20 % away from the other case's speed.
