@@ -1,6 +1,6 @@
 //! Scenario files: TOML schema (`schema`), quantities with units (`quantity`), validation
-//! into a `Setup` (`build`), errors with key, line and message (`error`), and command-line
-//! overrides (`--set key=value`).
+//! into a `Setup` (`build`, one check per section in `build/check_*.rs`), errors with key,
+//! line and message (`error`), and command-line overrides (`--set key=value`).
 
 pub mod build;
 pub mod error;
