@@ -9,10 +9,10 @@
 
 use crate::energy::Balance;
 use crate::integrator::Simulation;
+use crate::output::h5md::{read_text_attr, str_attr as text_attr, vlu};
 use crate::scenario::Setup;
 use hdf5::types::VarLenUnicode;
 use std::path::{Path, PathBuf};
-use std::str::FromStr;
 use std::time::Duration;
 
 /// Format name and version in the file's attributes.
@@ -95,17 +95,6 @@ pub struct Header {
     pub extend: Option<(OutputLengths, Balance)>,
 }
 
-fn vlu(s: &str) -> VarLenUnicode {
-    VarLenUnicode::from_str(s).unwrap_or_else(|_| VarLenUnicode::from_str("?").unwrap())
-}
-
-fn text_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
-    loc.new_attr::<VarLenUnicode>()
-        .shape(())
-        .create(name)?
-        .write_scalar(&vlu(value))
-}
-
 fn i64_attr(loc: &hdf5::Location, name: &str, value: i64) -> hdf5::Result<()> {
     loc.new_attr::<i64>()
         .shape(())
@@ -114,11 +103,7 @@ fn i64_attr(loc: &hdf5::Location, name: &str, value: i64) -> hdf5::Result<()> {
 }
 
 fn read_text(loc: &hdf5::Location, name: &str) -> hdf5::Result<String> {
-    Ok(loc
-        .attr(name)?
-        .read_scalar::<VarLenUnicode>()?
-        .as_str()
-        .to_string())
+    read_text_attr(&loc.attr(name)?)
 }
 
 /// The sibling name a checkpoint is written under before the rename.

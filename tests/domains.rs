@@ -176,3 +176,126 @@ fn fixed_layers_prescribed_motion_and_periodic_faces_are_bit_identical_on_4_rank
         same_as_one_process(sim, 4, 40, &format!("simple shear, damping {damping}"));
     }
 }
+
+/// A run stopped after `before` steps and continued from its state on `ranks` thread ranks,
+/// as `--resume` continues a checkpoint on another number of MPI ranks: every rank builds the
+/// model at its start (`make`), sets it from the stopped run's state (what a checkpoint
+/// holds, `Simulation::state_slots`), splits it and takes its part's state
+/// (`domain::take_state`). Compared after `after` more steps with the uninterrupted
+/// one-process run.
+fn resumed_same_as_one_process(
+    make: &(dyn Fn() -> Simulation + Sync),
+    ranks: usize,
+    before: usize,
+    after: usize,
+    what: &str,
+) {
+    let mut reference = make();
+    for _ in 0..before {
+        reference.step().unwrap();
+    }
+    let saved: Vec<Vec<f64>> = reference
+        .state_slots()
+        .iter()
+        .map(|(_, s)| s.flat())
+        .collect();
+    let step = reference.step;
+    let restored = || {
+        let mut g = make();
+        for ((_, mut slot), values) in g.state_slots().into_iter().zip(&saved) {
+            slot.set(values).unwrap();
+        }
+        g.step = step;
+        g
+    };
+    let start = restored();
+    let parts = domain::slabs(start.sys.n_real, ranks);
+    let subs = domain::split(&start.sys, &parts);
+    let hub = ThreadHub::new(ranks);
+    // The external-work terms of every step (loads, then prescribed motions, in list order):
+    // a rank's are those of its automata, from the histories the state carries.
+    type Terms = Vec<Vec<f64>>;
+    let locals: Vec<(Simulation, Terms)> = std::thread::scope(|s| {
+        let handles: Vec<_> = subs
+            .iter()
+            .map(|sub| {
+                let (hub, restored) = (&hub, &restored);
+                s.spawn(move || {
+                    let mut global = restored();
+                    let mut sim =
+                        domain::local_simulation(&global, sub, ThreadHalo::halo(hub, sub)).unwrap();
+                    domain::take_state(&mut global, &mut sim, sub).unwrap();
+                    sim.record_work_terms = true;
+                    let mut terms = Vec::new();
+                    for _ in 0..after {
+                        sim.step().unwrap();
+                        terms.push(sim.work_terms.clone());
+                    }
+                    (sim, terms)
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    reference.record_work_terms = true;
+    let mut reference_terms = Vec::new();
+    for _ in 0..after {
+        reference.step().unwrap();
+        reference_terms.push(reference.work_terms.clone());
+    }
+    let term_automata: Vec<u32> = (reference.loads.iter().map(|l| &l.automata))
+        .chain(reference.constraints.prescribed.iter().map(|p| &p.automata))
+        .flatten()
+        .copied()
+        .collect();
+    for (sub, (local, terms)) in subs.iter().zip(&locals) {
+        let mine: Vec<usize> = (0..term_automata.len())
+            .filter(|&k| sub.owned.contains(&(term_automata[k] as usize)))
+            .collect();
+        for (step, (all, local_terms)) in reference_terms.iter().zip(terms).enumerate() {
+            let want: Vec<u64> = mine.iter().map(|&k| all[k].to_bits()).collect();
+            let got: Vec<u64> = local_terms.iter().map(|x| x.to_bits()).collect();
+            assert_eq!(
+                got, want,
+                "{what}: the work terms of rank {} at step {step}",
+                sub.rank
+            );
+        }
+        assert_eq!(local.step, reference.step, "{what}: the step");
+        assert_eq!(
+            local.time.to_bits(),
+            reference.time.to_bits(),
+            "{what}: the time"
+        );
+        compare(
+            &reference,
+            local,
+            sub,
+            &format!("{what}, resumed on rank {} of {ranks}", sub.rank),
+        );
+    }
+}
+
+#[test]
+fn a_stopped_run_continues_bit_for_bit_on_another_number_of_ranks() {
+    for mode in MODES {
+        let make = || agitated(Packing::Cubic, mode, 9, FaceTopology::Open, 2.0);
+        resumed_same_as_one_process(&make, 3, 12, 15, &format!("free block {mode:?}"));
+    }
+    let make = || {
+        scenario(
+            POINT_LOAD_QUARTER,
+            &[
+                "specimen.packing=\"fcc\"",
+                "rotation.mode=\"cosserat\"",
+                "rotation.alpha_c=\"20 GPa\"",
+            ],
+        )
+    };
+    resumed_same_as_one_process(&make, 2, 10, 12, "quarter fcc cosserat");
+    // Prescribed motions carry their own history (prescribed_prev, prescribed_vhalf).
+    let text = include_str!("../scenarios/simple_shear.toml");
+    let undamped = text.replace("[damping]\ntype = \"pair\"\nratio = 0.1\n", "");
+    let make = || scenario(&undamped, &["specimen.layers=[5, 5, 16]"]);
+    resumed_same_as_one_process(&make, 4, 20, 20, "simple shear");
+}

@@ -12,7 +12,7 @@
 //! them.
 
 use crate::boundary::{Constraints, PrescribedMotion};
-use crate::integrator::Simulation;
+use crate::integrator::{Simulation, StateSlot};
 use crate::lattice::Ghost;
 use crate::loading::ForceLoad;
 use crate::simd::LANES;
@@ -395,6 +395,93 @@ pub fn local_simulation(
     );
     sim.speed_limit = global.speed_limit;
     Ok(sim)
+}
+
+/// Give `local` (the part of `global` on `sub`, just built by `local_simulation`) the state
+/// of `global`, which was set from a checkpoint: every array that a step reads from the step
+/// before (`Simulation::state_slots`), each value from its global slot, and the step. So a
+/// run stopped on one number of ranks continues on another, bit for bit.
+pub fn take_state(
+    global: &mut Simulation,
+    local: &mut Simulation,
+    sub: &Subdomain,
+) -> Result<(), String> {
+    let (n_global, n_local) = (global.sys.n_real, local.sys.n_real);
+    let automaton = |i: usize| {
+        if i < n_local {
+            sub.real_global[i] as usize
+        } else {
+            n_global + sub.ghost_global[i - n_local] as usize
+        }
+    };
+    // The entries of each prescribed motion that the rank keeps (`local_constraints`).
+    let picks: Vec<Vec<usize>> = global
+        .constraints
+        .prescribed
+        .iter()
+        .map(|p| {
+            (p.automata.iter().enumerate())
+                .filter(|&(_, &a)| sub.owned.contains(&(a as usize)))
+                .map(|(k, _)| k)
+                .collect()
+        })
+        .collect();
+    local.step = global.step;
+    let mut from = global.state_slots();
+    let mut to = local.state_slots();
+    if from.len() != to.len() {
+        return Err("the local and global state differ in their arrays".into());
+    }
+    for ((name, g), (local_name, l)) in from.iter_mut().zip(to.iter_mut()) {
+        if name != local_name {
+            return Err(format!(
+                "state array {local_name} where {name} was expected"
+            ));
+        }
+        // The per-bond arrays: the shear and couple histories.
+        let per_bond = name.starts_with("tau") || name.starts_with("phi");
+        let bad = || format!("state array {name}: the local and global lengths do not match");
+        match (g, l) {
+            (StateSlot::Values(g), StateSlot::Values(l)) => {
+                for (i, x) in l.iter_mut().enumerate() {
+                    let k = if per_bond {
+                        sub.bond_global[i] as usize
+                    } else {
+                        automaton(i)
+                    };
+                    *x = *g.get(k).ok_or_else(bad)?;
+                }
+            }
+            (StateSlot::Sixes(g), StateSlot::Sixes(l)) => {
+                for (i, x) in l.iter_mut().enumerate() {
+                    *x = *g.get(automaton(i)).ok_or_else(bad)?;
+                }
+            }
+            (StateSlot::PairLists(g), StateSlot::PairLists(l)) => {
+                for ((gl, ll), pick) in g.iter().zip(l.iter_mut()).zip(&picks) {
+                    if ll.len() != pick.len() {
+                        return Err(bad());
+                    }
+                    for (x, &k) in ll.iter_mut().zip(pick) {
+                        *x = gl[k];
+                    }
+                }
+            }
+            (StateSlot::VectorLists(g), StateSlot::VectorLists(l)) => {
+                for ((gl, ll), pick) in g.iter().zip(l.iter_mut()).zip(&picks) {
+                    if ll.len() != pick.len() {
+                        return Err(bad());
+                    }
+                    for (x, &k) in ll.iter_mut().zip(pick) {
+                        *x = gl[k];
+                    }
+                }
+            }
+            (StateSlot::Number(g), StateSlot::Number(l)) => **l = **g,
+            _ => return Err(format!("state array {name}: of another kind here")),
+        }
+    }
+    Ok(())
 }
 
 /// The halo exchange of a system: none (one process), or between ranks.

@@ -132,11 +132,11 @@ pub struct H5mdWriter {
     returned_frames: Receiver<Frame>,
 }
 
-fn vlu(s: &str) -> VarLenUnicode {
+pub(crate) fn vlu(s: &str) -> VarLenUnicode {
     VarLenUnicode::from_str(s).unwrap_or_else(|_| VarLenUnicode::from_str("?").unwrap())
 }
 
-fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
+pub(crate) fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
     loc.new_attr::<VarLenUnicode>()
         .shape(())
         .create(name)?
