@@ -427,6 +427,18 @@ impl Simulation {
     }
 
     /// Advance one step.
+    /// The histories of the prescribed motions, per motion and automaton of its list: the
+    /// (position, velocity) of the step before and the half-step velocity (for the gathers
+    /// of a decomposed run; a checkpoint holds them).
+    pub fn prescribed_history(&self) -> (&[PrescribedPrev], &[Vec<DVec3>]) {
+        (&self.prescribed_prev, &self.prescribed_vhalf)
+    }
+
+    /// `prescribed_history`, writable.
+    pub fn prescribed_history_mut(&mut self) -> (&mut [PrescribedPrev], &mut [Vec<DVec3>]) {
+        (&mut self.prescribed_prev, &mut self.prescribed_vhalf)
+    }
+
     pub fn step(&mut self) -> Result<(), Instability> {
         let dt = self.dt;
         let t_half = self.time + 0.5 * dt;
@@ -627,6 +639,9 @@ fn owned_components(c: &Constraints) -> Vec<Vec<DVec3>> {
         })
         .collect()
 }
+
+/// The (position, velocity) of the step before of each automaton of a prescribed motion.
+pub type PrescribedPrev = Vec<(DVec3, DVec3)>;
 
 /// One piece of the evolving state of a `Simulation` (`Simulation::state_slots`), seen as a
 /// flat array of f64 for a checkpoint.

@@ -390,27 +390,13 @@ fn checkpoint_plan(
 }
 
 /// What a run on several MPI ranks cannot do yet (every rank refuses alike).
-fn refuse_decomposed(
-    setup: &mdca::scenario::Setup,
-    resume: bool,
-    flags: &CheckpointFlags,
-) -> Result<(), Failure> {
+fn refuse_decomposed(setup: &mdca::scenario::Setup) -> Result<(), Failure> {
     let n = ranks::count();
     let no = |what: &str| {
         Err(Failure::BadInput(format!(
             "{what} on {n} MPI ranks: not supported yet; run it as one process (without mpirun)"
         )))
     };
-    if resume {
-        return no("--resume");
-    }
-    if setup.checkpoint.is_some()
-        || flags.file.is_some()
-        || flags.every.is_some()
-        || flags.wall.is_some()
-    {
-        return no("checkpoints ([checkpoint] or --checkpoint*)");
-    }
     if !matches!(
         setup.damping,
         mdca::scenario::extensions::DampingRequest::None
@@ -474,7 +460,7 @@ fn cmd_run(
     set_threads(threads)?;
     let (text, mut setup) = load(scenario, set)?;
     if ranks::decomposed() {
-        refuse_decomposed(&setup, resume.is_some(), flags)?;
+        refuse_decomposed(&setup)?;
     }
     let fingerprint = mdca::checkpoint::fingerprint(&text.effective, &setup);
     let (resume, target_rule) = match &resume {
@@ -576,7 +562,8 @@ fn run_prepared(
         decomposed_go(false);
     }
     let target = target.transpose()?;
-    let built = setup.build().map_err(|e| bad(&text, scenario, e))?;
+    #[cfg_attr(not(feature = "mpi"), allow(unused_mut))]
+    let mut built = setup.build().map_err(|e| bad(&text, scenario, e))?;
     // Every rank knows the count: all refuse alike, before rank 0 would say go.
     if ranks::decomposed() && built.sim.sys.n_real < ranks::count() {
         return Err(Failure::BadInput(format!(
@@ -591,10 +578,24 @@ fn run_prepared(
     }
     #[cfg(feature = "mpi")]
     let mut engine: Box<dyn run::Engine> = if ranks::decomposed() {
-        let d = mdca::domain::mpi::Decomposed::new(&built.sim, &built.samplers)
-            .unwrap_or_else(|m| abort_all(&format!("the decomposition failed: {m}"), 1));
+        // Every rank sets the model from the checkpoint before it takes its part, so that a
+        // run continues on any number of ranks.
+        if let Some(c) = &resume
+            && let Err(m) = c.restore(&mut built.sim)
+        {
+            abort_all(&format!("error: --resume: {m}"), 2);
+        }
+        let d =
+            mdca::domain::mpi::Decomposed::new(&mut built.sim, &built.samplers, resume.is_some())
+                .unwrap_or_else(|m| abort_all(&format!("the decomposition failed: {m}"), 1));
         if !ranks::first() {
-            let code = d.follow(setup.steps, setup.output.every, &built.samplers, &stop);
+            let code = d.follow(
+                setup.steps,
+                setup.output.every,
+                plan.every,
+                &built.samplers,
+                &stop,
+            );
             return Ok(ExitCode::from(code));
         }
         Box::new(d)
@@ -719,7 +720,6 @@ fn run_prepared(
             ExitCode::from(1)
         }
         Outcome::Interrupted(signal) if report.checkpoint.is_none() => {
-            // A decomposed run writes no checkpoint yet.
             warn!(
                 "mdca: interrupted by {}; the {} frames written so far are kept in {}; no checkpoint was written",
                 signal.map_or_else(|| "a request".into(), run::signal_name),

@@ -122,6 +122,13 @@ pub trait Engine {
     fn before_frame(&mut self, sim: &mut Simulation);
     /// Whether checkpoints can be written.
     fn checkpoints(&self) -> bool;
+    /// Whether a checkpoint is written after this step: `scheduled` (its step is on the
+    /// checkpoint grid) or `wall_due` (the wall-clock interval has passed).
+    fn checkpoint_due(&mut self, scheduled: bool, wall_due: bool) -> bool {
+        scheduled || wall_due
+    }
+    /// Bring `sim` up to date for a checkpoint.
+    fn before_checkpoint(&mut self, _sim: &mut crate::integrator::Simulation) {}
     /// After the run, on every rank: a line about the decomposition for the log (rank 0).
     fn summary(&mut self) -> Option<String> {
         None
@@ -308,16 +315,20 @@ pub fn execute(
             frames += 1;
             output_time += t0.elapsed();
         }
-        let due = checkpoints
+        let scheduled = checkpoints
             .plan
             .every
-            .is_some_and(|k| sim.step.is_multiple_of(k))
-            || checkpoints
-                .plan
-                .wall
-                .is_some_and(|w| last_wall_checkpoint.elapsed() >= w);
-        if due && sim.step < setup.steps && engine.checkpoints() {
+            .is_some_and(|k| sim.step.is_multiple_of(k));
+        let wall_due = checkpoints
+            .plan
+            .wall
+            .is_some_and(|w| last_wall_checkpoint.elapsed() >= w);
+        if engine.checkpoint_due(scheduled, wall_due)
+            && sim.step < setup.steps
+            && engine.checkpoints()
+        {
             let t0 = Instant::now();
+            engine.before_checkpoint(sim);
             last_checkpoint = Some(checkpoint(sim, &mut sampling, &mut writer, &balance, None)?);
             last_wall_checkpoint = Instant::now();
             output_time += t0.elapsed();

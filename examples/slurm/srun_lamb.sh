@@ -6,7 +6,8 @@
 #   cargo build --release --features mpi     # against the cluster's MPI (module load openmpi)
 #   sbatch examples/slurm/srun_lamb.sh
 #
-# Not yet under MPI: checkpoints and --resume, [damping] (each is refused with a message).
+# Checkpoints and --resume work under MPI (a resume may use another number of tasks);
+# [damping] is not supported yet (refused with a message).
 # Every rank builds the whole model before it keeps its part, so each task needs the memory
 # of the whole model (about 0.5 kB per automaton): give it --mem-per-cpu accordingly.
 #

@@ -120,6 +120,9 @@ pub fn abort(code: i32) -> ! {
     SimpleCommunicator::world().abort(code)
 }
 
+/// An entry of a prescribed motion: (motion, index in its list of automata).
+type Entry = (u32, u32);
+
 /// Which local values a rank sends to rank 0, and which global slots they fill there.
 #[derive(Clone, Debug, Default)]
 struct Lists {
@@ -127,11 +130,16 @@ struct Lists {
     ghosts: (Vec<u32>, Vec<u32>),
     bonds: (Vec<u32>, Vec<u32>),
     samples: (Vec<u32>, Vec<u32>),
+    /// Entries (motion, index in its list) of the prescribed motions of owned automata:
+    /// local, global.
+    prescribed: (Vec<Entry>, Vec<Entry>),
 }
 
 /// The lists of every rank: owned reals, the ghosts of which it is the lowest holder, its
-/// owned bonds (first end owned) and the owned automata that the samplers read.
-fn lists(global: &System, subs: &[Subdomain], sampled: &[u32]) -> Vec<Lists> {
+/// owned bonds (first end owned), the owned automata that the samplers read and the entries
+/// of the prescribed motions of owned automata.
+fn lists(sim: &Simulation, subs: &[Subdomain], sampled: &[u32]) -> Vec<Lists> {
+    let global = &sim.sys;
     let n = global.n_real;
     let mut holder = vec![usize::MAX; global.ghosts.len()];
     for s in subs.iter().rev() {
@@ -164,6 +172,17 @@ fn lists(global: &System, subs: &[Subdomain], sampled: &[u32]) -> Vec<Lists> {
                 if s.owned.contains(&(g as usize)) {
                     l.samples.0.push(local_of(g));
                     l.samples.1.push(g);
+                }
+            }
+            for (p, motion) in sim.constraints.prescribed.iter().enumerate() {
+                let owned = motion
+                    .automata
+                    .iter()
+                    .enumerate()
+                    .filter(|&(_, &a)| s.owned.contains(&(a as usize)));
+                for (j, (k, _)) in owned.enumerate() {
+                    l.prescribed.0.push((p as u32, j as u32));
+                    l.prescribed.1.push((p as u32, k as u32));
                 }
             }
             l
@@ -263,7 +282,8 @@ enum Gather {
 }
 
 /// A rank's values of a gather, packed.
-fn pack_gather(local: &System, l: &Lists, what: Gather, out: &mut Vec<f64>) {
+fn pack_gather(sim: &Simulation, l: &Lists, what: Gather, out: &mut Vec<f64>) {
+    let local = &sim.sys;
     out.clear();
     match what {
         Gather::Samples => pack(&automaton_arrays(local, true), &l.samples.0, out),
@@ -271,11 +291,37 @@ fn pack_gather(local: &System, l: &Lists, what: Gather, out: &mut Vec<f64>) {
             pack(&automaton_arrays(local, true), &l.reals.0, out);
             pack(&automaton_arrays(local, false), &l.ghosts.0, out);
             pack(&bond_arrays(local), &l.bonds.0, out);
+            // For a checkpoint, which rank 0 writes from the gathered model.
+            let (prev, vhalf) = sim.prescribed_history();
+            for &(p, j) in &l.prescribed.0 {
+                let ((x, v), w) = (prev[p as usize][j as usize], vhalf[p as usize][j as usize]);
+                out.extend(
+                    x.to_array()
+                        .into_iter()
+                        .chain(v.to_array())
+                        .chain(w.to_array()),
+                );
+            }
         }
     }
 }
 
-fn unpack_gather(global: &mut System, l: &Lists, what: Gather, data: &[f64]) {
+fn unpack_gather(sim: &mut Simulation, l: &Lists, what: Gather, data: &[f64]) {
+    if what == Gather::Full {
+        let start = data.len() - 9 * l.prescribed.1.len();
+        let (prev, vhalf) = sim.prescribed_history_mut();
+        let v3 = |c: &[f64]| glam::DVec3::new(c[0], c[1], c[2]);
+        for (&(p, k), c) in l.prescribed.1.iter().zip(data[start..].chunks_exact(9)) {
+            prev[p as usize][k as usize] = (v3(&c[..3]), v3(&c[3..6]));
+            vhalf[p as usize][k as usize] = v3(&c[6..]);
+        }
+        unpack_state(&mut sim.sys, l, what, &data[..start]);
+    } else {
+        unpack_state(&mut sim.sys, l, what, data);
+    }
+}
+
+fn unpack_state(global: &mut System, l: &Lists, what: Gather, data: &[f64]) {
     let mut at = 0;
     match what {
         Gather::Samples => unpack(
@@ -306,6 +352,8 @@ fn unpack_gather(global: &mut System, l: &Lists, what: Gather, data: &[f64]) {
 /// Flags of the collective after every step.
 const UNSTABLE: u8 = 1;
 const STOP: u8 = 2;
+/// Rank 0's wall clock asks for a checkpoint: every rank writes its part after this step.
+const CHECKPOINT: u8 = 4;
 
 /// The part of a decomposed run that every rank runs: its local simulation and the step
 /// protocol (the collective flags, the work terms, the gathers to rank 0).
@@ -326,12 +374,21 @@ pub struct Decomposed {
     stop: bool,
     /// A signal reached this rank (it goes into the next collective).
     signalled: bool,
+    /// Rank 0: a wall-clock checkpoint is due (it goes into the next collective).
+    wall_pending: bool,
+    /// The collective of this step asked for a checkpoint.
+    wall_now: bool,
 }
 
 impl Decomposed {
-    /// Split `global` (a simulation at its start, built alike on every rank) over the
-    /// ranks of `MPI_COMM_WORLD` and set up this rank's part.
-    pub fn new(global: &Simulation, samplers: &[crate::probes::Sampler]) -> Result<Self, String> {
+    /// Split `global` (a simulation at its start, built alike on every rank, or set from the
+    /// checkpoint of a resume: `resumed`) over the ranks of `MPI_COMM_WORLD` and set up this
+    /// rank's part.
+    pub fn new(
+        global: &mut Simulation,
+        samplers: &[crate::probes::Sampler],
+        resumed: bool,
+    ) -> Result<Self, String> {
         let (rank, ranks) = rank_and_size();
         let parts = super::slabs(global.sys.n_real, ranks);
         let subs = super::split(&global.sys, &parts);
@@ -341,8 +398,11 @@ impl Decomposed {
             .collect();
         sampled.sort_unstable();
         sampled.dedup();
-        let lists = lists(&global.sys, &subs, &sampled);
+        let lists = lists(global, &subs, &sampled);
         let mut local = super::local_simulation(global, &subs[rank], MpiHalo::halo(&subs[rank]))?;
+        if resumed {
+            super::take_state(global, &mut local, &subs[rank])?;
+        }
         local.record_work_terms = true;
         let term_owner: Vec<u32> = global
             .loads
@@ -366,13 +426,17 @@ impl Decomposed {
             buffer: Vec::new(),
             stop: false,
             signalled: false,
+            wall_pending: false,
+            wall_now: false,
         })
     }
 
     /// One step and its collective: returns the flags of all ranks.
     fn step_local(&mut self, stop_here: bool) -> (u8, Option<crate::integrator::Instability>) {
         let status = self.local.step();
-        let mine = (u8::from(status.is_err()) * UNSTABLE) | (u8::from(stop_here) * STOP);
+        let mine = (u8::from(status.is_err()) * UNSTABLE)
+            | (u8::from(stop_here) * STOP)
+            | (u8::from(std::mem::take(&mut self.wall_pending)) * CHECKPOINT);
         let mut all = 0u8;
         SimpleCommunicator::world().all_reduce_into(
             &mine,
@@ -380,17 +444,13 @@ impl Decomposed {
             mpi::collective::SystemOperation::bitwise_or(),
         );
         self.stop = all & STOP != 0;
+        self.wall_now = all & CHECKPOINT != 0;
         (all, status.err())
     }
 
     /// Send this rank's part of a gather to rank 0 (ranks other than 0).
     fn send(&mut self, what: Gather) {
-        pack_gather(
-            &self.local.sys,
-            &self.lists[self.rank],
-            what,
-            &mut self.buffer,
-        );
+        pack_gather(&self.local, &self.lists[self.rank], what, &mut self.buffer);
         SimpleCommunicator::world()
             .process_at_rank(0)
             .send(&self.buffer[..]);
@@ -405,11 +465,11 @@ impl Decomposed {
     /// Rank 0: bring every rank's part of a gather into `global`.
     fn gather(&mut self, global: &mut Simulation, what: Gather) {
         let world = SimpleCommunicator::world();
-        pack_gather(&self.local.sys, &self.lists[0], what, &mut self.buffer);
-        unpack_gather(&mut global.sys, &self.lists[0], what, &self.buffer);
+        pack_gather(&self.local, &self.lists[0], what, &mut self.buffer);
+        unpack_gather(global, &self.lists[0], what, &self.buffer);
         for r in 1..self.lists.len() {
             let (data, _) = world.process_at_rank(r as i32).receive_vec::<f64>();
-            unpack_gather(&mut global.sys, &self.lists[r], what, &data);
+            unpack_gather(global, &self.lists[r], what, &data);
         }
         global.counters = self.local.counters.clone();
     }
@@ -442,6 +502,7 @@ impl Decomposed {
         mut self,
         steps: u64,
         frame_every: u64,
+        checkpoint_every: Option<u64>,
         samplers: &[crate::probes::Sampler],
         stop: &crate::run::StopRequest,
     ) -> u8 {
@@ -468,9 +529,19 @@ impl Decomposed {
             if step.is_multiple_of(frame_every) || step == steps {
                 self.send(Gather::Full);
             }
+            // As rank 0 decides in `run::execute` (`Engine::checkpoint_due`).
+            let scheduled = checkpoint_every.is_some_and(|k| step.is_multiple_of(k));
+            if (scheduled || self.wall_now) && step < steps {
+                self.send(Gather::Full);
+            }
         }
         if self.stop && code == 0 {
-            code = 128 + stop.signal().unwrap_or(15) as u8;
+            // Rank 0 writes a checkpoint: the job can be resumed (EX_TEMPFAIL), as rank 0
+            // exits; after Ctrl-C the code of SIGINT.
+            code = match stop.signal() {
+                Some(signal_hook::consts::SIGINT) => 130,
+                _ => 75,
+            };
         }
         self.send(Gather::Full);
         self.traffic_summary();
@@ -549,7 +620,21 @@ impl crate::run::Engine for Decomposed {
     }
 
     fn checkpoints(&self) -> bool {
-        false
+        true
+    }
+
+    fn checkpoint_due(&mut self, scheduled: bool, wall_due: bool) -> bool {
+        // Rank 0's wall clock alone decides; the others learn it from the next collective,
+        // so every rank writes its part after the same step.
+        let due = scheduled || self.wall_now;
+        if wall_due && !due {
+            self.wall_pending = true;
+        }
+        due
+    }
+
+    fn before_checkpoint(&mut self, sim: &mut Simulation) {
+        self.gather(sim, Gather::Full);
     }
 
     fn summary(&mut self) -> Option<String> {
