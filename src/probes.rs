@@ -113,6 +113,9 @@ pub enum AttrValue {
     Text(String),
     Float(f64),
     Int(i64),
+    /// The group of the automata the series samples (H5MD's `particles_group`, an object
+    /// reference in the file).
+    ParticlesGroup,
 }
 
 /// A time-dependent element `<group>/<name>/{step, time, value}`.
@@ -402,10 +405,7 @@ fn probe_layout(
             "interval".to_string(),
             AttrValue::Float(req.every as f64 * dt),
         ),
-        (
-            "particles_group".to_string(),
-            AttrValue::Text("/particles/automata".into()),
-        ),
+        ("particles_group".to_string(), AttrValue::ParticlesGroup),
     ];
     attrs.extend(extra);
     SeriesLayout {
@@ -696,10 +696,7 @@ pub fn resolve_layers(
             ),
             ("every".to_string(), AttrValue::Int(every as i64)),
             ("interval".to_string(), AttrValue::Float(every as f64 * dt)),
-            (
-                "particles_group".to_string(),
-                AttrValue::Text("/particles/automata".into()),
-            ),
+            ("particles_group".to_string(), AttrValue::ParticlesGroup),
         ];
         let mut area_note = String::new();
         if let Some((a, s)) = r.face {

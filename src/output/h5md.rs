@@ -1196,8 +1196,7 @@ fn create_series(obs: &Group, l: &SeriesLayout, settings: &OutputSettings) -> hd
     let file = obs.file()?;
     for (name, v) in &l.attrs {
         match v {
-            // The probes name the group by its path; H5MD wants an object reference.
-            AttrValue::Text(_) if name == "particles_group" => particles_group_attr(&g, &file)?,
+            AttrValue::ParticlesGroup => particles_group_attr(&g, &file)?,
             AttrValue::Text(t) => str_attr(&g, name, t)?,
             AttrValue::Float(x) => f64_attr(&g, name, *x)?,
             AttrValue::Int(i) => g
