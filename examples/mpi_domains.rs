@@ -28,7 +28,13 @@ fn main() {
             std::process::exit(2)
         });
     let mut global = built.sim;
-    let parts = domain::slabs(global.sys.n_real, ranks);
+    // MDCA_GRID=PXxPYxPZ: that process grid, else the automatic one.
+    let parts = match std::env::var("MDCA_GRID") {
+        Ok(g) => domain::partition::parse_grid(&g)
+            .and_then(|g| domain::Partition::grid(&global.sys, g))
+            .expect("MDCA_GRID"),
+        Err(_) => domain::Partition::auto(&global.sys, ranks),
+    };
     let subs = domain::split(&global.sys, &parts);
     let sub = &subs[rank];
     let mut local = domain::local_simulation(&global, sub, domain::mpi::MpiHalo::halo(sub))

@@ -564,27 +564,50 @@ impl Simulation {
         };
         // The sweep over plain slices; `bad` names the first offender. A decomposed model
         // checks its owned automata (the halo holds values of the previous exchange).
-        let owned = sys.halo.owned(sys.n_real);
-        let (first, n) = (owned.start, owned.end);
         let (v, w, x) = (&sys.vel, &sys.omega, &sys.pos);
-        let any_bad = (0..(n - first).div_ceil(8192)).into_par_iter().any(|c| {
-            let r = first + c * 8192..(first + (c + 1) * 8192).min(n);
-            let mut ok = true;
-            for i in r {
-                let v2 = v.x[i] * v.x[i] + v.y[i] * v.y[i] + v.z[i] * v.z[i];
-                let finite = x.x[i].is_finite() & x.y[i].is_finite() & x.z[i].is_finite();
-                ok &= (v2 <= limit2) & finite;
-                if own {
-                    let w2 = (w.x[i] * w.x[i] + w.y[i] * w.y[i] + w.z[i] * w.z[i]) * half * half;
-                    ok &= w2 <= limit2;
-                }
+        let ok = |i: usize| {
+            let v2 = v.x[i] * v.x[i] + v.y[i] * v.y[i] + v.z[i] * v.z[i];
+            let finite = x.x[i].is_finite() & x.y[i].is_finite() & x.z[i].is_finite();
+            let mut ok = (v2 <= limit2) & finite;
+            if own {
+                let w2 = (w.x[i] * w.x[i] + w.y[i] * w.y[i] + w.z[i] * w.z[i]) * half * half;
+                ok &= w2 <= limit2;
             }
-            !ok
-        });
-        if !any_bad {
-            return Ok(());
-        }
-        let i = owned.clone().find(|&i| bad(i)).unwrap_or(first);
+            ok
+        };
+        const CHUNK: usize = 8192;
+        let i = match sys.halo.owned() {
+            None => {
+                let n = sys.n_real;
+                let any_bad = (0..n.div_ceil(CHUNK)).into_par_iter().any(|c| {
+                    let mut all = true;
+                    for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                        all &= ok(i);
+                    }
+                    !all
+                });
+                if !any_bad {
+                    return Ok(());
+                }
+                (0..n).find(|&i| bad(i)).unwrap_or(0)
+            }
+            Some(owned) => {
+                let any_bad = owned.par_chunks(CHUNK).any(|c| {
+                    let mut all = true;
+                    for &i in c {
+                        all &= ok(i as usize);
+                    }
+                    !all
+                });
+                if !any_bad {
+                    return Ok(());
+                }
+                let first = owned.first().map_or(0, |&i| i as usize);
+                (owned.iter().map(|&i| i as usize))
+                    .find(|&i| bad(i))
+                    .unwrap_or(first)
+            }
+        };
         let (v, w) = (sys.vel.get(i), sys.omega.get(i));
         let what = if !v.is_finite() || !w.is_finite() || !sys.pos.get(i).is_finite() {
             "a non-finite position or velocity".to_string()

@@ -126,6 +126,10 @@ enum Command {
         /// the run that was stopped; `--set time.end=...` extends it).
         #[arg(long, value_name = "CHECKPOINT")]
         resume: Option<PathBuf>,
+        /// Under mpirun: the process grid PXxPYxPZ, ranks along x, y and z (default: the
+        /// grid of least interface area for the model's extents).
+        #[arg(long, value_name = "PXxPYxPZ")]
+        grid: Option<String>,
         #[command(flatten)]
         checkpoint: CheckpointFlags,
     },
@@ -455,9 +459,26 @@ fn cmd_run(
     force: bool,
     quiet: bool,
     resume: Option<PathBuf>,
+    grid: Option<&str>,
     flags: &CheckpointFlags,
 ) -> Result<ExitCode, Failure> {
     set_threads(threads)?;
+    let grid = grid
+        .map(|g| {
+            mdca::domain::partition::parse_grid(g)
+                .map_err(|m| Failure::BadInput(format!("--grid: {m}")))
+        })
+        .transpose()?;
+    if let Some(g) = grid
+        && g.iter().product::<usize>() != ranks::count()
+    {
+        return Err(Failure::BadInput(format!(
+            "--grid {}: {} ranks, but the run has {} MPI ranks",
+            mdca::domain::partition::show(g),
+            g.iter().product::<usize>(),
+            ranks::count()
+        )));
+    }
     let (text, mut setup) = load(scenario, set)?;
     if ranks::decomposed() {
         refuse_decomposed(&setup)?;
@@ -506,6 +527,7 @@ fn cmd_run(
         fingerprint,
         resume,
         target_rule,
+        grid,
     )
 }
 
@@ -539,6 +561,7 @@ fn run_prepared(
     fingerprint: Vec<(String, String)>,
     resume: Option<mdca::checkpoint::Checkpoint>,
     force_and_option: (bool, bool),
+    grid: Option<[usize; 3]>,
 ) -> Result<ExitCode, Failure> {
     let file = setup.output.file.clone();
     let (plan, requested) = checkpoint_plan(
@@ -572,6 +595,19 @@ fn run_prepared(
             built.sim.sys.n_real
         )));
     }
+    // The partition, from the model that every rank built alike.
+    #[cfg_attr(not(feature = "mpi"), allow(unused_variables))]
+    let partition = match grid {
+        _ if !ranks::decomposed() => None,
+        Some(g) => Some(
+            mdca::domain::Partition::grid(&built.sim.sys, g)
+                .map_err(|m| Failure::BadInput(format!("--grid: {m}")))?,
+        ),
+        None => Some(mdca::domain::Partition::auto(
+            &built.sim.sys,
+            ranks::count(),
+        )),
+    };
     if ranks::decomposed() && !decomposed_go(true) {
         // Rank 0 could not prepare the output and said why.
         return Ok(ExitCode::from(2));
@@ -585,9 +621,15 @@ fn run_prepared(
         {
             abort_all(&format!("error: --resume: {m}"), 2);
         }
-        let d =
-            mdca::domain::mpi::Decomposed::new(&mut built.sim, &built.samplers, resume.is_some())
-                .unwrap_or_else(|m| abort_all(&format!("the decomposition failed: {m}"), 1));
+        let d = mdca::domain::mpi::Decomposed::new(
+            &mut built.sim,
+            partition
+                .as_ref()
+                .expect("a decomposed run has a partition"),
+            &built.samplers,
+            resume.is_some(),
+        )
+        .unwrap_or_else(|m| abort_all(&format!("the decomposition failed: {m}"), 1));
         if !ranks::first() {
             let code = d.follow(
                 setup.steps,
@@ -954,6 +996,7 @@ fn main() -> ExitCode {
             quiet,
             log,
             resume,
+            grid,
             checkpoint,
         } => log.as_deref().map(open_log).transpose().and_then(|_| {
             cmd_run(
@@ -964,6 +1007,7 @@ fn main() -> ExitCode {
                 force,
                 quiet,
                 resume,
+                grid.as_deref(),
                 &checkpoint,
             )
         }),

@@ -6,7 +6,7 @@
 mod common;
 
 use common::*;
-use mdca::domain::{self, Subdomain, ThreadHalo, ThreadHub};
+use mdca::domain::{self, Partition, Subdomain, ThreadHalo, ThreadHub};
 use mdca::integrator::Simulation;
 use mdca::lattice::{FaceTopology, Packing};
 use mdca::rotation::RotationMode;
@@ -14,9 +14,15 @@ use mdca::scenario::ScenarioText;
 
 /// Run `steps` steps of `global` on `ranks` thread ranks, then the same steps in one
 /// process, and compare every owned value bit for bit.
-fn same_as_one_process(mut global: Simulation, ranks: usize, steps: usize, what: &str) {
-    let parts = domain::slabs(global.sys.n_real, ranks);
-    let subs = domain::split(&global.sys, &parts);
+fn same_as_one_process(global: Simulation, ranks: usize, steps: usize, what: &str) {
+    let parts = domain::Partition::slabs(global.sys.n_real, ranks);
+    same_on_partition(global, &parts, steps, what);
+}
+
+/// `same_as_one_process` on the ranks of a partition.
+fn same_on_partition(mut global: Simulation, parts: &Partition, steps: usize, what: &str) {
+    let ranks = parts.ranks();
+    let subs = domain::split(&global.sys, parts);
     let hub = ThreadHub::new(ranks);
     let locals: Vec<Simulation> = std::thread::scope(|s| {
         let handles: Vec<_> = subs
@@ -91,6 +97,144 @@ fn a_periodic_block_is_bit_identical_across_the_wrapping_rank_boundary() {
     }
 }
 
+#[test]
+fn blocks_of_process_grids_are_bit_identical_in_every_mode_and_packing() {
+    for packing in [Packing::Cubic, Packing::Fcc] {
+        for mode in MODES {
+            let n = if packing == Packing::Fcc { 7 } else { 9 };
+            for grid in [[2, 2, 1], [1, 2, 2], [2, 1, 3], [2, 2, 2]] {
+                let sim = agitated(packing, mode, n, FaceTopology::Open, 2.0);
+                let parts = Partition::grid(&sim.sys, grid).unwrap();
+                let what = format!("{packing:?} {mode:?} on {}", domain::partition::show(grid));
+                // Every block owns automata, and the counts are balanced to a layer.
+                let counts = parts.counts();
+                let (lo, hi) = (counts.iter().min().unwrap(), counts.iter().max().unwrap());
+                assert!(*lo > 0, "{what}: an empty block: {counts:?}");
+                assert!(
+                    hi - lo <= sim.sys.n_real / 4,
+                    "{what}: unbalanced blocks: {counts:?}"
+                );
+                same_on_partition(sim, &parts, 20, &what);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_2d_model_is_bit_identical_on_a_grid_and_refuses_cuts_along_z() {
+    for packing in [Packing::Square, Packing::Hexagonal] {
+        for mode in [RotationMode::Independent, RotationMode::Cosserat] {
+            let mut sys = system(packing, mode, [10, 9, 1], [[FaceTopology::Open; 2]; 3]);
+            for i in 0..sys.n_real {
+                let v = random_vec(i, 1) * 2.0;
+                sys.vel.set(i, glam::DVec3::new(v.x, v.y, 0.0));
+                if mode.has_own_dof() {
+                    sys.omega.set(i, glam::DVec3::new(0.0, 0.0, v.z / D));
+                }
+            }
+            let sim = Simulation::new(sys, Default::default(), Vec::new(), dt_default());
+            let shape = Partition::auto(&sim.sys, 4).grid_shape();
+            assert_eq!(shape[2], 1, "{packing:?}: the automatic grid {shape:?}");
+            let e = Partition::grid(&sim.sys, [2, 1, 2]).unwrap_err();
+            assert!(e.contains("pz = 1"), "{e}");
+            let parts = Partition::grid(&sim.sys, [2, 2, 1]).unwrap();
+            same_on_partition(
+                sim,
+                &parts,
+                25,
+                &format!("2D {packing:?} {mode:?} on 2x2x1"),
+            );
+        }
+    }
+}
+
+#[test]
+fn a_periodic_block_is_bit_identical_on_a_grid_cut_along_every_axis() {
+    let sim = agitated(
+        Packing::Cubic,
+        RotationMode::Cosserat,
+        8,
+        FaceTopology::Periodic,
+        2.0,
+    );
+    let parts = Partition::grid(&sim.sys, [2, 2, 2]).unwrap();
+    same_on_partition(sim, &parts, 25, "periodic cosserat on 2x2x2");
+}
+
+#[test]
+fn the_automatic_grid_of_a_cube_has_less_halo_than_slabs() {
+    let sim = agitated(
+        Packing::Cubic,
+        RotationMode::Independent,
+        12,
+        FaceTopology::Open,
+        2.0,
+    );
+    let halo = |p: &Partition| -> usize {
+        domain::split(&sim.sys, p)
+            .iter()
+            .map(Subdomain::received)
+            .sum()
+    };
+    // Nearest-neighbour bonds: a plane cut exchanges the layer on each side of it, 2 × 12²
+    // automata, along every axis (the far ends of the kept groups of 4 bonds are held, not
+    // exchanged).
+    for axis in 0..3 {
+        let mut g = [1; 3];
+        g[axis] = 2;
+        let p = Partition::grid(&sim.sys, g).unwrap();
+        assert_eq!(halo(&p), 2 * 12 * 12, "a cut along axis {axis}");
+    }
+    for (ranks, want) in [(2, [1, 1, 2]), (4, [1, 2, 2]), (8, [2, 2, 2])] {
+        let auto = Partition::auto(&sim.sys, ranks);
+        assert_eq!(auto.grid_shape(), want, "{ranks} ranks");
+        assert_eq!(auto.counts(), vec![12 * 12 * 12 / ranks; ranks]);
+        // The least halo of every grid of this many ranks, each one split and counted.
+        let mut grids = Vec::new();
+        for pz in 1..=ranks {
+            for py in 1..=ranks {
+                if ranks.is_multiple_of(pz * py) {
+                    grids.push([ranks / (pz * py), py, pz]);
+                }
+            }
+        }
+        for g in grids {
+            let other = Partition::grid(&sim.sys, g).unwrap();
+            assert!(
+                halo(&auto) <= halo(&other),
+                "{ranks} ranks: halo {} of the automatic grid against {} of {g:?}",
+                halo(&auto),
+                halo(&other)
+            );
+        }
+        let slabs = Partition::slabs(sim.sys.n_real, ranks);
+        if ranks == 2 {
+            assert_eq!(halo(&auto), halo(&slabs), "2 ranks: the same cut");
+        } else {
+            assert!(
+                halo(&auto) < halo(&slabs),
+                "{ranks} ranks: no better than slabs"
+            );
+        }
+    }
+    // A plate thin along z is not cut along z.
+    let plate = mdca::integrator::Simulation::new(
+        system(
+            Packing::Cubic,
+            RotationMode::Independent,
+            [16, 16, 2],
+            [[FaceTopology::Open; 2]; 3],
+        ),
+        Default::default(),
+        Vec::new(),
+        dt_default(),
+    );
+    let shape = Partition::auto(&plate.sys, 4).grid_shape();
+    assert_eq!(shape[2], 1, "the plate is cut along z: {shape:?}");
+    let e = Partition::grid(&plate.sys, [1, 0, 4]).unwrap_err();
+    assert!(e.contains("1x0x4"), "{e}");
+}
+
 /// A scenario built as the CLI builds it, then agitated so that every rank moves at once.
 fn scenario(text: &str, sets: &[&str]) -> Simulation {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
@@ -159,8 +303,13 @@ fn symmetry_planes_and_a_point_load_are_bit_identical_on_3_ranks() {
                     "boundary.z_min=\"symmetry\"".to_string(),
                 ];
                 let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
+                let what = format!("quarter {packing} {mode} {surface}");
                 let sim = scenario(POINT_LOAD_QUARTER, &sets);
-                same_as_one_process(sim, 3, 25, &format!("quarter {packing} {mode} {surface}"));
+                // A block of a grid has rank faces across x and y, and the symmetry plane.
+                let parts = Partition::grid(&sim.sys, [2, 2, 1]).unwrap();
+                let again = scenario(POINT_LOAD_QUARTER, &sets);
+                same_on_partition(again, &parts, 25, &format!("{what} on 2x2x1"));
+                same_as_one_process(sim, 3, 25, &what);
             }
         }
     }
@@ -173,7 +322,11 @@ fn fixed_layers_prescribed_motion_and_periodic_faces_are_bit_identical_on_4_rank
     assert_ne!(undamped, text);
     for (damping, text) in [("none", undamped.as_str()), ("pair", text)] {
         let sim = scenario(text, &["specimen.layers=[5, 5, 16]"]);
-        same_as_one_process(sim, 4, 40, &format!("simple shear, damping {damping}"));
+        let parts = Partition::grid(&sim.sys, [2, 2, 1]).unwrap();
+        let what = format!("simple shear, damping {damping}");
+        let again = scenario(text, &["specimen.layers=[5, 5, 16]"]);
+        same_on_partition(again, &parts, 40, &format!("{what} on 2x2x1"));
+        same_as_one_process(sim, 4, 40, &what);
     }
 }
 
@@ -209,7 +362,7 @@ fn resumed_same_as_one_process(
         g
     };
     let start = restored();
-    let parts = domain::slabs(start.sys.n_real, ranks);
+    let parts = domain::Partition::slabs(start.sys.n_real, ranks);
     let subs = domain::split(&start.sys, &parts);
     let hub = ThreadHub::new(ranks);
     // The external-work terms of every step (loads, then prescribed motions, in list order):
@@ -250,7 +403,7 @@ fn resumed_same_as_one_process(
         .collect();
     for (sub, (local, terms)) in subs.iter().zip(&locals) {
         let mine: Vec<usize> = (0..term_automata.len())
-            .filter(|&k| sub.owned.contains(&(term_automata[k] as usize)))
+            .filter(|&k| sub.owns(term_automata[k]))
             .collect();
         for (step, (all, local_terms)) in reference_terms.iter().zip(terms).enumerate() {
             let want: Vec<u64> = mine.iter().map(|&k| all[k].to_bits()).collect();

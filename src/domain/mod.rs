@@ -1,5 +1,5 @@
-//! Domain decomposition: the real automata split into ranks by index ranges (slabs of a
-//! lattice in grid order), the local system of one rank with its halo, and the halo
+//! Domain decomposition: the real automata split into ranks (`partition`: the blocks of a
+//! process grid, or index slabs), the local system of one rank with its halo, and the halo
 //! exchange that fills the halo slots from the ranks that own them.
 //!
 //! The local bond list keeps the global bond order, the groups of `LANES` bonds of the
@@ -23,21 +23,12 @@ use std::sync::{Arc, Barrier, Mutex};
 
 #[cfg(feature = "mpi")]
 pub mod mpi;
+pub mod partition;
+
+pub use partition::Partition;
 
 /// Marks a global automaton or bond that is not in the local system.
 const ABSENT: u32 = u32::MAX;
-
-/// Balanced index ranges of `n_real` automata over `ranks` ranks.
-pub fn slabs(n_real: usize, ranks: usize) -> Vec<Range<usize>> {
-    (0..ranks)
-        .map(|r| r * n_real / ranks..(r + 1) * n_real / ranks)
-        .collect()
-}
-
-/// The rank that owns global automaton `g` of the ranges `parts`.
-fn owner(parts: &[Range<usize>], g: usize) -> usize {
-    parts.partition_point(|p| p.end <= g)
-}
 
 /// One rank's part of the model: which global automata and bonds it holds, in which
 /// local order, and what it sends and receives in a halo exchange.
@@ -45,10 +36,12 @@ fn owner(parts: &[Range<usize>], g: usize) -> usize {
 pub struct Subdomain {
     pub rank: usize,
     pub ranks: usize,
-    /// Global indices of the owned real automata.
-    pub owned: Range<usize>,
-    /// Local indices of the owned automata (contiguous: the local order is the global one).
-    pub owned_local: Range<usize>,
+    /// Global indices of the owned real automata, ascending.
+    pub owned: Vec<u32>,
+    /// Local indices of the owned automata, ascending (the local order is the global one).
+    pub owned_local: Arc<[u32]>,
+    /// Whether local real automaton i is owned here.
+    pub owned_mask: Vec<bool>,
     /// Local real automaton → global real automaton, ascending.
     pub real_global: Vec<u32>,
     /// Local ghost k → global ghost, ascending.
@@ -57,8 +50,13 @@ pub struct Subdomain {
     pub bond_global: Vec<u32>,
     /// The schedule of the local bonds: the global phases and tasks cut to the kept groups.
     pub phases: Vec<Phase>,
-    /// Per source rank, the local halo automata it fills, in ascending global order.
+    /// Per source rank, the local halo automata it fills, in ascending global order: those
+    /// that an owned automaton's bonds read (directly, or as the source of a mirror ghost).
     pub recv: Vec<(usize, Vec<u32>)>,
+    /// Local halo automata that only bonds between two halo automata read (the rest of a
+    /// kept group): never exchanged, held at rest. Their bonds' contributions go to halo
+    /// automata, which the exchange overwrites.
+    pub far: Vec<u32>,
     /// Per destination rank, the local owned automata it needs, in ascending global order.
     pub send: Vec<(usize, Vec<u32>)>,
 }
@@ -67,18 +65,40 @@ impl Subdomain {
     /// Whether local bond `b` is owned here (its first end is owned): the bonds whose
     /// state this rank reports.
     pub fn owns_bond(&self, sys: &System, b: usize) -> bool {
-        self.owned_local.contains(&(sys.ends()[b][0] as usize))
+        self.owned_mask[sys.ends()[b][0] as usize]
+    }
+
+    /// Whether global real automaton `g` is owned here.
+    pub fn owns(&self, g: u32) -> bool {
+        self.owned.binary_search(&g).is_ok()
+    }
+
+    /// The local index of global real automaton `g`, if the subdomain holds it.
+    pub fn local_of(&self, g: u32) -> Option<u32> {
+        self.real_global.binary_search(&g).ok().map(|l| l as u32)
     }
 
     /// Halo automata (local reals that another rank owns).
     pub fn halo_len(&self) -> usize {
         self.real_global.len() - self.owned_local.len()
     }
+
+    /// Whether global real automaton `g` has its current values here: owned, or filled by
+    /// the exchange.
+    pub fn current(&self, g: u32) -> bool {
+        self.local_of(g)
+            .is_some_and(|l| self.far.binary_search(&l).is_err())
+    }
+
+    /// Halo automata that the exchange fills (the halo without the far automata).
+    pub fn received(&self) -> usize {
+        self.recv.iter().map(|(_, l)| l.len()).sum()
+    }
 }
 
-/// Split a system into the subdomains of the index ranges `parts` (one per rank).
-pub fn split(sys: &System, parts: &[Range<usize>]) -> Vec<Subdomain> {
-    let ranks = parts.len();
+/// Split a system into the subdomains of a partition (one per rank).
+pub fn split(sys: &System, parts: &Partition) -> Vec<Subdomain> {
+    let ranks = parts.ranks();
     let mut subs: Vec<Subdomain> = (0..ranks).map(|r| subdomain(sys, parts, r)).collect();
     for r in 0..ranks {
         for (src, list) in subs[r].recv.clone() {
@@ -104,11 +124,11 @@ pub fn split(sys: &System, parts: &[Range<usize>]) -> Vec<Subdomain> {
 }
 
 /// The kept bonds, automata and schedule of rank `rank` (its send lists empty).
-fn subdomain(sys: &System, parts: &[Range<usize>], rank: usize) -> Subdomain {
+fn subdomain(sys: &System, parts: &Partition, rank: usize) -> Subdomain {
     let n = sys.n_real;
     let ends = sys.ends();
-    let owned = parts[rank].clone();
-    let is_owned = |a: u32| owned.contains(&(a as usize));
+    let is_owned = |a: u32| (a as usize) < n && parts.owner(a as usize) == rank;
+    let owned: Vec<u32> = (0..n as u32).filter(|&a| is_owned(a)).collect();
     // Whole groups of the kernels that touch an owned automaton.
     let mut keep = vec![false; ends.len()];
     for phase in sys.topology.phases() {
@@ -128,7 +148,9 @@ fn subdomain(sys: &System, parts: &[Range<usize>], rank: usize) -> Subdomain {
         .filter(|&b| keep[b as usize])
         .collect();
     let mut need = vec![false; sys.pos.len()];
-    need[owned.clone()].fill(true);
+    for &a in &owned {
+        need[a as usize] = true;
+    }
     for &b in &bond_global {
         let [i, j] = ends[b as usize];
         need[i as usize] = true;
@@ -143,8 +165,28 @@ fn subdomain(sys: &System, parts: &[Range<usize>], rank: usize) -> Subdomain {
     let ghost_global: Vec<u32> = (0..sys.ghosts.len() as u32)
         .filter(|&k| need[n + k as usize])
         .collect();
-    let local_of = |g: u32| real_global.partition_point(|&x| x < g);
-    let owned_local = local_of(owned.start as u32)..local_of(owned.end as u32);
+    // What an owned automaton's bonds read: their other ends, and the sources of the mirror
+    // ghosts among them.
+    let mut near = vec![false; sys.pos.len()];
+    for &b in &bond_global {
+        let [i, j] = ends[b as usize];
+        if is_owned(i) || is_owned(j) {
+            near[i as usize] = true;
+            near[j as usize] = true;
+        }
+    }
+    for (k, g) in sys.ghosts.iter().enumerate() {
+        if near[n + k] {
+            near[g.source as usize] = true;
+        }
+    }
+    let owned_mask: Vec<bool> = real_global.iter().map(|&g| is_owned(g)).collect();
+    let far: Vec<u32> = (0..real_global.len() as u32)
+        .filter(|&l| !owned_mask[l as usize] && !near[real_global[l as usize] as usize])
+        .collect();
+    let owned_local: Arc<[u32]> = (0..real_global.len() as u32)
+        .filter(|&l| owned_mask[l as usize])
+        .collect();
 
     let phases = sys
         .topology
@@ -170,10 +212,10 @@ fn subdomain(sys: &System, parts: &[Range<usize>], rank: usize) -> Subdomain {
 
     let mut recv: Vec<(usize, Vec<u32>)> = Vec::new();
     for (l, &g) in real_global.iter().enumerate() {
-        if owned.contains(&(g as usize)) {
+        if owned_mask[l] || !near[g as usize] {
             continue;
         }
-        let src = owner(parts, g as usize);
+        let src = parts.owner(g as usize);
         match recv.iter_mut().find(|x| x.0 == src) {
             Some(x) => x.1.push(l as u32),
             None => recv.push((src, vec![l as u32])),
@@ -182,14 +224,16 @@ fn subdomain(sys: &System, parts: &[Range<usize>], rank: usize) -> Subdomain {
     recv.sort_by_key(|x| x.0);
     Subdomain {
         rank,
-        ranks: parts.len(),
+        ranks: parts.ranks(),
         owned,
         owned_local,
+        owned_mask,
         real_global,
         ghost_global,
         bond_global,
         phases,
         recv,
+        far,
         send: Vec::new(),
     }
 }
@@ -336,16 +380,19 @@ pub fn local_system(sys: &System, sub: &Subdomain, halo: Halo) -> Result<System,
 /// `list` they came from).
 fn owned_of(list: &[u32], sub: &Subdomain) -> Vec<u32> {
     list.iter()
-        .filter(|&&g| sub.owned.contains(&(g as usize)))
-        .map(|&g| (sub.owned_local.start + (g as usize - sub.owned.start)) as u32)
+        .filter(|&&g| sub.owns(g))
+        .map(|&g| sub.local_of(g).expect("an owned automaton is held"))
         .collect()
 }
 
 /// The constraints and loads of a simulation restricted to the owned automata of a
-/// subdomain (halo automata take their owners' values in the halo exchange).
+/// subdomain (halo automata take their owners' values in the halo exchange), and the far
+/// halo automata held at rest.
 pub fn local_constraints(c: &Constraints, sub: &Subdomain) -> Constraints {
+    let mut fixed = owned_of(&c.fixed, sub);
+    fixed.extend_from_slice(&sub.far);
     Constraints {
-        fixed: owned_of(&c.fixed, sub),
+        fixed,
         prescribed: c
             .prescribed
             .iter()
@@ -357,13 +404,8 @@ pub fn local_constraints(c: &Constraints, sub: &Subdomain) -> Constraints {
         on_plane: c
             .on_plane
             .iter()
-            .filter(|&&(g, _)| sub.owned.contains(&(g as usize)))
-            .map(|&(g, m)| {
-                (
-                    (sub.owned_local.start + (g as usize - sub.owned.start)) as u32,
-                    m,
-                )
-            })
+            .filter(|&&(g, _)| sub.owns(g))
+            .map(|&(g, m)| (sub.local_of(g).expect("an owned automaton is held"), m))
             .collect(),
     }
 }
@@ -421,7 +463,7 @@ pub fn take_state(
         .iter()
         .map(|p| {
             (p.automata.iter().enumerate())
-                .filter(|&(_, &a)| sub.owned.contains(&(a as usize)))
+                .filter(|&(_, &a)| sub.owns(a))
                 .map(|(k, _)| k)
                 .collect()
         })
@@ -497,13 +539,14 @@ pub enum Halo {
 }
 
 impl Halo {
-    /// The local indices of the owned real automata (all of them without a halo).
-    pub fn owned(&self, n_real: usize) -> Range<usize> {
+    /// The local indices of the owned real automata, ascending; None: all of them (no
+    /// halo).
+    pub fn owned(&self) -> Option<&[u32]> {
         match self {
-            Halo::None => 0..n_real,
-            Halo::Threads(t) => t.owned.clone(),
+            Halo::None => None,
+            Halo::Threads(t) => Some(&t.owned),
             #[cfg(feature = "mpi")]
-            Halo::Mpi(m) => m.owned.clone(),
+            Halo::Mpi(m) => Some(&m.owned),
         }
     }
 
@@ -542,7 +585,7 @@ impl ThreadHub {
 pub struct ThreadHalo {
     hub: Arc<ThreadHub>,
     rank: usize,
-    owned: Range<usize>,
+    owned: Arc<[u32]>,
     send: Vec<(usize, Vec<u32>)>,
     recv: Vec<(usize, Vec<u32>)>,
 }
@@ -603,8 +646,8 @@ pub fn differences(global: &System, local: &System, sub: &Subdomain, limit: usiz
         ("theta", &g.theta, &l.theta),
         ("reaction", &g.reaction, &l.reaction),
     ];
-    for li in sub.owned_local.clone() {
-        let gi = sub.real_global[li] as usize;
+    for &li in sub.owned_local.iter() {
+        let (li, gi) = (li as usize, sub.real_global[li as usize] as usize);
         for (name, a, b) in automaton {
             if !a.is_empty() && bits(a, gi) != bits(b, li) {
                 out.push(format!(

@@ -2,12 +2,11 @@
 //! sends and receives of the packed halo values, one message per neighbour and field set.
 //! Only the thread that steps the model calls MPI (`Threading::Funneled` suffices).
 
-use super::{Halo, Subdomain};
+use super::{Halo, Partition, Subdomain};
 use crate::integrator::Simulation;
 use crate::system::System;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
-use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
@@ -21,7 +20,7 @@ struct Buffers {
 /// The halo exchange of one MPI rank over `MPI_COMM_WORLD`.
 #[derive(Debug)]
 pub struct MpiHalo {
-    pub(super) owned: Range<usize>,
+    pub(super) owned: Arc<[u32]>,
     send: Vec<(usize, Vec<u32>)>,
     recv: Vec<(usize, Vec<u32>)>,
     buffers: Mutex<Buffers>,
@@ -135,26 +134,29 @@ struct Lists {
     prescribed: (Vec<Entry>, Vec<Entry>),
 }
 
-/// The lists of every rank: owned reals, the ghosts of which it is the lowest holder, its
+/// The lists of every rank: owned reals, the ghosts of which it is the lowest current holder, its
 /// owned bonds (first end owned), the owned automata that the samplers read and the entries
 /// of the prescribed motions of owned automata.
 fn lists(sim: &Simulation, subs: &[Subdomain], sampled: &[u32]) -> Vec<Lists> {
     let global = &sim.sys;
     let n = global.n_real;
     let mut holder = vec![usize::MAX; global.ghosts.len()];
+    // A ghost is current where its source is (the mirrors are refreshed after the exchange).
     for s in subs.iter().rev() {
         for &k in &s.ghost_global {
-            holder[k as usize] = s.rank;
+            if s.current(global.ghosts[k as usize].source) {
+                holder[k as usize] = s.rank;
+            }
         }
     }
     subs.iter()
         .map(|s| {
-            let local_of = |g: u32| (s.owned_local.start + (g as usize - s.owned.start)) as u32;
+            let local_of = |g: u32| s.local_of(g).expect("an owned automaton is held");
             let n_local = s.real_global.len();
             let mut l = Lists::default();
-            for g in s.owned.clone() {
-                l.reals.0.push(local_of(g as u32));
-                l.reals.1.push(g as u32);
+            for (&li, &g) in s.owned_local.iter().zip(&s.owned) {
+                l.reals.0.push(li);
+                l.reals.1.push(g);
             }
             for (k, &g) in s.ghost_global.iter().enumerate() {
                 if holder[g as usize] == s.rank {
@@ -163,13 +165,13 @@ fn lists(sim: &Simulation, subs: &[Subdomain], sampled: &[u32]) -> Vec<Lists> {
                 }
             }
             for (b, &g) in s.bond_global.iter().enumerate() {
-                if s.owned.contains(&(global.ends()[g as usize][0] as usize)) {
+                if s.owns(global.ends()[g as usize][0]) {
                     l.bonds.0.push(b as u32);
                     l.bonds.1.push(g);
                 }
             }
             for &g in sampled {
-                if s.owned.contains(&(g as usize)) {
+                if s.owns(g) {
                     l.samples.0.push(local_of(g));
                     l.samples.1.push(g);
                 }
@@ -179,7 +181,7 @@ fn lists(sim: &Simulation, subs: &[Subdomain], sampled: &[u32]) -> Vec<Lists> {
                     .automata
                     .iter()
                     .enumerate()
-                    .filter(|&(_, &a)| s.owned.contains(&(a as usize)));
+                    .filter(|&(_, &a)| s.owns(a));
                 for (j, (k, _)) in owned.enumerate() {
                     l.prescribed.0.push((p as u32, j as u32));
                     l.prescribed.1.push((p as u32, k as u32));
@@ -378,6 +380,8 @@ pub struct Decomposed {
     wall_pending: bool,
     /// The collective of this step asked for a checkpoint.
     wall_now: bool,
+    /// Ranks along x, y and z.
+    grid: [usize; 3],
 }
 
 impl Decomposed {
@@ -386,12 +390,18 @@ impl Decomposed {
     /// rank's part.
     pub fn new(
         global: &mut Simulation,
+        parts: &Partition,
         samplers: &[crate::probes::Sampler],
         resumed: bool,
     ) -> Result<Self, String> {
         let (rank, ranks) = rank_and_size();
-        let parts = super::slabs(global.sys.n_real, ranks);
-        let subs = super::split(&global.sys, &parts);
+        if parts.ranks() != ranks {
+            return Err(format!(
+                "a partition of {} ranks for {ranks} MPI ranks",
+                parts.ranks()
+            ));
+        }
+        let subs = super::split(&global.sys, parts);
         let mut sampled: Vec<u32> = samplers
             .iter()
             .flat_map(|s| s.automata().iter().copied())
@@ -410,7 +420,7 @@ impl Decomposed {
             .map(|l| &l.automata)
             .chain(global.constraints.prescribed.iter().map(|p| &p.automata))
             .flatten()
-            .map(|&a| super::owner(&parts, a as usize) as u32)
+            .map(|&a| parts.owner(a as usize) as u32)
             .collect();
         let terms = (0..ranks)
             .map(|r| vec![0.0; term_owner.iter().filter(|&&o| o as usize == r).count()])
@@ -428,6 +438,7 @@ impl Decomposed {
             signalled: false,
             wall_pending: false,
             wall_now: false,
+            grid: parts.grid_shape(),
         })
     }
 
@@ -570,9 +581,11 @@ impl Decomposed {
         );
         (self.rank == 0).then(|| {
             format!(
-                "decomposition: {} ranks, {} halo automata on rank 0, halo {:.1} kB per step \
-                 over all ranks, at most {:.1} % of a rank's step time in the halo messages",
+                "decomposition: {} ranks (grid {}), {} halo automata on rank 0, halo {:.1} kB \
+                 per step over all ranks, at most {:.1} % of a rank's step time in the halo \
+                 messages",
                 self.lists.len(),
+                super::partition::show(self.grid),
                 self.local.sys.n_real - self.lists[0].reals.0.len(),
                 all_bytes as f64 / steps as f64 / 1e3,
                 100.0 * max_share

@@ -1,0 +1,256 @@
+//! Which rank owns each real automaton: index slabs, or the blocks of a process grid
+//! (px × py × pz) over the reference positions, balanced by the number of automata.
+//!
+//! Any partition gives the one-process state bit for bit (the local bond order is the
+//! global one); the shape only sets the halo volume. Cuts fall between lattice layers when
+//! one is near the balanced cut, so that block faces are planes of the lattice.
+
+use crate::system::System;
+use std::ops::Range;
+
+/// The owner rank of every real automaton, and the grid it came from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Partition {
+    owner: Vec<u32>,
+    ranks: usize,
+    /// Ranks along x, y and z ([1, 1, N] for slabs by index).
+    grid: [usize; 3],
+}
+
+impl Partition {
+    /// Balanced index ranges: slabs of a lattice in grid order along its slowest axis.
+    pub fn slabs(n_real: usize, ranks: usize) -> Partition {
+        let mut owner = vec![0u32; n_real];
+        for r in 0..ranks {
+            owner[r * n_real / ranks..(r + 1) * n_real / ranks].fill(r as u32);
+        }
+        Partition {
+            owner,
+            ranks,
+            grid: [1, 1, ranks],
+        }
+    }
+
+    /// The blocks of the process grid `grid` (ranks along x, y, z): the automata split by
+    /// x into grid[0] columns of equal count, each of them by y, each of those by z. Rank
+    /// (ix · py + iy) · pz + iz owns block (ix, iy, iz).
+    pub fn grid(sys: &System, grid: [usize; 3]) -> Result<Partition, String> {
+        let n = sys.n_real;
+        let ranks = grid.iter().product::<usize>();
+        if grid.contains(&0) {
+            return Err(format!("process grid {}: a zero count", show(grid)));
+        }
+        if ranks > n.max(1) {
+            return Err(format!(
+                "process grid {}: {ranks} ranks for {n} automata",
+                show(grid)
+            ));
+        }
+        if sys.dimension() == 2 && grid[2] != 1 {
+            return Err(format!(
+                "process grid {}: a 2D model has one layer along z, so the grid needs pz = 1",
+                show(grid)
+            ));
+        }
+        let coord = |a: u32, axis: usize| sys.pos0.get(a as usize)[axis];
+        // Lattice layers are at least d/2 apart along an axis; rounding errors are far less.
+        let tol = 1e-3 * sys.size;
+        let mut owner = vec![0u32; n];
+        let mut all: Vec<u32> = (0..n as u32).collect();
+        for (ix, xs) in cuts(&mut all, |a| coord(a, 0), grid[0], tol)
+            .into_iter()
+            .enumerate()
+        {
+            let column = &mut all[xs];
+            for (iy, ys) in cuts(column, |a| coord(a, 1), grid[1], tol)
+                .into_iter()
+                .enumerate()
+            {
+                let row = &mut column[ys];
+                for (iz, zs) in cuts(row, |a| coord(a, 2), grid[2], tol)
+                    .into_iter()
+                    .enumerate()
+                {
+                    let rank = ((ix * grid[1] + iy) * grid[2] + iz) as u32;
+                    for &a in &row[zs] {
+                        owner[a as usize] = rank;
+                    }
+                }
+            }
+        }
+        Ok(Partition { owner, ranks, grid })
+    }
+
+    /// The grid of `ranks` blocks with the least halo (`auto_grid`; ties: more cuts along z,
+    /// then y, the slow axes of the lattice order); slabs if no grid fits the layers.
+    pub fn auto(sys: &System, ranks: usize) -> Partition {
+        let grid = auto_grid(sys, ranks);
+        Partition::grid(sys, grid).unwrap_or_else(|_| Partition::slabs(sys.n_real, ranks))
+    }
+
+    pub fn ranks(&self) -> usize {
+        self.ranks
+    }
+
+    pub fn grid_shape(&self) -> [usize; 3] {
+        self.grid
+    }
+
+    /// The rank that owns real automaton `g`.
+    pub fn owner(&self, g: usize) -> usize {
+        self.owner[g] as usize
+    }
+
+    /// The automata of every rank.
+    pub fn counts(&self) -> Vec<usize> {
+        let mut c = vec![0; self.ranks];
+        for &r in &self.owner {
+            c[r as usize] += 1;
+        }
+        c
+    }
+}
+
+/// "2x1x1".
+pub fn show(grid: [usize; 3]) -> String {
+    format!("{}x{}x{}", grid[0], grid[1], grid[2])
+}
+
+/// A process grid written "PXxPYxPZ" (for 2D models PZ is 1).
+pub fn parse_grid(text: &str) -> Result<[usize; 3], String> {
+    let bad = || format!("process grid \"{text}\": expected PXxPYxPZ, such as 2x2x1");
+    let parts: Vec<usize> = text
+        .split(['x', 'X'])
+        .map(|p| p.trim().parse::<usize>().map_err(|_| bad()))
+        .collect::<Result<_, _>>()?;
+    match parts[..] {
+        [px, py, pz] if px > 0 && py > 0 && pz > 0 => Ok([px, py, pz]),
+        _ => Err(bad()),
+    }
+}
+
+/// Sort `list` by (coordinate, index) and cut it into `parts` ranges of nearly equal
+/// count, each cut moved to the nearest gap between layers if that costs at most half a
+/// part of balance.
+fn cuts(list: &mut [u32], coord: impl Fn(u32) -> f64, parts: usize, tol: f64) -> Vec<Range<usize>> {
+    let len = list.len();
+    if parts == 1 {
+        return std::iter::once(0..len).collect();
+    }
+    list.sort_by(|&a, &b| coord(a).total_cmp(&coord(b)).then(a.cmp(&b)));
+    let gaps: Vec<usize> = (1..len)
+        .filter(|&p| coord(list[p]) - coord(list[p - 1]) > tol)
+        .collect();
+    let slack = len / (2 * parts);
+    let mut bounds = vec![0];
+    for k in 1..parts {
+        let ideal = k * len / parts;
+        let prev = *bounds.last().expect("a start");
+        let at = gaps.partition_point(|&g| g < ideal);
+        let near = [at.checked_sub(1), Some(at)]
+            .into_iter()
+            .flatten()
+            .filter_map(|i| gaps.get(i).copied())
+            .filter(|&g| g > prev && g + (parts - k) <= len)
+            .min_by_key(|&g| g.abs_diff(ideal));
+        let cut = match near {
+            Some(g) if g.abs_diff(ideal) <= slack => g,
+            _ => ideal.max(prev + 1).min(len - (parts - k)),
+        };
+        bounds.push(cut);
+    }
+    bounds.push(len);
+    bounds.windows(2).map(|w| w[0]..w[1]).collect()
+}
+
+/// The layers of the reference positions along each axis.
+fn layers(sys: &System) -> [usize; 3] {
+    let tol = 1e-3 * sys.size;
+    let mut out = [0; 3];
+    for (axis, o) in out.iter_mut().enumerate() {
+        let mut c: Vec<f64> = (0..sys.n_real).map(|a| sys.pos0.get(a)[axis]).collect();
+        c.sort_by(f64::total_cmp);
+        *o = usize::from(!c.is_empty()) + c.windows(2).filter(|w| w[1] - w[0] > tol).count();
+    }
+    out
+}
+
+/// The grid of least halo traffic: a cut along an axis costs the exchanged halo of the model
+/// cut in two along it, measured, since the bond directions of a packing reach across some
+/// cuts more than across others. Edges and corners of blocks add little to the sum of the
+/// cuts.
+fn auto_grid(sys: &System, ranks: usize) -> [usize; 3] {
+    let layers = layers(sys);
+    let halves = |axis: usize| -> f64 {
+        if layers[axis] < 2 || (axis == 2 && sys.dimension() == 2) {
+            return f64::INFINITY;
+        }
+        let mut g = [1; 3];
+        g[axis] = 2;
+        Partition::grid(sys, g).map_or(f64::INFINITY, |p| {
+            super::split(sys, &p)
+                .iter()
+                .map(super::Subdomain::received)
+                .sum::<usize>() as f64
+        })
+    };
+    let per_cut: Vec<f64> = (0..3)
+        .map(|axis| if ranks > 1 { halves(axis) } else { 0.0 })
+        .collect();
+    let mut best: Option<(f64, [usize; 3])> = None;
+    for pz in (1..=ranks).rev().filter(|p| ranks.is_multiple_of(*p)) {
+        for py in (1..=ranks / pz)
+            .rev()
+            .filter(|p| (ranks / pz).is_multiple_of(*p))
+        {
+            let g = [ranks / pz / py, py, pz];
+            // More blocks than layers along an axis would cut inside layers.
+            if (0..3).any(|k| g[k] > layers[k].max(1)) {
+                continue;
+            }
+            let cost: f64 = (0..3)
+                .filter(|&k| g[k] > 1)
+                .map(|k| (g[k] - 1) as f64 * per_cut[k])
+                .sum();
+            if cost.is_finite() && best.is_none_or(|(c, _)| cost < c) {
+                best = Some((cost, g));
+            }
+        }
+    }
+    best.map_or([1, 1, ranks], |(_, g)| g)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cuts_fall_between_layers_and_balance_the_counts() {
+        // 6 layers of 4 automata at x = 0, 1, ..., 5: three parts of two layers each.
+        let xs: Vec<f64> = (0..24).map(|i| (i / 4) as f64).collect();
+        let mut list: Vec<u32> = (0..24).rev().collect();
+        let parts = cuts(&mut list, |a| xs[a as usize], 3, 1e-3);
+        assert_eq!(parts, vec![0..8, 8..16, 16..24]);
+        // Four parts of 6 layers: the cuts at 6 and 18 are mid-layer, moved to 4/8 and 16/20
+        // (a layer's imbalance), never to an empty part.
+        let parts = cuts(&mut list, |a| xs[a as usize], 4, 1e-3);
+        assert!(parts.iter().all(|p| !p.is_empty()), "{parts:?}");
+        assert_eq!(parts.iter().map(|p| p.len()).sum::<usize>(), 24);
+        for p in &parts[1..] {
+            assert_eq!(p.start % 4, 0, "a cut inside a layer: {parts:?}");
+        }
+        // One layer: cuts by index, balanced.
+        let mut flat: Vec<u32> = (0..10).collect();
+        let parts = cuts(&mut flat, |_| 0.0, 3, 1e-3);
+        assert_eq!(parts, vec![0..3, 3..6, 6..10]);
+    }
+
+    #[test]
+    fn a_grid_is_parsed_or_the_text_is_named() {
+        assert_eq!(parse_grid("2x3x1"), Ok([2, 3, 1]));
+        for bad in ["2x2", "2x0x1", "axbxc", "2x2x2x1", ""] {
+            let e = parse_grid(bad).unwrap_err();
+            assert!(e.contains(&format!("\"{bad}\"")), "{e}");
+        }
+    }
+}
