@@ -608,6 +608,9 @@ fn run_prepared(
             ranks::count(),
         )),
     };
+    if let Some(p) = &partition {
+        mdca::provenance::set_grid(p.grid_shape());
+    }
     if ranks::decomposed() && !decomposed_go(true) {
         // Rank 0 could not prepare the output and said why.
         return Ok(ExitCode::from(2));

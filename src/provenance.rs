@@ -13,6 +13,19 @@ pub fn set_ranks(ranks: usize) {
     RANKS.store(ranks.max(1), Ordering::Relaxed);
 }
 
+/// The process grid of a decomposed run (ranks along x, y, z); set by the CLI.
+static GRID: [AtomicUsize; 3] = [
+    AtomicUsize::new(1),
+    AtomicUsize::new(1),
+    AtomicUsize::new(1),
+];
+
+pub fn set_grid(grid: [usize; 3]) {
+    for (g, v) in GRID.iter().zip(grid) {
+        g.store(v, Ordering::Relaxed);
+    }
+}
+
 /// Facts fixed when the run starts; the end date and wall time are added when it ends.
 #[derive(Clone, Debug)]
 pub struct Provenance {
@@ -25,6 +38,8 @@ pub struct Provenance {
     pub threads: usize,
     /// MPI ranks (1 for one process).
     pub ranks: usize,
+    /// Ranks along x, y and z ([1, 1, 1] for one process).
+    pub grid: [usize; 3],
     pub hdf5_version: String,
     /// Names this run's output file; a checkpoint carries it so that a resume finds its file.
     pub run_id: String,
@@ -42,6 +57,7 @@ impl Provenance {
             start_utc: utc_now(),
             threads,
             ranks: RANKS.load(Ordering::Relaxed),
+            grid: GRID.each_ref().map(|g| g.load(Ordering::Relaxed)),
             hdf5_version: format!("{a}.{b}.{c}"),
             run_id: run_id(),
             started: Instant::now(),
@@ -56,7 +72,12 @@ impl Provenance {
     /// One line for the log.
     pub fn line(&self) -> String {
         let workers = if self.ranks > 1 {
-            format!("{} MPI ranks × {} threads", self.ranks, self.threads)
+            format!(
+                "{} MPI ranks (grid {}) × {} threads",
+                self.ranks,
+                crate::domain::partition::show(self.grid),
+                self.threads
+            )
         } else {
             format!("{} threads", self.threads)
         };

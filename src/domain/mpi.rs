@@ -10,12 +10,21 @@ use mpi::traits::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-/// Packed send and receive buffers, one per neighbour (kept between exchanges).
+/// Packed send and receive buffers, one per neighbour, and the requests of an exchange
+/// (kept between exchanges: an exchange allocates nothing once they have their sizes).
 #[derive(Debug, Default)]
 struct Buffers {
     send: Vec<Vec<f64>>,
     recv: Vec<Vec<f64>>,
+    requests: Vec<mpi::ffi::MPI_Request>,
 }
+
+// SAFETY: MPI request handles are plain values; only the thread that steps the model uses
+// them (behind the buffers' mutex), and none outlives its exchange.
+unsafe impl Send for Buffers {}
+
+/// The tag of halo messages (one message per neighbour and halo step, matched in order).
+const HALO_TAG: i32 = 17;
 
 /// The halo exchange of one MPI rank over `MPI_COMM_WORLD`.
 #[derive(Debug)]
@@ -39,6 +48,7 @@ impl MpiHalo {
             buffers: Mutex::new(Buffers {
                 send: vec![Vec::new(); sub.send.len()],
                 recv: vec![Vec::new(); sub.recv.len()],
+                requests: Vec::with_capacity(sub.send.len() + sub.recv.len()),
             }),
             bytes_sent: AtomicU64::new(0),
             exchanges: AtomicU64::new(0),
@@ -59,7 +69,11 @@ impl MpiHalo {
     pub(super) fn exchange(&self, fields: &mut [&mut [f64]]) {
         let world = SimpleCommunicator::world();
         let mut guard = self.buffers.lock().expect("halo buffers");
-        let Buffers { send, recv } = &mut *guard;
+        let Buffers {
+            send,
+            recv,
+            requests,
+        } = &mut *guard;
         let mut bytes = 0;
         for ((_, list), b) in self.send.iter().zip(send.iter_mut()) {
             b.clear();
@@ -72,18 +86,48 @@ impl MpiHalo {
             b.resize(list.len() * fields.len(), 0.0);
         }
         let t0 = std::time::Instant::now();
-        mpi::request::multiple_scope(send.len() + recv.len(), |scope, requests| {
+        // The raw non-blocking calls into kept buffers and requests: rsmpi's request scopes
+        // allocate their collection and statuses on every exchange.
+        let comm = world.as_raw();
+        let dtype = f64::equivalent_datatype().as_raw();
+        requests.clear();
+        // SAFETY: every buffer outlives the requests, which MPI_Waitall completes before
+        // the buffers are read or refilled; the counts are the buffers' lengths.
+        unsafe {
             for ((src, _), b) in self.recv.iter().zip(recv.iter_mut()) {
-                let p = world.process_at_rank(*src as i32);
-                requests.add(p.immediate_receive_into(scope, &mut b[..]));
+                let mut r = mpi::ffi::RSMPI_REQUEST_NULL;
+                let len = i32::try_from(b.len()).expect("a halo message under 2^31 values");
+                mpi::ffi::MPI_Irecv(
+                    b.as_mut_ptr().cast(),
+                    len,
+                    dtype,
+                    *src as i32,
+                    HALO_TAG,
+                    comm,
+                    &mut r,
+                );
+                requests.push(r);
             }
             for ((dst, _), b) in self.send.iter().zip(send.iter()) {
-                let p = world.process_at_rank(*dst as i32);
-                requests.add(p.immediate_send(scope, &b[..]));
+                let mut r = mpi::ffi::RSMPI_REQUEST_NULL;
+                let len = i32::try_from(b.len()).expect("a halo message under 2^31 values");
+                mpi::ffi::MPI_Isend(
+                    b.as_ptr().cast_mut().cast(),
+                    len,
+                    dtype,
+                    *dst as i32,
+                    HALO_TAG,
+                    comm,
+                    &mut r,
+                );
+                requests.push(r);
             }
-            let mut done = Vec::new();
-            requests.wait_all(&mut done);
-        });
+            mpi::ffi::MPI_Waitall(
+                requests.len() as i32,
+                requests.as_mut_ptr(),
+                mpi::ffi::RSMPI_STATUSES_IGNORE,
+            );
+        }
         self.wait_ns
             .fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
         for ((_, list), b) in self.recv.iter().zip(recv.iter()) {
@@ -283,6 +327,21 @@ enum Gather {
     Full,
 }
 
+/// The number of values of a rank's gather (`pack_gather`): every rank holds the same
+/// arrays, so rank 0 counts them in its own system.
+fn gather_len(local: &System, l: &Lists, what: Gather) -> usize {
+    let per_real = automaton_arrays(local, true).len();
+    match what {
+        Gather::Samples => per_real * l.samples.0.len(),
+        Gather::Full => {
+            per_real * l.reals.0.len()
+                + automaton_arrays(local, false).len() * l.ghosts.0.len()
+                + bond_arrays(local).len() * l.bonds.0.len()
+                + 9 * l.prescribed.0.len()
+        }
+    }
+}
+
 /// A rank's values of a gather, packed.
 fn pack_gather(sim: &Simulation, l: &Lists, what: Gather, out: &mut Vec<f64>) {
     let local = &sim.sys;
@@ -382,6 +441,8 @@ pub struct Decomposed {
     wall_now: bool,
     /// Ranks along x, y and z.
     grid: [usize; 3],
+    /// Halo automata of this rank that the exchange fills.
+    received: usize,
 }
 
 impl Decomposed {
@@ -439,6 +500,7 @@ impl Decomposed {
             wall_pending: false,
             wall_now: false,
             grid: parts.grid_shape(),
+            received: subs[rank].received(),
         })
     }
 
@@ -479,8 +541,12 @@ impl Decomposed {
         pack_gather(&self.local, &self.lists[0], what, &mut self.buffer);
         unpack_gather(global, &self.lists[0], what, &self.buffer);
         for r in 1..self.lists.len() {
-            let (data, _) = world.process_at_rank(r as i32).receive_vec::<f64>();
-            unpack_gather(global, &self.lists[r], what, &data);
+            let len = gather_len(&self.local.sys, &self.lists[r], what);
+            self.buffer.resize(len, 0.0);
+            world
+                .process_at_rank(r as i32)
+                .receive_into(&mut self.buffer[..]);
+            unpack_gather(global, &self.lists[r], what, &self.buffer);
         }
         global.counters = self.local.counters.clone();
     }
@@ -581,12 +647,13 @@ impl Decomposed {
         );
         (self.rank == 0).then(|| {
             format!(
-                "decomposition: {} ranks (grid {}), {} halo automata on rank 0, halo {:.1} kB \
-                 per step over all ranks, at most {:.1} % of a rank's step time in the halo \
-                 messages",
+                "decomposition: {} ranks (grid {}), {} halo automata on rank 0 ({} exchanged), \
+                 halo {:.1} kB per step over all ranks, at most {:.1} % of a rank's step time \
+                 in the halo messages",
                 self.lists.len(),
                 super::partition::show(self.grid),
                 self.local.sys.n_real - self.lists[0].reals.0.len(),
+                self.received,
                 all_bytes as f64 / steps as f64 / 1e3,
                 100.0 * max_share
             )

@@ -734,6 +734,11 @@ impl State {
             .create("mpi_ranks")?
             .write_scalar(&(p.ranks as i64))?;
         provenance
+            .new_attr::<i64>()
+            .shape(3)
+            .create("mpi_grid")?
+            .write(&p.grid.map(|g| g as i64))?;
+        provenance
             .new_attr::<f64>()
             .shape(())
             .create("wall_seconds")?
