@@ -330,6 +330,13 @@ fn fixed_layers_prescribed_motion_and_periodic_faces_are_bit_identical_on_4_rank
     }
 }
 
+/// How a resumed run is split: index slabs over N ranks, or the blocks of a process grid.
+#[derive(Clone, Copy)]
+enum Split {
+    Slabs(usize),
+    Grid([usize; 3]),
+}
+
 /// A run stopped after `before` steps and continued from its state on `ranks` thread ranks,
 /// as `--resume` continues a checkpoint on another number of MPI ranks: every rank builds the
 /// model at its start (`make`), sets it from the stopped run's state (what a checkpoint
@@ -338,7 +345,7 @@ fn fixed_layers_prescribed_motion_and_periodic_faces_are_bit_identical_on_4_rank
 /// one-process run.
 fn resumed_same_as_one_process(
     make: &(dyn Fn() -> Simulation + Sync),
-    ranks: usize,
+    ranks: Split,
     before: usize,
     after: usize,
     what: &str,
@@ -362,7 +369,11 @@ fn resumed_same_as_one_process(
         g
     };
     let start = restored();
-    let parts = domain::Partition::slabs(start.sys.n_real, ranks);
+    let parts = match ranks {
+        Split::Slabs(n) => Partition::slabs(start.sys.n_real, n),
+        Split::Grid(g) => Partition::grid(&start.sys, g).unwrap(),
+    };
+    let ranks = parts.ranks();
     let subs = domain::split(&start.sys, &parts);
     let hub = ThreadHub::new(ranks);
     // The external-work terms of every step (loads, then prescribed motions, in list order):
@@ -433,7 +444,15 @@ fn resumed_same_as_one_process(
 fn a_stopped_run_continues_bit_for_bit_on_another_number_of_ranks() {
     for mode in MODES {
         let make = || agitated(Packing::Cubic, mode, 9, FaceTopology::Open, 2.0);
-        resumed_same_as_one_process(&make, 3, 12, 15, &format!("free block {mode:?}"));
+        resumed_same_as_one_process(
+            &make,
+            Split::Slabs(3),
+            12,
+            15,
+            &format!("free block {mode:?}"),
+        );
+        let what = format!("free block {mode:?} on 2x1x2");
+        resumed_same_as_one_process(&make, Split::Grid([2, 1, 2]), 12, 15, &what);
     }
     let make = || {
         scenario(
@@ -445,10 +464,18 @@ fn a_stopped_run_continues_bit_for_bit_on_another_number_of_ranks() {
             ],
         )
     };
-    resumed_same_as_one_process(&make, 2, 10, 12, "quarter fcc cosserat");
+    resumed_same_as_one_process(&make, Split::Slabs(2), 10, 12, "quarter fcc cosserat");
+    resumed_same_as_one_process(&make, Split::Grid([1, 2, 2]), 10, 12, "quarter on 1x2x2");
     // Prescribed motions carry their own history (prescribed_prev, prescribed_vhalf).
     let text = include_str!("../scenarios/simple_shear.toml");
     let undamped = text.replace("[damping]\ntype = \"pair\"\nratio = 0.1\n", "");
     let make = || scenario(&undamped, &["specimen.layers=[5, 5, 16]"]);
-    resumed_same_as_one_process(&make, 4, 20, 20, "simple shear");
+    resumed_same_as_one_process(&make, Split::Slabs(4), 20, 20, "simple shear");
+    resumed_same_as_one_process(
+        &make,
+        Split::Grid([2, 2, 1]),
+        20,
+        20,
+        "simple shear on 2x2x1",
+    );
 }

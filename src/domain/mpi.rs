@@ -236,23 +236,59 @@ fn lists(sim: &Simulation, subs: &[Subdomain], sampled: &[u32]) -> Vec<Lists> {
         .collect()
 }
 
+/// At most 8 vectors of 3 components and εv.
+const MAX_ARRAYS: usize = 25;
+
+/// The arrays of a gather, in a fixed-size list: a gather allocates nothing.
+struct Arrays<S> {
+    items: [S; MAX_ARRAYS],
+    len: usize,
+}
+
+impl<S: Default> Arrays<S> {
+    fn new() -> Self {
+        Arrays {
+            items: std::array::from_fn(|_| S::default()),
+            len: 0,
+        }
+    }
+    fn push(&mut self, s: S) {
+        self.items[self.len] = s;
+        self.len += 1;
+    }
+}
+
+impl<S> std::ops::Deref for Arrays<S> {
+    type Target = [S];
+    fn deref(&self) -> &[S] {
+        &self.items[..self.len]
+    }
+}
+
+impl<S> std::ops::DerefMut for Arrays<S> {
+    fn deref_mut(&mut self) -> &mut [S] {
+        &mut self.items[..self.len]
+    }
+}
+
 /// The per-automaton arrays that the output reads: those of every slot, then (`reals`) θ,
 /// the force and the moment, which exist for real automata only; εv last.
-fn automaton_arrays(s: &System, reals: bool) -> Vec<&[f64]> {
-    let mut v = vec![&s.pos, &s.vel, &s.omega, &s.omega_macro, &s.reaction];
-    if reals {
-        v.extend([&s.theta, &s.force, &s.moment]);
+fn automaton_arrays(s: &System, reals: bool) -> Arrays<&[f64]> {
+    let every = [&s.pos, &s.vel, &s.omega, &s.omega_macro, &s.reaction];
+    let real_only = [&s.theta, &s.force, &s.moment];
+    let mut a = Arrays::new();
+    let extra = if reals { &real_only[..] } else { &[] };
+    for x in every.iter().chain(extra).filter(|x| !x.is_empty()) {
+        a.push(&x.x[..]);
+        a.push(&x.y[..]);
+        a.push(&x.z[..]);
     }
-    let mut a: Vec<&[f64]> = Vec::new();
-    for x in v.into_iter().filter(|x| !x.is_empty()) {
-        a.extend([&x.x[..], &x.y[..], &x.z[..]]);
-    }
-    a.push(&s.eps_v);
+    a.push(&s.eps_v[..]);
     a
 }
 
 /// `automaton_arrays`, writable, in the same order.
-fn automaton_arrays_mut(s: &mut System, reals: bool) -> Vec<&mut [f64]> {
+fn automaton_arrays_mut(s: &mut System, reals: bool) -> Arrays<&mut [f64]> {
     let System {
         pos,
         vel,
@@ -265,39 +301,44 @@ fn automaton_arrays_mut(s: &mut System, reals: bool) -> Vec<&mut [f64]> {
         eps_v,
         ..
     } = s;
-    let mut v = vec![pos, vel, omega, omega_macro, reaction];
-    if reals {
-        v.extend([theta, force, moment]);
+    let every = [pos, vel, omega, omega_macro, reaction];
+    let real_only = [theta, force, moment];
+    let mut a = Arrays::new();
+    let extra = real_only.into_iter().filter(|_| reals);
+    for x in every.into_iter().chain(extra).filter(|x| !x.is_empty()) {
+        a.push(&mut x.x[..]);
+        a.push(&mut x.y[..]);
+        a.push(&mut x.z[..]);
     }
-    let mut a: Vec<&mut [f64]> = Vec::new();
-    for x in v.into_iter().filter(|x| !x.is_empty()) {
-        a.extend([&mut x.x[..], &mut x.y[..], &mut x.z[..]]);
-    }
-    a.push(eps_v);
+    a.push(&mut eps_v[..]);
     a
 }
 
-fn bond_arrays(s: &System) -> Vec<&[f64]> {
-    let mut a: Vec<&[f64]> = Vec::new();
+fn bond_arrays(s: &System) -> Arrays<&[f64]> {
+    let mut a = Arrays::new();
     for v in [&s.tau, &s.phi, &s.tau_couple] {
         if !v.is_empty() {
-            a.extend([&v.x[..], &v.y[..], &v.z[..]]);
+            a.push(&v.x[..]);
+            a.push(&v.y[..]);
+            a.push(&v.z[..]);
         }
     }
     a
 }
 
-fn bond_arrays_mut(s: &mut System) -> Vec<&mut [f64]> {
+fn bond_arrays_mut(s: &mut System) -> Arrays<&mut [f64]> {
     let System {
         tau,
         phi,
         tau_couple,
         ..
     } = s;
-    let mut a: Vec<&mut [f64]> = Vec::new();
+    let mut a = Arrays::new();
     for v in [tau, phi, tau_couple] {
         if !v.is_empty() {
-            a.extend([&mut v.x[..], &mut v.y[..], &mut v.z[..]]);
+            a.push(&mut v.x[..]);
+            a.push(&mut v.y[..]);
+            a.push(&mut v.z[..]);
         }
     }
     a
