@@ -127,7 +127,7 @@ enum Command {
         #[arg(long, value_name = "CHECKPOINT")]
         resume: Option<PathBuf>,
         /// Under mpirun: the process grid PXxPYxPZ, ranks along x, y and z (default: the
-        /// grid of least interface area for the model's extents).
+        /// grid of least exchanged halo for the model).
         #[arg(long, value_name = "PXxPYxPZ")]
         grid: Option<String>,
         #[command(flatten)]

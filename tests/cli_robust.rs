@@ -147,6 +147,24 @@ fn absurd_thread_count_is_refused_at_once() {
 }
 
 #[test]
+fn a_process_grid_that_does_not_fit_the_run_is_refused() {
+    let tmp = tempdir();
+    let out = tmp.path().join("g.h5");
+    for (grid, fragments) in [
+        ("2x1x1", &["--grid 2x1x1", "2 ranks", "1 MPI ranks"][..]),
+        ("2x2", &["--grid", "\"2x2\"", "PXxPYxPZ"][..]),
+        ("0x1x1", &["--grid", "\"0x1x1\""][..]),
+    ] {
+        let o = run(quick_run(&out).args(["--grid", grid]));
+        assert_refused(&o, fragments);
+        assert!(entries(tmp.path()).is_empty(), "--grid {grid} left a file");
+    }
+    // One process is the grid 1x1x1.
+    let o = run(quick_run(&out).args(["--grid", "1x1x1", "--set", "time.end=\"1 us\""]));
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+}
+
+#[test]
 fn output_path_problems_are_found_before_the_build() {
     let tmp = tempdir();
     let dir = tmp.path();
