@@ -553,17 +553,8 @@ impl Simulation {
         let limit2 = self.speed_limit * self.speed_limit;
         let own = sys.rotation.mode.has_own_dof();
         let half = 0.5 * sys.size;
-        let bad = |i: usize| {
-            let v2 = sys.vel.get(i).length_squared();
-            let w2 = if own {
-                sys.omega.get(i).length_squared() * half * half
-            } else {
-                0.0
-            };
-            !(v2 <= limit2 && w2 <= limit2 && sys.pos.get(i).is_finite())
-        };
-        // The sweep over plain slices; `bad` names the first offender. A decomposed model
-        // checks its owned automata (the halo holds values of the previous exchange).
+        // The sweep over plain slices, then the first offender. A decomposed model checks its
+        // owned automata (the halo holds values of the previous exchange).
         let (v, w, x) = (&sys.vel, &sys.omega, &sys.pos);
         let ok = |i: usize| {
             let v2 = v.x[i] * v.x[i] + v.y[i] * v.y[i] + v.z[i] * v.z[i];
@@ -589,7 +580,7 @@ impl Simulation {
                 if !any_bad {
                     return Ok(());
                 }
-                (0..n).find(|&i| bad(i)).unwrap_or(0)
+                (0..n).find(|&i| !ok(i)).unwrap_or(0)
             }
             Some(owned) => {
                 let any_bad = owned.par_chunks(CHUNK).any(|c| {
@@ -604,7 +595,7 @@ impl Simulation {
                 }
                 let first = owned.first().map_or(0, |&i| i as usize);
                 (owned.iter().map(|&i| i as usize))
-                    .find(|&i| bad(i))
+                    .find(|&i| !ok(i))
                     .unwrap_or(first)
             }
         };

@@ -53,8 +53,7 @@ impl Partition {
             ));
         }
         let coord = |a: u32, axis: usize| sys.pos0.get(a as usize)[axis];
-        // Lattice layers are at least d/2 apart along an axis; rounding errors are far less.
-        let tol = 1e-3 * sys.size;
+        let tol = layer_gap(sys);
         let mut owner = vec![0u32; n];
         let mut all: Vec<u32> = (0..n as u32).collect();
         for (ix, xs) in cuts(&mut all, |a| coord(a, 0), grid[0], tol)
@@ -163,9 +162,15 @@ fn cuts(list: &mut [u32], coord: impl Fn(u32) -> f64, parts: usize, tol: f64) ->
     bounds.windows(2).map(|w| w[0]..w[1]).collect()
 }
 
+/// The least gap between two lattice layers along an axis: layers are at least d/2 apart,
+/// and rounding errors of the positions far less.
+fn layer_gap(sys: &System) -> f64 {
+    1e-3 * sys.size
+}
+
 /// The layers of the reference positions along each axis.
 fn layers(sys: &System) -> [usize; 3] {
-    let tol = 1e-3 * sys.size;
+    let tol = layer_gap(sys);
     let mut out = [0; 3];
     for (axis, o) in out.iter_mut().enumerate() {
         let mut c: Vec<f64> = (0..sys.n_real).map(|a| sys.pos0.get(a)[axis]).collect();
