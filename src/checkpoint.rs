@@ -15,9 +15,10 @@ use hdf5::types::VarLenUnicode;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-/// Format name and version in the file's attributes.
+/// Format name and version in the file's attributes (2: the dissipated work per automaton,
+/// `state/dissipated`, where version 1 kept one number).
 pub const FORMAT: &str = "mdca checkpoint";
-pub const FORMAT_VERSION: i64 = 1;
+pub const FORMAT_VERSION: i64 = 2;
 
 /// When to write checkpoints (`[checkpoint]` and the CLI flags).
 #[derive(Clone, Debug, PartialEq)]

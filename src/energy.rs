@@ -29,8 +29,6 @@ pub struct Ledger {
     /// constrained component has weight 0: it does not move (fixed, symmetry plane) or its
     /// energy is booked as external work (prescribed).
     special: Vec<(u32, DVec3, DVec3)>,
-    /// Partial sums of fixed chunks (`soa::par_dot`), preallocated.
-    parts: Vec<f64>,
 }
 
 impl Ledger {
@@ -79,15 +77,7 @@ impl Ledger {
             .filter(|(_, (t, r))| *t != DVec3::ONE || *r != DVec3::ONE)
             .map(|(i, (t, r))| (i, t - DVec3::ONE, r - DVec3::ONE))
             .collect();
-        Ledger {
-            special,
-            parts: vec![0.0; crate::soa::chunks(sys.n_real)],
-        }
-    }
-
-    /// The partial-sum buffer (at least `soa::chunks(n_real)` long).
-    pub fn parts(&mut self) -> &mut [f64] {
-        &mut self.parts
+        Ledger { special }
     }
 
     /// B = (Δt²/8)(Σ w|F|²/m + Σ w|M|²/J) over the free components of the current force
@@ -119,58 +109,53 @@ impl Ledger {
         0.125 * dt * dt * (sum + correction)
     }
 
-    /// Σ w (F_v·v + M_v·ω): the power of the pair-viscous forces and moments of the last
-    /// force evaluation at the current (half-step) velocities, symmetry-weighted; 0 when
-    /// `System::visc_force` is not kept. Constrained components have zero velocity or belong
-    /// to the work of a prescribed motion, which subtracts the internal forces, these
-    /// included: every automaton counts.
-    pub fn viscous_power(&mut self, sys: &System) -> f64 {
+    /// Book `scale` times the power w (F_v·v + M_v·ω) of the pair-viscous forces and moments
+    /// of the last force evaluation at the current (half-step) velocities into each real
+    /// automaton's `dissipated`, symmetry-weighted; nothing when `System::visc_force` is not
+    /// kept. Constrained components have zero velocity or belong to the work of a prescribed
+    /// motion, which subtracts the internal forces, these included: every automaton counts.
+    pub fn book_viscous_power(&self, sys: &mut System, scale: f64) {
         let n = sys.n_real;
         if sys.visc_force.len() != n {
-            return 0.0;
+            return;
         }
         let own = sys.rotation.mode.has_own_dof() && sys.visc_moment.len() == n;
         let (fv, mv, v, w) = (&sys.visc_force, &sys.visc_moment, &sys.vel, &sys.omega);
-        let power = |i: usize| {
-            let p = fv.get(i).dot(v.get(i));
-            if own { p + mv.get(i).dot(w.get(i)) } else { p }
-        };
-        let mut sum = crate::soa::par_dot(fv, v, n, &mut self.parts);
+        let book = &mut sys.dissipated;
+        crate::soa::par_book_dot(book, fv, v, n, scale);
         if own {
-            sum += crate::soa::par_dot(mv, w, n, &mut self.parts);
+            crate::soa::par_book_dot(book, mv, w, n, scale);
         }
-        let correction: f64 = sys
-            .automaton_weights
-            .iter()
-            .map(|&(k, wk)| (wk - 1.0) * power(k as usize))
-            .sum();
-        sum + correction
+        for &(k, wk) in &sys.automaton_weights {
+            let k = k as usize;
+            let p = fv.get(k).dot(v.get(k));
+            let p = if own { p + mv.get(k).dot(w.get(k)) } else { p };
+            book[k] -= scale * ((wk - 1.0) * p);
+        }
     }
 
-    /// What the special automata change in the damping work of the coming half kick
-    /// (`System::damped_kick` sums every component with weight 1): Σ (w − 1) · work, from the
-    /// velocities before the kick.
-    pub fn kick_correction(&self, sys: &System, h: f64, half: HalfKick) -> f64 {
+    /// Book what the special automata change in the damping work of the coming half kick
+    /// (`System::damped_kick` books every component with weight 1): (w − 1) · work, from
+    /// the velocities before the kick, into their `dissipated`.
+    pub fn book_kick_correction(&self, sys: &mut System, h: f64, half: HalfKick) {
         let own = sys.rotation.mode.has_own_dof();
-        let d = &sys.damping;
-        self.special
-            .iter()
-            .map(|&(i, wt, wr)| {
-                let i = i as usize;
-                let kick =
-                    |f: DVec3, v: DVec3, im: f64| crate::damping::kick_work(d, f, v, im, h, half);
-                let t = wt.dot(kick(sys.force.get(i), sys.vel.get(i), sys.inv_mass[i]));
-                if own {
-                    t + wr.dot(kick(
-                        sys.moment.get(i),
-                        sys.omega.get(i),
-                        sys.inv_inertia[i],
-                    ))
-                } else {
-                    t
-                }
-            })
-            .sum()
+        for &(i, wt, wr) in &self.special {
+            let i = i as usize;
+            let kick = |f: DVec3, v: DVec3, im: f64| {
+                crate::damping::kick_work(&sys.damping, f, v, im, h, half)
+            };
+            let t = wt.dot(kick(sys.force.get(i), sys.vel.get(i), sys.inv_mass[i]));
+            let work = if own {
+                t + wr.dot(kick(
+                    sys.moment.get(i),
+                    sys.omega.get(i),
+                    sys.inv_inertia[i],
+                ))
+            } else {
+                t
+            };
+            sys.dissipated[i] -= work;
+        }
     }
 }
 

@@ -116,9 +116,6 @@ pub struct Simulation {
     pub counters: Counters,
     /// Work done on the body by loads and prescribed motions (symmetry-weighted).
     pub external_work: f64,
-    /// Work done against the damping forces: the energy they took out (symmetry-weighted;
-    /// 0 without damping).
-    pub dissipated_work: f64,
     /// Speeds above this count as a runaway (non-physical strain ~ v/vp ≥ 1).
     pub speed_limit: f64,
     /// Keep the terms of each step's external work (loads, then prescribed motions, in list
@@ -164,6 +161,9 @@ impl Simulation {
             .collect();
         let prescribed_owned = owned_components(&constraints);
         let mut sys = sys;
+        if sys.damping != crate::damping::Damping::None {
+            sys.dissipated = vec![0.0; sys.n_real];
+        }
         if matches!(sys.damping, crate::damping::Damping::Pair(_)) {
             // The viscous parts of the forces, for the dissipated work.
             sys.visc_force = crate::soa::Soa3::zeros(sys.n_real);
@@ -182,7 +182,6 @@ impl Simulation {
             time: 0.0,
             counters: Counters::default(),
             external_work: 0.0,
-            dissipated_work: 0.0,
             speed_limit,
             record_work_terms: false,
             work_terms: Vec::new(),
@@ -252,20 +251,20 @@ impl Simulation {
         }
     }
 
-    /// A half kick; returns the energy that the damping in the kicks took out (0 without).
-    fn kick(sys: &mut System, h: f64, half: HalfKick, ledger: &mut Ledger) -> f64 {
+    /// A half kick; the energy that the damping in the kicks takes out is booked per
+    /// automaton (`System::dissipated`).
+    fn kick(sys: &mut System, h: f64, half: HalfKick, ledger: &Ledger) {
         // Local and global damping act in the kicks (docs/theory.md §7.3); off by default.
         if crate::damping::kicks(&sys.damping) {
-            let special = ledger.kick_correction(sys, h, half);
-            let all = sys.damped_kick(h, half, ledger.parts()).unwrap_or(0.0);
-            return -(all + special);
+            ledger.book_kick_correction(sys, h, half);
+            sys.damped_kick(h, half);
+            return;
         }
         let n = sys.n_real;
         crate::soa::par_add_scaled(&mut sys.vel, n, &sys.force, &sys.inv_mass, h);
         if sys.rotation.mode.has_own_dof() {
             crate::soa::par_add_scaled(&mut sys.omega, n, &sys.moment, &sys.inv_inertia, h);
         }
-        0.0
     }
 
     /// The trapezoid work ½(F_v,n + F_v,n+1)·Δt v_{n+½} of the pair viscosity, one half per
@@ -275,7 +274,7 @@ impl Simulation {
             return;
         }
         let t0 = std::time::Instant::now();
-        self.dissipated_work -= 0.5 * self.dt * self.ledger.viscous_power(&self.sys);
+        self.ledger.book_viscous_power(&mut self.sys, 0.5 * self.dt);
         self.counters.add(Stage::Integrate, t0.elapsed());
     }
 
@@ -313,6 +312,7 @@ impl Simulation {
             slots.push((format!("{name}.z"), StateSlot::Values(z)));
         }
         slots.push(("eps_v".into(), StateSlot::Values(&mut s.eps_v)));
+        slots.push(("dissipated".into(), StateSlot::Values(&mut s.dissipated)));
         slots.push(("a_inv".into(), StateSlot::Sixes(&mut s.a_inv)));
         slots.push((
             "prescribed_prev".into(),
@@ -327,11 +327,15 @@ impl Simulation {
             "external_work".into(),
             StateSlot::Number(&mut self.external_work),
         ));
-        slots.push((
-            "dissipated_work".into(),
-            StateSlot::Number(&mut self.dissipated_work),
-        ));
         slots
+    }
+
+    /// Work done against the damping forces: the energy they took out (symmetry-weighted;
+    /// 0 without damping). The sum of the per-automaton books in global order, in fixed
+    /// chunks: the same for any number of threads or ranks.
+    pub fn dissipated_work(&self) -> f64 {
+        let d = &self.sys.dissipated;
+        crate::observables::deterministic_sum(d.len(), |i| d[i])
     }
 
     /// `books` with the largest bond strain already measured (by
@@ -340,7 +344,7 @@ impl Simulation {
     pub fn books_with(&self, max_bond_strain: f64) -> Books {
         Books {
             external_work: self.external_work,
-            dissipated_work: self.dissipated_work,
+            dissipated_work: self.dissipated_work(),
             shadow_correction: self.ledger.shadow_correction(&self.sys, self.dt),
             max_bond_strain,
         }
@@ -355,8 +359,8 @@ impl Simulation {
         let h = 0.5 * dt;
         let (sys, cons) = (&mut self.sys, &self.constraints);
         if crate::damping::kicks(&sys.damping) {
-            let ledger = &mut self.ledger;
-            self.dissipated_work += self.counters.time(Stage::Integrate, || {
+            let ledger = &self.ledger;
+            self.counters.time(Stage::Integrate, || {
                 Self::kick(sys, h, HalfKick::Leaving, ledger)
             });
             self.counters
@@ -491,8 +495,8 @@ impl Simulation {
         self.add_loads(t_new);
         let sys = &mut self.sys;
         let cons = &self.constraints;
-        let ledger = &mut self.ledger;
-        self.dissipated_work += self.counters.time(Stage::Integrate, || {
+        let ledger = &self.ledger;
+        self.counters.time(Stage::Integrate, || {
             Self::kick(sys, 0.5 * dt, HalfKick::Arriving, ledger)
         });
         self.counters

@@ -393,23 +393,6 @@ fn checkpoint_plan(
     Ok((mdca::checkpoint::Plan { file, every, wall }, requested))
 }
 
-/// What a run on several MPI ranks cannot do yet (every rank refuses alike).
-fn refuse_decomposed(setup: &mdca::scenario::Setup) -> Result<(), Failure> {
-    let n = ranks::count();
-    let no = |what: &str| {
-        Err(Failure::BadInput(format!(
-            "{what} on {n} MPI ranks: not supported yet; run it as one process (without mpirun)"
-        )))
-    };
-    if !matches!(
-        setup.damping,
-        mdca::scenario::extensions::DampingRequest::None
-    ) {
-        return no("[damping]");
-    }
-    Ok(())
-}
-
 /// Open the checkpoint of `--resume` and check it against the scenario and the output file.
 fn open_resume(
     path: &Path,
@@ -480,9 +463,6 @@ fn cmd_run(
         )));
     }
     let (text, mut setup) = load(scenario, set)?;
-    if ranks::decomposed() {
-        refuse_decomposed(&setup)?;
-    }
     let fingerprint = mdca::checkpoint::fingerprint(&text.effective, &setup);
     let (resume, target_rule) = match &resume {
         Some(path) => {
@@ -634,11 +614,21 @@ fn run_prepared(
         )
         .unwrap_or_else(|m| abort_all(&format!("the decomposition failed: {m}"), 1));
         if !ranks::first() {
+            // This rank now runs its part alone: the whole model goes (rank 0 keeps it for
+            // the output and the checkpoints).
+            let samplers = std::mem::take(&mut built.samplers);
+            drop(built);
+            // glibc keeps freed heap pages in the process unless asked.
+            #[cfg(target_env = "gnu")]
+            // SAFETY: malloc_trim only returns free pages of the allocator to the system.
+            unsafe {
+                libc::malloc_trim(0);
+            }
             let code = d.follow(
                 setup.steps,
                 setup.output.every,
                 plan.every,
-                &built.samplers,
+                &samplers,
                 &stop,
             );
             return Ok(ExitCode::from(code));

@@ -208,55 +208,44 @@ pub fn par_map(t: &mut Soa3, n: usize, f: impl Fn(usize, DVec3) -> DVec3 + Sync)
         });
 }
 
-/// Number of chunks of the parallel element-wise updates for n elements (the length of the
-/// partial-sum buffer of `par_map_sum`).
-pub fn chunks(n: usize) -> usize {
-    n.div_ceil(CHUNK)
-}
-
-/// `par_map` that also sums a per-element value: `(t[i], s_i) = f(i, t[i])`, returns Σ s_i.
-/// Each chunk sums in element order into its slot of `parts` (at least `chunks(n)` long,
-/// preallocated), and the slots are added in order: the sum does not depend on the number
-/// of threads, and nothing is allocated.
-pub fn par_map_sum(
+/// `par_map` that also books a per-element value: `(t[i], s_i) = f(i, t[i])`, then
+/// `book[i] -= s_i`. Each element keeps its own account, so nothing depends on the number of
+/// threads or on how the elements are split into ranks, and nothing is allocated.
+pub fn par_map_book(
     t: &mut Soa3,
     n: usize,
-    parts: &mut [f64],
+    book: &mut [f64],
     f: impl Fn(usize, DVec3) -> (DVec3, f64) + Sync,
-) -> f64 {
-    let parts = &mut parts[..chunks(n)];
+) {
     let (x, y, z) = (&mut t.x[..n], &mut t.y[..n], &mut t.z[..n]);
     x.par_chunks_mut(CHUNK)
         .zip(y.par_chunks_mut(CHUNK))
         .zip(z.par_chunks_mut(CHUNK))
-        .zip(parts.par_iter_mut())
+        .zip(book[..n].par_chunks_mut(CHUNK))
         .enumerate()
-        .for_each(|(k, (((x, y), z), part))| {
-            let mut sum = 0.0;
+        .for_each(|(k, (((x, y), z), book))| {
             for l in 0..x.len() {
                 let (v, s) = f(k * CHUNK + l, DVec3::new(x[l], y[l], z[l]));
                 (x[l], y[l], z[l]) = (v.x, v.y, v.z);
-                sum += s;
+                book[l] -= s;
             }
-            *part = sum;
         });
-    parts.iter().sum()
 }
 
-/// Σ a[i]·b[i] for i < n in the chunks of `par_map_sum` (same determinism, no allocation).
-pub fn par_dot(a: &Soa3, b: &Soa3, n: usize, parts: &mut [f64]) -> f64 {
-    let parts = &mut parts[..chunks(n)];
+/// `book[i] -= scale · (a[i]·b[i])` for i < n, in parallel.
+pub fn par_book_dot(book: &mut [f64], a: &Soa3, b: &Soa3, n: usize, scale: f64) {
     let (ax, ay, az) = (&a.x[..n], &a.y[..n], &a.z[..n]);
     let (bx, by, bz) = (&b.x[..n], &b.y[..n], &b.z[..n]);
-    parts.par_iter_mut().enumerate().for_each(|(k, part)| {
-        let r = k * CHUNK..((k + 1) * CHUNK).min(n);
-        let mut sum = 0.0;
-        for i in r {
-            sum += ax[i] * bx[i] + ay[i] * by[i] + az[i] * bz[i];
-        }
-        *part = sum;
-    });
-    parts.iter().sum()
+    book[..n]
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .for_each(|(k, book)| {
+            let first = k * CHUNK;
+            for (l, d) in book.iter_mut().enumerate() {
+                let i = first + l;
+                *d -= scale * (ax[i] * bx[i] + ay[i] * by[i] + az[i] * bz[i]);
+            }
+        });
 }
 
 /// A mutable window of a `Soa3`.

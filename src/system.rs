@@ -370,6 +370,17 @@ impl Topology {
     }
 }
 
+/// What the damping of a run keeps in memory (`System::estimate_bytes`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DampingStore {
+    /// No damping.
+    None,
+    /// Damping in the kicks (local, global): the dissipated work per automaton.
+    Kicks,
+    /// Pair viscosity: also the per-bond coefficients and the viscous force per automaton.
+    Pair,
+}
+
 #[derive(Clone, Debug)]
 pub struct System {
     pub n_real: usize,
@@ -444,6 +455,11 @@ pub struct System {
     /// sizes them (the moment only for modes with an own rotation).
     pub visc_force: Soa3,
     pub visc_moment: Soa3,
+    /// Per real automaton, the work the damping has taken out there so far (J, or J m-1 in
+    /// 2D; symmetry-weighted). The dissipated work is their sum in global order
+    /// (`Simulation::dissipated_work`), so it is the same for any split into ranks. Empty
+    /// without damping: `Simulation::new` sizes it.
+    pub dissipated: Vec<f64>,
 
     /// The completed surface's bonds with unequal end weights in εv, by bond index (empty
     /// for the paper's surface; `surface::complete`).
@@ -526,6 +542,7 @@ impl System {
             damping: Damping::None,
             visc_force: Soa3::default(),
             visc_moment: Soa3::default(),
+            dissipated: Vec::new(),
             completion: Vec::new(),
             halo: crate::domain::Halo::None,
         };
@@ -758,7 +775,8 @@ impl System {
             + self.a_inv.len() * 48
             + self.a_singular.len() * 56
             + self.visc_force.bytes()
-            + self.visc_moment.bytes();
+            + self.visc_moment.bytes()
+            + self.dissipated.len() * 8;
         let nb = self.n_bonds();
         let per_bond = nb * (8 + 8 + v3)
             + (self.phi.len() + self.tau_couple.len()) * v3
@@ -774,14 +792,15 @@ impl System {
     /// Bytes that the arrays of a system with these counts will hold, before building it:
     /// the accounting of `bytes_per_automaton` (with the adjacency, which the stability
     /// estimate always builds) plus the ghost list. `keep_theta`: an output asks for the
-    /// rotation; `pair_damping`: the pair viscosity keeps 4 coefficients per bond and its
-    /// force (and moment) per automaton.
+    /// rotation; `damping`: any damping keeps the dissipated work per automaton, the pair
+    /// viscosity also 4 coefficients per bond and its force (and moment) per automaton.
     pub fn estimate_bytes(
         c: &Counts,
         mode: RotationMode,
         keep_theta: bool,
-        pair_damping: bool,
+        damping: DampingStore,
     ) -> u64 {
+        let pair_damping = damping == DampingStore::Pair;
         let v3 = 24u64;
         let (n, nb) = (c.automata, c.bonds());
         let n_all = n + c.ghosts;
@@ -801,6 +820,7 @@ impl System {
             } else {
                 0
             }
+            + if damping == DampingStore::None { 0 } else { n * 8 }
             // The viscous force (and moment) per automaton, for the dissipated work.
             + if pair_damping {
                 n * v3 * (1 + u64::from(mode.has_own_dof()))

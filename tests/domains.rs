@@ -50,6 +50,16 @@ fn same_on_partition(mut global: Simulation, parts: &Partition, steps: usize, wh
     );
     let halo: usize = subs.iter().map(Subdomain::halo_len).sum();
     assert!(halo > 0, "{what}: no rank has a halo");
+    // A damped run books its dissipated work per automaton (compared with the rest).
+    let damped = global.sys.damping != mdca::damping::Damping::None;
+    assert_eq!(
+        global.sys.dissipated.len(),
+        global.sys.n_real * usize::from(damped)
+    );
+    if damped {
+        let d = global.dissipated_work();
+        assert!(d > 0.0, "{what}: the damping took out {d} J");
+    }
     for (sub, local) in subs.iter().zip(&locals) {
         compare(
             &global,
@@ -318,9 +328,22 @@ fn symmetry_planes_and_a_point_load_are_bit_identical_on_3_ranks() {
 #[test]
 fn fixed_layers_prescribed_motion_and_periodic_faces_are_bit_identical_on_4_ranks() {
     let text = include_str!("../scenarios/simple_shear.toml");
-    let undamped = text.replace("[damping]\ntype = \"pair\"\nratio = 0.1\n", "");
-    assert_ne!(undamped, text);
-    for (damping, text) in [("none", undamped.as_str()), ("pair", text)] {
+    let pair = "[damping]\ntype = \"pair\"\nratio = 0.1\n";
+    assert!(text.contains(pair));
+    let damped = |with: &str| text.replace(pair, with);
+    let cases = [
+        ("none", damped("")),
+        ("pair", text.to_string()),
+        (
+            "local",
+            damped("[damping]\ntype = \"local\"\nalpha = 0.3\n"),
+        ),
+        (
+            "global",
+            damped("[damping]\ntype = \"global\"\nc = \"2e4 1/s\"\n"),
+        ),
+    ];
+    for (damping, text) in &cases {
         let sim = scenario(text, &["specimen.layers=[5, 5, 16]"]);
         let parts = Partition::grid(&sim.sys, [2, 2, 1]).unwrap();
         let what = format!("simple shear, damping {damping}");

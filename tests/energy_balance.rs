@@ -99,7 +99,7 @@ fn the_dissipated_work_is_the_energy_the_damping_takes_out_of_a_linear_pair() {
             let (e, b, _) = balance_terms(&sim, e0);
             worst = worst.max((e - (b - b0)).abs());
         }
-        let d = sim.dissipated_work;
+        let d = sim.dissipated_work();
         assert!(d > 0.3 * e0, "{kind}: D = {:.3e} of E0 only", d / e0);
         // Measured ≤ 5.7e-13 over 400 steps (round-off).
         assert!(
@@ -126,13 +126,13 @@ fn global_damping_of_a_rigid_translation_dissipates_the_exact_decay() {
     for n in 1..=500 {
         sim.step().unwrap();
         let exact = ke0 * (1.0 - (1.0 - 0.5 * c * dt).powi(4 * n));
-        let d = sim.dissipated_work;
+        let d = sim.dissipated_work();
         assert!(
             (d - exact).abs() < 1e-12 * ke0,
             "step {n}: D = {d:e} J, exact {exact:e} J"
         );
     }
-    assert!(sim.dissipated_work > 0.8 * ke0);
+    assert!(sim.dissipated_work() > 0.8 * ke0);
 }
 
 #[test]
@@ -205,7 +205,7 @@ fn the_dissipated_work_does_not_depend_on_the_thread_count() {
                 sim.step().unwrap();
             }
             (
-                sim.dissipated_work.to_bits(),
+                sim.dissipated_work().to_bits(),
                 sim.books().shadow_correction.to_bits(),
             )
         })

@@ -8,7 +8,7 @@ mod cli_common;
 use cli_common::*;
 use mdca::lattice::Lattice;
 use mdca::scenario::{ScenarioText, Setup};
-use mdca::system::{MemoryLimit, System};
+use mdca::system::{DampingStore, MemoryLimit, System};
 use std::time::{Duration, Instant};
 
 /// `mdca check` with overrides: exit code and stderr.
@@ -159,7 +159,7 @@ fn the_state_estimate_equals_the_built_state() {
             "{name}: estimate {estimate}, built {measured}"
         );
         // Without building: the same from the counts.
-        let again = System::estimate_bytes(&c, s.rotation.mode, false, false);
+        let again = System::estimate_bytes(&c, s.rotation.mode, false, DampingStore::None);
         assert!(again <= s.memory_estimate().state, "{name}");
     }
 }

@@ -362,6 +362,7 @@ pub fn local_system(sys: &System, sub: &Subdomain, halo: Halo) -> Result<System,
         },
         visc_force: Soa3::default(),
         visc_moment: Soa3::default(),
+        dissipated: Vec::new(),
         completion: sys
             .completion
             .iter()
@@ -636,7 +637,7 @@ pub fn differences(global: &System, local: &System, sub: &Subdomain, limit: usiz
     let (g, l) = (global, local);
     let mut out = Vec::new();
     let bits = |v: &Soa3, i: usize| v.get(i).to_array().map(f64::to_bits);
-    let automaton: [(&str, &Soa3, &Soa3); 8] = [
+    let automaton: [(&str, &Soa3, &Soa3); 10] = [
         ("position", &g.pos, &l.pos),
         ("velocity", &g.vel, &l.vel),
         ("omega", &g.omega, &l.omega),
@@ -645,6 +646,8 @@ pub fn differences(global: &System, local: &System, sub: &Subdomain, limit: usiz
         ("moment", &g.moment, &l.moment),
         ("theta", &g.theta, &l.theta),
         ("reaction", &g.reaction, &l.reaction),
+        ("viscous force", &g.visc_force, &l.visc_force),
+        ("viscous moment", &g.visc_moment, &l.visc_moment),
     ];
     for &li in sub.owned_local.iter() {
         let (li, gi) = (li as usize, sub.real_global[li as usize] as usize);
@@ -661,6 +664,16 @@ pub fn differences(global: &System, local: &System, sub: &Subdomain, limit: usiz
             out.push(format!(
                 "εv of automaton {gi}: {} against {}",
                 g.eps_v[gi], l.eps_v[li]
+            ));
+        }
+        if g.dissipated.is_empty() != l.dissipated.is_empty() {
+            out.push("one system books the dissipated work, the other does not".into());
+        } else if !g.dissipated.is_empty()
+            && g.dissipated[gi].to_bits() != l.dissipated[li].to_bits()
+        {
+            out.push(format!(
+                "dissipated work of automaton {gi}: {} against {}",
+                g.dissipated[gi], l.dissipated[li]
             ));
         }
         if out.len() >= limit {

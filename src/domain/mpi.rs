@@ -236,8 +236,8 @@ fn lists(sim: &Simulation, subs: &[Subdomain], sampled: &[u32]) -> Vec<Lists> {
         .collect()
 }
 
-/// At most 8 vectors of 3 components and εv.
-const MAX_ARRAYS: usize = 25;
+/// At most 10 vectors of 3 components, εv and the dissipated work.
+const MAX_ARRAYS: usize = 32;
 
 /// The arrays of a gather, in a fixed-size list: a gather allocates nothing.
 struct Arrays<S> {
@@ -275,7 +275,7 @@ impl<S> std::ops::DerefMut for Arrays<S> {
 /// the force and the moment, which exist for real automata only; εv last.
 fn automaton_arrays(s: &System, reals: bool) -> Arrays<&[f64]> {
     let every = [&s.pos, &s.vel, &s.omega, &s.omega_macro, &s.reaction];
-    let real_only = [&s.theta, &s.force, &s.moment];
+    let real_only = [&s.theta, &s.force, &s.moment, &s.visc_force, &s.visc_moment];
     let mut a = Arrays::new();
     let extra = if reals { &real_only[..] } else { &[] };
     for x in every.iter().chain(extra).filter(|x| !x.is_empty()) {
@@ -284,6 +284,9 @@ fn automaton_arrays(s: &System, reals: bool) -> Arrays<&[f64]> {
         a.push(&x.z[..]);
     }
     a.push(&s.eps_v[..]);
+    if reals && !s.dissipated.is_empty() {
+        a.push(&s.dissipated[..]);
+    }
     a
 }
 
@@ -298,11 +301,14 @@ fn automaton_arrays_mut(s: &mut System, reals: bool) -> Arrays<&mut [f64]> {
         theta,
         force,
         moment,
+        visc_force,
+        visc_moment,
         eps_v,
+        dissipated,
         ..
     } = s;
     let every = [pos, vel, omega, omega_macro, reaction];
-    let real_only = [theta, force, moment];
+    let real_only = [theta, force, moment, visc_force, visc_moment];
     let mut a = Arrays::new();
     let extra = real_only.into_iter().filter(|_| reals);
     for x in every.into_iter().chain(extra).filter(|x| !x.is_empty()) {
@@ -311,6 +317,9 @@ fn automaton_arrays_mut(s: &mut System, reals: bool) -> Arrays<&mut [f64]> {
         a.push(&mut x.z[..]);
     }
     a.push(&mut eps_v[..]);
+    if reals && !dissipated.is_empty() {
+        a.push(&mut dissipated[..]);
+    }
     a
 }
 

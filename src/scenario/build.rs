@@ -14,7 +14,7 @@ use crate::output::{Field, OutputSettings};
 use crate::probes::{self, LayerRequest, ProbeRequest, Reaction, Sampler};
 use crate::rotation::Rotation;
 use crate::surface::SurfaceTreatment;
-use crate::system::{MemoryLimit, System};
+use crate::system::{DampingStore, MemoryLimit, System};
 use crate::units::num;
 use glam::DVec3;
 use std::path::PathBuf;
@@ -308,8 +308,12 @@ impl Setup {
     pub fn memory_estimate(&self) -> MemoryEstimate {
         let c = self.lattice.counts().unwrap_or_default();
         let keep_theta = self.wants_rotation();
-        let pair = matches!(self.damping, DampingRequest::Pair { .. });
-        let state = System::estimate_bytes(&c, self.rotation.mode, keep_theta, pair);
+        let damping = match self.damping {
+            DampingRequest::None => DampingStore::None,
+            DampingRequest::Pair { .. } => DampingStore::Pair,
+            DampingRequest::Local { .. } | DampingRequest::Global { .. } => DampingStore::Kicks,
+        };
+        let state = System::estimate_bytes(&c, self.rotation.mode, keep_theta, damping);
         // Zeroed arrays take physical pages only when the first step writes them: while
         // the lattice and then the run metadata exist, only the rest of the state does.
         let written = state - System::estimate_zero_bytes(&c, self.rotation.mode, keep_theta);

@@ -87,46 +87,45 @@ impl System {
         }
     }
 
-    /// A damped half kick `v += h F_damped/m` (and ω), for local and global damping. Returns the
-    /// work done by the damping impulses on all real automata (unweighted, ≤ 0 up to round-off;
-    /// `parts`: at least `soa::chunks(n)` partial sums), or None (and does nothing) when the
+    /// A damped half kick `v += h F_damped/m` (and ω), for local and global damping. Books the
+    /// work of the damping impulses on each real automaton into `dissipated` (unweighted: the
+    /// energy they took out, ≥ 0 up to round-off). Returns false (and does nothing) when the
     /// damping does not act in the kicks.
-    pub fn damped_kick(&mut self, h: f64, half: HalfKick, parts: &mut [f64]) -> Option<f64> {
+    pub fn damped_kick(&mut self, h: f64, half: HalfKick) -> bool {
         let n = self.n_real;
         let own = self.rotation.mode.has_own_dof();
         let sum = |w: DVec3| w.x + w.y + w.z;
+        let (f, m) = (&self.force, &self.moment);
+        let (im, ij) = (&self.inv_mass, &self.inv_inertia);
+        let book = &mut self.dissipated;
         match self.damping {
             Damping::Local { alpha } => {
-                let (f, im) = (&self.force, &self.inv_mass);
-                let mut work = crate::soa::par_map_sum(&mut self.vel, n, parts, |i, v| {
+                crate::soa::par_map_book(&mut self.vel, n, book, |i, v| {
                     let (v, w) = kicked_local(f.get(i), v, im[i], h, alpha, half);
                     (v, sum(w))
                 });
                 if own {
-                    let (m, ij) = (&self.moment, &self.inv_inertia);
-                    work += crate::soa::par_map_sum(&mut self.omega, n, parts, |i, w| {
+                    crate::soa::par_map_book(&mut self.omega, n, book, |i, w| {
                         let (w, e) = kicked_local(m.get(i), w, ij[i], h, alpha, half);
                         (w, sum(e))
                     });
                 }
-                Some(work)
+                true
             }
             Damping::Global { c } => {
-                let (f, im) = (&self.force, &self.inv_mass);
-                let mut work = crate::soa::par_map_sum(&mut self.vel, n, parts, |i, v| {
+                crate::soa::par_map_book(&mut self.vel, n, book, |i, v| {
                     let (v, w) = kicked_global(f.get(i), v, im[i], h, c, half);
                     (v, sum(w))
                 });
                 if own {
-                    let (m, ij) = (&self.moment, &self.inv_inertia);
-                    work += crate::soa::par_map_sum(&mut self.omega, n, parts, |i, w| {
+                    crate::soa::par_map_book(&mut self.omega, n, book, |i, w| {
                         let (w, e) = kicked_global(m.get(i), w, ij[i], h, c, half);
                         (w, sum(e))
                     });
                 }
-                Some(work)
+                true
             }
-            Damping::None | Damping::Pair(_) => None,
+            Damping::None | Damping::Pair(_) => false,
         }
     }
 }
