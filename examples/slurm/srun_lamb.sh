@@ -3,13 +3,15 @@
 # threads on the cores SLURM gives its task. The file equals the one-process file, bit for
 # bit, apart from /parameters/provenance; rank 0 writes it.
 #
-#   cargo build --release --features mpi     # against the cluster's MPI (module load openmpi)
+#   module load openmpi hdf5-mpi             # the cluster's MPI and parallel HDF5
+#   HDF5_DIR=<that HDF5> cargo build --release --features mpi
 #   sbatch examples/slurm/srun_lamb.sh
 #
-# Checkpoints and --resume work under MPI (a resume may use another number of tasks);
-# [damping] is not supported yet (refused with a message).
+# Checkpoints and --resume work under MPI (a resume may use another number of tasks), and so
+# does [damping].
 # Every rank builds the whole model before it keeps its part, so each task needs the memory
-# of the whole model (about 0.5 kB per automaton): give it --mem-per-cpu accordingly.
+# of the whole model (about 0.5 kB per automaton) while it starts: give it --mem-per-cpu
+# accordingly. Then the tasks other than rank 0 keep only their part.
 #
 #SBATCH --job-name=lamb-mpi
 #SBATCH --nodes=2

@@ -2,6 +2,8 @@
 //! from the state. docs/output.md describes the layout for users.
 
 pub mod h5md;
+#[cfg(feature = "mpi")]
+pub mod mpio;
 pub mod target;
 pub mod template;
 pub mod xdmf;
