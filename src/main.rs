@@ -604,7 +604,7 @@ fn run_prepared(
         {
             abort_all(&format!("error: --resume: {m}"), 2);
         }
-        let d = mdca::domain::mpi::Decomposed::new(
+        let mut d = mdca::domain::mpi::Decomposed::new(
             &mut built.sim,
             partition
                 .as_ref()
@@ -613,6 +613,18 @@ fn run_prepared(
             resume.is_some(),
         )
         .unwrap_or_else(|m| abort_all(&format!("the decomposition failed: {m}"), 1));
+        // Every rank writes the file, except a live one (SWMR does not work over MPI-IO) and
+        // the file of a resume that a single process began (its series allocate space
+        // incrementally, which the MPI-IO driver cannot do): rank 0 decides.
+        let parallel_file = || {
+            resume.is_none()
+                || mdca::output::h5md::allocates_early(&setup.output.file, &setup.output)
+        };
+        let collective = !setup.output.live
+            && mdca::domain::mpi::broadcast_flag(ranks::first() && parallel_file());
+        if collective {
+            d.write_output_collectively();
+        }
         if !ranks::first() {
             // This rank now runs its part alone: the whole model goes (rank 0 keeps it for
             // the output and the checkpoints).
@@ -624,12 +636,17 @@ fn run_prepared(
             unsafe {
                 libc::malloc_trim(0);
             }
+            let follower = collective.then(|| {
+                let layouts = samplers.iter().map(|s| s.layout.clone()).collect();
+                mdca::output::h5md::Follower::new(&setup.output, layouts, d.owned())
+            });
             let code = d.follow(
                 setup.steps,
                 setup.output.every,
                 plan.every,
                 &samplers,
                 &stop,
+                follower,
             );
             return Ok(ExitCode::from(code));
         }

@@ -130,6 +130,16 @@ pub trait Engine {
     /// Bring `sim` up to date for a checkpoint.
     fn before_checkpoint(&mut self, _sim: &mut crate::integrator::Simulation) {}
     /// After the run, on every rank: a line about the decomposition for the log (rank 0).
+    /// The output file is written by every rank (`H5mdWriter::collective`): the automata of
+    /// this rank, ascending, whose frame rows it writes.
+    fn collective_output(&self) -> Option<Vec<u32>> {
+        None
+    }
+    /// Every rank took part in a gather at this step and now serves the output's commands
+    /// until the writer ends the session (`H5mdWriter::end_session`); asking clears it.
+    fn output_session(&mut self) -> bool {
+        false
+    }
     fn summary(&mut self) -> Option<String> {
         None
     }
@@ -181,7 +191,15 @@ pub fn execute(
     let run_id;
     let mut frames = 0u64;
     let mut balance = Balance::default();
+    #[cfg_attr(not(feature = "mpi"), allow(unused_variables))]
+    let collective = engine.collective_output();
     let mut writer = match &checkpoints.resume {
+        #[cfg(feature = "mpi")]
+        None if collective.is_some() => {
+            run_id = meta.provenance.run_id.clone();
+            let rows = collective.expect("checked");
+            H5mdWriter::collective(target, &setup.output, meta, None, rows)?
+        }
         None => {
             run_id = meta.provenance.run_id.clone();
             H5mdWriter::create(target, &setup.output, meta)?
@@ -195,6 +213,19 @@ pub fn execute(
             let lengths;
             (lengths, balance) = c.continue_from(setup.steps);
             frames = lengths.frames;
+            #[cfg(feature = "mpi")]
+            if let Some(rows) = collective {
+                H5mdWriter::collective(
+                    target,
+                    &setup.output,
+                    meta,
+                    Some((&lengths, c.header.step)),
+                    rows,
+                )?
+            } else {
+                H5mdWriter::reopen(target, &setup.output, meta, &lengths, c.header.step)?
+            }
+            #[cfg(not(feature = "mpi"))]
             H5mdWriter::reopen(target, &setup.output, meta, &lengths, c.header.step)?
         }
     };
@@ -275,6 +306,7 @@ pub fn execute(
         output_time += t0.elapsed();
     }
     writer.publish()?;
+    writer.end_session()?;
     progress.start(setup.steps, setup.end_time());
     progress.update(sim.step, sim.time);
     let wall0 = Instant::now();
@@ -331,6 +363,11 @@ pub fn execute(
             engine.before_checkpoint(sim);
             last_checkpoint = Some(checkpoint(sim, &mut sampling, &mut writer, &balance, None)?);
             last_wall_checkpoint = Instant::now();
+            output_time += t0.elapsed();
+        }
+        if engine.output_session() {
+            let t0 = Instant::now();
+            writer.end_session()?;
             output_time += t0.elapsed();
         }
         if last_update.elapsed() > Duration::from_millis(100) || sim.step == setup.steps {

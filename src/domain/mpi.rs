@@ -493,6 +493,10 @@ pub struct Decomposed {
     grid: [usize; 3],
     /// Halo automata of this rank that the exchange fills.
     received: usize,
+    /// Every rank writes the output file (`output::h5md::collective`).
+    collective_output: bool,
+    /// Rank 0: a gather happened at this step, after which the others serve the output.
+    session: bool,
 }
 
 impl Decomposed {
@@ -551,7 +555,21 @@ impl Decomposed {
             wall_now: false,
             grid: parts.grid_shape(),
             received: subs[rank].received(),
+            collective_output: false,
+            session: false,
         })
+    }
+
+    /// Write the output file from every rank (`output::h5md::collective`): rank 0 runs the
+    /// writer, the others pass a `Follower` to `follow`.
+    pub fn write_output_collectively(&mut self) {
+        self.collective_output = true;
+    }
+
+    /// (global index, local slot) of every automaton this rank owns.
+    pub fn owned(&self) -> Vec<(u32, u32)> {
+        let (slots, globals) = &self.lists[self.rank].reals;
+        globals.iter().copied().zip(slots.iter().copied()).collect()
     }
 
     /// One step and its collective: returns the flags of all ranks.
@@ -632,7 +650,20 @@ impl Decomposed {
         checkpoint_every: Option<u64>,
         samplers: &[crate::probes::Sampler],
         stop: &crate::run::StopRequest,
+        mut output: Option<crate::output::h5md::Follower>,
     ) -> u8 {
+        // The output's commands, after the gathers of a step as rank 0 writes after them.
+        let rank = self.rank;
+        let serve = |output: &mut Option<crate::output::h5md::Follower>,
+                     local: &crate::system::System| {
+            if let Some(o) = output
+                && let Err(m) = o.serve(local)
+            {
+                eprintln!("error: rank {rank}: {m}");
+                abort(1);
+            }
+        };
+        serve(&mut output, &self.local.sys);
         let mut code = 0;
         while self.local.step < steps {
             if self.stop {
@@ -646,20 +677,27 @@ impl Decomposed {
                 break;
             }
             let step = self.local.step;
+            let mut gathered = false;
             if crate::probes::any_due(samplers, step, steps) {
                 self.send(if self.full_samples {
                     Gather::Full
                 } else {
                     Gather::Samples
                 });
+                gathered = true;
             }
             if step.is_multiple_of(frame_every) || step == steps {
                 self.send(Gather::Full);
+                gathered = true;
             }
             // As rank 0 decides in `run::execute` (`Engine::checkpoint_due`).
             let scheduled = checkpoint_every.is_some_and(|k| step.is_multiple_of(k));
             if (scheduled || self.wall_now) && step < steps {
                 self.send(Gather::Full);
+                gathered = true;
+            }
+            if gathered {
+                serve(&mut output, &self.local.sys);
             }
         }
         if self.stop && code == 0 {
@@ -671,6 +709,8 @@ impl Decomposed {
             };
         }
         self.send(Gather::Full);
+        // The last session ends with the file closed.
+        serve(&mut output, &self.local.sys);
         self.traffic_summary();
         code
     }
@@ -743,10 +783,12 @@ impl crate::run::Engine for Decomposed {
             Gather::Samples
         };
         self.gather(sim, what);
+        self.session = self.collective_output;
     }
 
     fn before_frame(&mut self, sim: &mut Simulation) {
         self.gather(sim, Gather::Full);
+        self.session = self.collective_output;
     }
 
     fn checkpoints(&self) -> bool {
@@ -765,6 +807,19 @@ impl crate::run::Engine for Decomposed {
 
     fn before_checkpoint(&mut self, sim: &mut Simulation) {
         self.gather(sim, Gather::Full);
+        self.session = self.collective_output;
+    }
+
+    fn collective_output(&self) -> Option<Vec<u32>> {
+        self.collective_output.then(|| {
+            let mut rows = self.lists[0].reals.1.clone();
+            rows.sort_unstable();
+            rows
+        })
+    }
+
+    fn output_session(&mut self) -> bool {
+        std::mem::take(&mut self.session)
     }
 
     fn summary(&mut self) -> Option<String> {

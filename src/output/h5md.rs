@@ -18,6 +18,11 @@ use std::str::FromStr;
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
+#[cfg(feature = "mpi")]
+mod collective;
+#[cfg(feature = "mpi")]
+pub use collective::Follower;
+
 /// Everything written once, at creation.
 #[derive(Clone, Debug)]
 pub struct RunMetadata {
@@ -130,6 +135,9 @@ pub struct H5mdWriter {
     /// Written blocks come back empty for reuse.
     returned: Receiver<Block>,
     returned_frames: Receiver<Frame>,
+    /// A decomposed run's file, written by every rank on the main thread (no writer thread).
+    #[cfg(feature = "mpi")]
+    collective: Option<Box<collective::Writer>>,
 }
 
 pub(crate) fn vlu(s: &str) -> VarLenUnicode {
@@ -303,17 +311,21 @@ impl Parts {
 }
 
 impl State {
+    /// `strong`: closing the file closes every object in it (for the file of a decomposed run,
+    /// which the ranks then open together).
     fn create(
         target: Target,
         settings: &OutputSettings,
         meta: &RunMetadata,
+        strong: bool,
     ) -> Result<State, (Target, hdf5::Error)> {
-        let created = Self::create_file(target.temp_path(), settings, meta).and_then(|parts| {
-            if settings.live {
-                parts.file.start_swmr()?;
-            }
-            Ok(parts)
-        });
+        let created =
+            Self::create_file(target.temp_path(), settings, meta, strong).and_then(|parts| {
+                if settings.live {
+                    parts.file.start_swmr()?;
+                }
+                Ok(parts)
+            });
         match created {
             Ok(parts) => {
                 let mut state = parts.into_state(target, settings, &meta.series);
@@ -351,7 +363,7 @@ impl State {
         }
         .to_path_buf();
         let open = || -> hdf5::Result<Parts> {
-            let file = open_file(&path, false)?;
+            let file = open_file(&path, false, false)?;
             if swmr {
                 file.start_swmr()?;
             }
@@ -396,10 +408,11 @@ impl State {
         meta: &RunMetadata,
         lengths: &OutputLengths,
         resumed_at: u64,
+        strong: bool,
     ) -> Result<State, (Target, hdf5::Error)> {
         let open = || -> hdf5::Result<Parts> {
             // A live run killed before it closed its file leaves the SWMR flags set.
-            let file = open_file(target.path(), true)?;
+            let file = open_file(target.path(), true, strong)?;
             open_parts(file, settings, &meta.series, meta.provenance.started())
         };
         let parts = match open() {
@@ -487,6 +500,7 @@ impl State {
         path: &Path,
         settings: &OutputSettings,
         meta: &RunMetadata,
+        strong: bool,
     ) -> hdf5::Result<Parts> {
         // The temporary file was created exclusively by Target::prepare. SWMR needs the file
         // format of HDF5 1.10.
@@ -494,10 +508,15 @@ impl State {
             File::with_options()
                 .with_fapl(|p| p.libver_v110())
                 .create(path)?
+        } else if strong {
+            File::with_options()
+                .with_fapl(|p| p.fclose_degree(hdf5::file::FileCloseDegree::Strong))
+                .create(path)?
         } else {
             File::create(path)?
         };
         let n = meta.initial_position.len();
+        let alloc = series_alloc(strong);
 
         let h5md = file.create_group("h5md")?;
         h5md.new_attr::<i32>()
@@ -543,11 +562,13 @@ impl State {
         master
             .new_dataset::<i64>()
             .shape((0..,))
+            .alloc_time(alloc)
             .chunk(1024)
             .create("step")?;
         let time = master
             .new_dataset::<f64>()
             .shape((0..,))
+            .alloc_time(alloc)
             .chunk(1024)
             .create("time")?;
         unit_attr(&time, "s", settings)?;
@@ -579,6 +600,7 @@ impl State {
             // rather than a later flush of several half-registered chunks.
             let mut builder = builder
                 .shape((0.., n, c))
+                .alloc_time(alloc)
                 .chunk((1, rows, c))
                 .chunk_cache(0, 0, 1.0);
             if settings.compression {
@@ -607,6 +629,7 @@ impl State {
             let v = bx
                 .new_dataset::<f64>()
                 .shape((0.., 3))
+                .alloc_time(alloc)
                 .chunk((1024, 3))
                 .create("edges/value")?;
             length_unit(&v, settings)?;
@@ -679,6 +702,7 @@ impl State {
             let v = g
                 .new_dataset::<f64>()
                 .shape((0..,))
+                .alloc_time(alloc)
                 .chunk(1024)
                 .create("value")?;
             // Energies of a 2D model are per unit thickness.
@@ -693,7 +717,7 @@ impl State {
         }
 
         for l in &meta.series {
-            create_series(&obs, l, settings)?;
+            create_series(&obs, l, settings, alloc)?;
         }
 
         let parameters = file.create_group("parameters")?;
@@ -1003,14 +1027,23 @@ fn length_unit(ds: &Dataset, settings: &OutputSettings) -> hdf5::Result<()> {
 /// Open a file read-write. SWMR files need the 1.10 format bounds; `clear_flags` clears the
 /// superblock's "open for writing" flags that a SWMR writer killed before closing leaves
 /// (what `h5clear -s` does), which would refuse the open.
-fn open_file(path: &Path, clear_flags: bool) -> hdf5::Result<File> {
+/// `strong`: as in `State::create`.
+fn open_file(path: &Path, clear_flags: bool, strong: bool) -> hdf5::Result<File> {
+    let degree = if strong {
+        hdf5::file::FileCloseDegree::Strong
+    } else {
+        hdf5::file::FileCloseDegree::Default
+    };
     if !clear_flags {
         return File::with_options()
-            .with_fapl(|p| p.libver_v110())
+            .with_fapl(|p| p.libver_v110().fclose_degree(degree))
             .open_rw(path);
     }
     use std::os::unix::ffi::OsStrExt;
-    let fapl = hdf5::plist::FileAccess::build().libver_v110().finish()?;
+    let fapl = hdf5::plist::FileAccess::build()
+        .libver_v110()
+        .fclose_degree(degree)
+        .finish()?;
     let name = std::ffi::CString::new(path.as_os_str().as_bytes())
         .map_err(|_| hdf5::Error::from("a NUL in the file name"))?;
     let mut clear: hdf5_sys::h5::hbool_t = 1;
@@ -1089,6 +1122,23 @@ fn write_parameter_data(parameters: &Group, meta: &RunMetadata) -> hdf5::Result<
         str_attr(&derived, name, value)?;
     }
     Ok(())
+}
+
+/// The allocation of the time series: early in a file that the ranks of a decomposed run
+/// write together (`strong`), since the MPI-IO driver of HDF5 1.10 allocates space only
+/// collectively; else HDF5's default (incremental), each chunk when it is written.
+fn series_alloc(strong: bool) -> Option<hdf5::plist::dataset_create::AllocTime> {
+    strong.then_some(hdf5::plist::dataset_create::AllocTime::Early)
+}
+
+/// Whether the time series of the file at `path` allocate their space early, as a file of a
+/// decomposed run does (`series_alloc`): the ranks of a resume can then write it together.
+pub fn allocates_early(path: &Path, settings: &OutputSettings) -> bool {
+    hdf5::silence_errors(true);
+    File::open(path)
+        .and_then(|f| f.dataset(&format!("{}/step", frame_clock(settings))))
+        .and_then(|d| d.create_plist())
+        .is_ok_and(|p| p.alloc_time() == hdf5::plist::dataset_create::AllocTime::Early)
 }
 
 /// The path of the step (and time) dataset of the frames.
@@ -1196,7 +1246,12 @@ pub fn output_run_id(path: &Path) -> Result<String, String> {
 
 /// Create /observables/<name>: attributes, fixed datasets and one time-dependent element per
 /// value, the first owning step/time and the others hard-linking them.
-fn create_series(obs: &Group, l: &SeriesLayout, settings: &OutputSettings) -> hdf5::Result<()> {
+fn create_series(
+    obs: &Group,
+    l: &SeriesLayout,
+    settings: &OutputSettings,
+    alloc: Option<hdf5::plist::dataset_create::AllocTime>,
+) -> hdf5::Result<()> {
     let g = obs.create_group(&l.name)?;
     let file = obs.file()?;
     for (name, v) in &l.attrs {
@@ -1246,11 +1301,13 @@ fn create_series(obs: &Group, l: &SeriesLayout, settings: &OutputSettings) -> hd
     master
         .new_dataset::<i64>()
         .shape((0..,))
+        .alloc_time(alloc)
         .chunk(t_chunk)
         .create("step")?;
     let time = master
         .new_dataset::<f64>()
         .shape((0..,))
+        .alloc_time(alloc)
         .chunk(t_chunk)
         .create("time")?;
     unit_attr(&time, "s", settings)?;
@@ -1283,7 +1340,10 @@ fn create_series(obs: &Group, l: &SeriesLayout, settings: &OutputSettings) -> hd
                         e.comps,
                     )
                 };
-                let mut b = builder.shape((0.., n, e.comps)).chunk(chunk);
+                let mut b = builder
+                    .shape((0.., n, e.comps))
+                    .alloc_time(alloc)
+                    .chunk(chunk);
                 if one_sample {
                     // As for the fields: written by the call that fills the chunk.
                     b = b.chunk_cache(0, 0, 1.0);
@@ -1295,6 +1355,7 @@ fn create_series(obs: &Group, l: &SeriesLayout, settings: &OutputSettings) -> hd
             }
             None => builder
                 .shape((0.., e.comps))
+                .alloc_time(alloc)
                 .chunk((t_chunk, e.comps))
                 .create("value")?,
         };
@@ -1381,8 +1442,20 @@ impl H5mdWriter {
         meta: RunMetadata,
     ) -> Result<Self, OutputError> {
         let path = target.path().to_path_buf();
+        let state = Self::created(target, settings, &meta, false)?;
+        drop(meta);
+        Self::spawn(state, path)
+    }
+
+    fn created(
+        target: Target,
+        settings: &OutputSettings,
+        meta: &RunMetadata,
+        strong: bool,
+    ) -> Result<State, OutputError> {
+        let path = target.path().to_path_buf();
         hdf5::silence_errors(true);
-        let state = State::create(target, settings, &meta).map_err(|(target, e)| {
+        State::create(target, settings, meta, strong).map_err(|(target, e)| {
             let (no_space, why) = cause(&e);
             drop(target);
             OutputError::failed(if no_space {
@@ -1393,9 +1466,7 @@ impl H5mdWriter {
             } else {
                 format!("cannot create {}: {why}", path.display())
             })
-        })?;
-        drop(meta);
-        Self::spawn(state, path)
+        })
     }
 
     /// Open the output file of a checkpointed run and start the writer thread
@@ -1408,18 +1479,58 @@ impl H5mdWriter {
         resumed_at: u64,
     ) -> Result<Self, OutputError> {
         let path = target.path().to_path_buf();
-        hdf5::silence_errors(true);
-        let state = State::reopen(target, settings, &meta, lengths, resumed_at).map_err(
-            |(target, e)| {
-                drop(target);
-                let (_, why) = cause(&e);
-                OutputError {
-                    message: format!("cannot resume {}: {why}", path.display()),
-                    bad_input: true,
-                }
-            },
-        )?;
+        let state = Self::reopened(target, settings, &meta, lengths, resumed_at, false)?;
         Self::spawn(state, path)
+    }
+
+    fn reopened(
+        target: Target,
+        settings: &OutputSettings,
+        meta: &RunMetadata,
+        lengths: &OutputLengths,
+        resumed_at: u64,
+        strong: bool,
+    ) -> Result<State, OutputError> {
+        let path = target.path().to_path_buf();
+        hdf5::silence_errors(true);
+        State::reopen(target, settings, meta, lengths, resumed_at, strong).map_err(|(target, e)| {
+            drop(target);
+            let (_, why) = cause(&e);
+            OutputError {
+                message: format!("cannot resume {}: {why}", path.display()),
+                bad_input: true,
+            }
+        })
+    }
+
+    /// The file of a decomposed run (`collective`), created (or, with `resume`, reopened) by
+    /// rank 0 alone and then opened by every rank; the other ranks serve it with a
+    /// `Follower`. Rank 0 only; `rows`: the automata it owns, ascending.
+    #[cfg(feature = "mpi")]
+    pub fn collective(
+        target: Target,
+        settings: &OutputSettings,
+        meta: RunMetadata,
+        resume: Option<(&OutputLengths, u64)>,
+        rows: Vec<u32>,
+    ) -> Result<Self, OutputError> {
+        let path = target.path().to_path_buf();
+        let state = match resume {
+            None => Self::created(target, settings, &meta, true)?,
+            Some((lengths, at)) => Self::reopened(target, settings, &meta, lengths, at, true)?,
+        };
+        drop(meta);
+        let writer = collective::Writer::new(state, rows)?;
+        let (_, returned) = sync_channel(1);
+        let (_, returned_frames) = sync_channel(1);
+        Ok(H5mdWriter {
+            tx: None,
+            handle: None,
+            path,
+            returned,
+            returned_frames,
+            collective: Some(Box::new(writer)),
+        })
     }
 
     fn spawn(state: State, path: PathBuf) -> Result<Self, OutputError> {
@@ -1438,11 +1549,18 @@ impl H5mdWriter {
             path,
             returned: ret_rx,
             returned_frames: frame_rx,
+            #[cfg(feature = "mpi")]
+            collective: None,
         })
     }
 
     /// Queue a block of probe or diagram samples.
     pub fn write_block(&mut self, block: Block) -> Result<(), OutputError> {
+        #[cfg(feature = "mpi")]
+        if let Some(w) = &mut self.collective {
+            w.write_block(block);
+            return Ok(());
+        }
         let tx = self.tx.as_ref().expect("writer open");
         if tx.send(Msg::Block(block)).is_err() {
             return Err(self.join_error());
@@ -1451,12 +1569,20 @@ impl H5mdWriter {
     }
 
     /// A written frame returned for the reuse of its buffers, if any.
-    pub fn recycled_frame(&self) -> Option<Frame> {
+    pub fn recycled_frame(&mut self) -> Option<Frame> {
+        #[cfg(feature = "mpi")]
+        if let Some(w) = &mut self.collective {
+            return w.recycled_frame();
+        }
         self.returned_frames.try_recv().ok()
     }
 
     /// A written block returned for reuse, if any.
-    pub fn recycled(&self) -> Option<Block> {
+    pub fn recycled(&mut self) -> Option<Block> {
+        #[cfg(feature = "mpi")]
+        if let Some(w) = &mut self.collective {
+            return w.recycled();
+        }
         self.returned.try_recv().ok()
     }
 
@@ -1466,6 +1592,11 @@ impl H5mdWriter {
 
     /// Queue a frame; fails if the writer thread has stopped with an error.
     pub fn write(&mut self, frame: Frame) -> Result<(), OutputError> {
+        #[cfg(feature = "mpi")]
+        if let Some(w) = &mut self.collective {
+            w.write(frame);
+            return Ok(());
+        }
         let tx = self.tx.as_ref().expect("writer open");
         if tx.send(Msg::Frame(frame)).is_err() {
             return Err(self.join_error());
@@ -1475,6 +1606,10 @@ impl H5mdWriter {
 
     /// Wait until every queued frame and block is on disk; what the file then holds.
     pub fn sync(&mut self) -> Result<OutputLengths, OutputError> {
+        #[cfg(feature = "mpi")]
+        if let Some(w) = &mut self.collective {
+            return w.sync();
+        }
         let tx = self.tx.as_ref().expect("writer open");
         let (reply, lengths) = sync_channel(1);
         if tx.send(Msg::Sync(reply)).is_err() {
@@ -1485,10 +1620,25 @@ impl H5mdWriter {
 
     /// Wait until the first frame is on disk and the file has its final name.
     pub fn publish(&mut self) -> Result<(), OutputError> {
+        #[cfg(feature = "mpi")]
+        if let Some(w) = &mut self.collective {
+            w.publish();
+            return Ok(());
+        }
         let tx = self.tx.as_ref().expect("writer open");
         let (done_tx, done) = sync_channel(1);
         if tx.send(Msg::Publish(done_tx)).is_err() || done.recv().is_err() {
             return Err(self.join_error());
+        }
+        Ok(())
+    }
+
+    /// The end of an output session of a decomposed run (`collective::Writer`): what waits is
+    /// written by every rank. Nothing to do for the writer thread.
+    pub fn end_session(&mut self) -> Result<(), OutputError> {
+        #[cfg(feature = "mpi")]
+        if let Some(w) = &mut self.collective {
+            return w.end_session();
         }
         Ok(())
     }
@@ -1516,6 +1666,10 @@ impl H5mdWriter {
         message: &str,
         balance: &Balance,
     ) -> Result<(), OutputError> {
+        #[cfg(feature = "mpi")]
+        if let Some(w) = self.collective.take() {
+            return w.finish(status, message, balance);
+        }
         if let Some(tx) = self.tx.take() {
             let _ = tx.send(Msg::Finish {
                 status: status.into(),

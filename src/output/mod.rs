@@ -195,6 +195,47 @@ fn interleave(
     }
 }
 
+/// The frame fields of the automata `slots` of `sys`, in that order: the values that
+/// `capture_into` gives them, bit for bit (a rank of a decomposed run writes its own rows).
+pub fn capture_rows(sys: &System, settings: &OutputSettings, slots: &[u32]) -> Vec<FieldData> {
+    let length = settings.length_scale();
+    settings
+        .fields
+        .iter()
+        .map(|&f| {
+            let c = f.components();
+            let value = |k: usize, comp: usize| -> f64 {
+                let i = slots[k] as usize;
+                match f {
+                    Field::Position => sys.pos.component(comp)[i] * length,
+                    Field::Velocity => sys.vel.component(comp)[i] * 1.0,
+                    Field::AngularVelocity => sys.omega.component(comp)[i] * 1.0,
+                    Field::Rotation => sys.theta.component(comp)[i] * 1.0,
+                    Field::Displacement => {
+                        (sys.pos.component(comp)[i] - sys.pos0.component(comp)[i]) * length
+                    }
+                    Field::Stress => observables::symmetric_stress(sys, i)[comp],
+                }
+            };
+            flatten(slots.len(), c, settings.is_f64(f), value)
+        })
+        .collect()
+}
+
+/// The rows `rows` (`width` values each) of a captured field.
+pub fn select_rows(data: &FieldData, rows: &[u32], width: usize) -> FieldData {
+    fn pick<T: Copy>(v: &[T], rows: &[u32], width: usize) -> Vec<T> {
+        rows.iter()
+            .flat_map(|&r| &v[r as usize * width..(r as usize + 1) * width])
+            .copied()
+            .collect()
+    }
+    match data {
+        FieldData::F64(v) => FieldData::F64(pick(v, rows, width)),
+        FieldData::F32(v) => FieldData::F32(pick(v, rows, width)),
+    }
+}
+
 /// Capture a frame of the real automata.
 pub fn capture(
     sys: &System,

@@ -1,8 +1,7 @@
 //! Parallel HDF5 over MPI-IO (feature `mpi`): one file opened by every rank, and the frames of
-//! a per-automaton series written by every rank for the automata it owns. The building block
-//! of a collectively written output file; the run's output still goes through rank 0
-//! (`domain::mpi`). Every rank makes the same metadata calls (create, resize) and writes only
-//! its own rows. Filtered (compressed) datasets need collective transfers; unfiltered ones
+//! a per-automaton series written by every rank for the automata it owns. A decomposed run's
+//! output file is written this way (`h5md::Collective`). Every rank makes the same metadata
+//! calls (open, resize, flush) and writes only its own rows. Filtered (compressed) datasets need collective transfers; unfiltered ones
 //! take either. `examples/mpio_frames.rs` writes uncompressed frames with independent transfers
 //! and compressed ones with collective transfers, from 1 to 4 ranks, and the bytes agree.
 
@@ -41,6 +40,33 @@ pub fn create(path: &Path, comm: &SimpleCommunicator) -> hdf5::Result<File> {
         .create(path)
 }
 
+/// Open an existing file read-write as one file of every rank of `comm` (strong close degree,
+/// as `create`); every rank calls it.
+pub fn open(path: &Path, comm: &SimpleCommunicator) -> hdf5::Result<File> {
+    File::with_options()
+        .with_fapl(|p| {
+            p.mpio(comm.as_raw(), None)
+                .fclose_degree(FileCloseDegree::Strong)
+        })
+        .open_rw(path)
+}
+
+/// Values in memory, in the type of the dataset (no conversion on the way to the file).
+#[derive(Clone, Copy, Debug)]
+pub enum Values<'a> {
+    F64(&'a [f64]),
+    F32(&'a [f32]),
+}
+
+impl Values<'_> {
+    fn len(&self) -> usize {
+        match self {
+            Values::F64(v) => v.len(),
+            Values::F32(v) => v.len(),
+        }
+    }
+}
+
 /// Close a file opened through MPI-IO, and everything still open in it; every rank calls it.
 pub fn close(file: File) -> hdf5::Result<()> {
     file.close()
@@ -68,6 +94,19 @@ pub fn write_rows(
     values: &[f64],
     transfer: Transfer,
 ) -> hdf5::Result<()> {
+    write_samples(ds, frame..frame + 1, rows, Values::F64(values), transfer)
+}
+
+/// Write the samples `frames` of `ds` (shape [T, N, width], T ≥ frames.end) for the rows
+/// `rows` (ascending): `values` sample-major, then in the order of `rows`, `width` each.
+/// Every rank calls it with its own rows (none is allowed) and the same `transfer`.
+pub fn write_samples(
+    ds: &Dataset,
+    frames: std::ops::Range<usize>,
+    rows: &[u32],
+    values: Values,
+    transfer: Transfer,
+) -> hdf5::Result<()> {
     hdf5::sync::sync(|| unsafe {
         let file_space = H5Dget_space(ds.id());
         if file_space < 0 {
@@ -76,16 +115,18 @@ pub fn write_rows(
         let mut dims = [0u64; 3];
         let rank = H5Sget_simple_extent_dims(file_space, dims.as_mut_ptr(), std::ptr::null_mut());
         let width = dims[2] as usize;
-        let shape_ok = rank == 3 && (frame as u64) < dims[0] && values.len() == rows.len() * width;
+        let k = frames.len();
+        let shape_ok =
+            rank == 3 && (frames.end as u64) <= dims[0] && values.len() == k * rows.len() * width;
         let result = if !shape_ok {
             Err(format!(
-                "MPI-IO write: {} values for {} rows of frame {frame} of a dataset {dims:?}",
+                "MPI-IO write: {} values for {} rows of samples {frames:?} of a dataset {dims:?}",
                 values.len(),
                 rows.len()
             )
             .into())
         } else {
-            select_and_write(ds.id(), file_space, frame, rows, width, values, transfer)
+            select_and_write(ds.id(), file_space, frames, rows, width, values, transfer)
         };
         H5Sclose(file_space);
         result
@@ -100,10 +141,10 @@ fn failed(what: &str) -> hdf5::Error {
 unsafe fn select_and_write(
     dataset: hid_t,
     file_space: hid_t,
-    frame: usize,
+    frames: std::ops::Range<usize>,
     rows: &[u32],
     width: usize,
-    values: &[f64],
+    values: Values,
     transfer: Transfer,
 ) -> hdf5::Result<()> {
     let count = values.len().max(1) as u64;
@@ -119,7 +160,7 @@ unsafe fn select_and_write(
         Ok(())
     };
     if status.is_ok() {
-        if rows.is_empty() {
+        if rows.is_empty() || frames.is_empty() {
             unsafe {
                 H5Sselect_none(file_space);
                 H5Sselect_none(mem_space);
@@ -127,8 +168,8 @@ unsafe fn select_and_write(
         } else {
             let mut op = H5S_seloper_t::H5S_SELECT_SET;
             for (first, len) in runs(rows) {
-                let start = [frame as u64, first, 0];
-                let block = [1, len, width as u64];
+                let start = [frames.start as u64, first, 0];
+                let block = [frames.len() as u64, len, width as u64];
                 let selected = unsafe {
                     H5Sselect_hyperslab(
                         file_space,
@@ -148,17 +189,11 @@ unsafe fn select_and_write(
         }
     }
     if status.is_ok() {
-        let native = *hdf5_sys::h5t::H5T_NATIVE_DOUBLE;
-        let written = unsafe {
-            H5Dwrite(
-                dataset,
-                native,
-                mem_space,
-                file_space,
-                dxpl,
-                values.as_ptr().cast(),
-            )
+        let (native, data) = match values {
+            Values::F64(v) => (*hdf5_sys::h5t::H5T_NATIVE_DOUBLE, v.as_ptr().cast()),
+            Values::F32(v) => (*hdf5_sys::h5t::H5T_NATIVE_FLOAT, v.as_ptr().cast()),
         };
+        let written = unsafe { H5Dwrite(dataset, native, mem_space, file_space, dxpl, data) };
         if written < 0 {
             status = Err(failed("H5Dwrite"));
         }
