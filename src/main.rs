@@ -130,6 +130,11 @@ enum Command {
         /// grid of least exchanged halo for the model).
         #[arg(long, value_name = "PXxPYxPZ")]
         grid: Option<String>,
+        /// Under mpirun: every rank writes the output file through MPI-IO (parallel HDF5),
+        /// each the frame rows of its own automata (default: rank 0 writes it, on a thread
+        /// of its own). Not for a live run.
+        #[arg(long)]
+        mpi_io: bool,
         #[command(flatten)]
         checkpoint: CheckpointFlags,
     },
@@ -194,6 +199,9 @@ const EXIT_RESUMABLE: u8 = 75;
 
 /// Set from --ignore-memory-limit before any scenario is loaded.
 static IGNORE_MEMORY_LIMIT: AtomicBool = AtomicBool::new(false);
+/// Set from `run --mpi-io`.
+#[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+static MPI_IO: AtomicBool = AtomicBool::new(false);
 
 enum Failure {
     BadInput(String),
@@ -613,14 +621,16 @@ fn run_prepared(
             resume.is_some(),
         )
         .unwrap_or_else(|m| abort_all(&format!("the decomposition failed: {m}"), 1));
-        // Every rank writes the file, except a live one (SWMR does not work over MPI-IO) and
-        // the file of a resume that a single process began (its series allocate space
-        // incrementally, which the MPI-IO driver cannot do): rank 0 decides.
+        // With --mpi-io every rank writes the file, except a live one (SWMR does not work
+        // over MPI-IO) and the file of a resume that a single process or rank 0 alone began
+        // (its series allocate space incrementally, which the MPI-IO driver cannot do):
+        // rank 0 decides.
         let parallel_file = || {
             resume.is_none()
                 || mdca::output::h5md::allocates_early(&setup.output.file, &setup.output)
         };
-        let collective = !setup.output.live
+        let collective = MPI_IO.load(Ordering::Relaxed)
+            && !setup.output.live
             && mdca::domain::mpi::broadcast_flag(ranks::first() && parallel_file());
         if collective {
             d.write_output_collectively();
@@ -996,6 +1006,9 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     }
     IGNORE_MEMORY_LIMIT.store(cli.ignore_memory_limit, Ordering::Relaxed);
+    if let Command::Run { mpi_io, .. } = &cli.command {
+        MPI_IO.store(*mpi_io, Ordering::Relaxed);
+    }
     let result = match cli.command {
         Command::Run {
             scenario,
@@ -1007,6 +1020,7 @@ fn main() -> ExitCode {
             log,
             resume,
             grid,
+            mpi_io: _,
             checkpoint,
         } => log.as_deref().map(open_log).transpose().and_then(|_| {
             cmd_run(

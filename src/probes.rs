@@ -99,7 +99,8 @@ pub enum What {
 /// Time-independent data of a sampled group.
 #[derive(Clone, Debug, PartialEq)]
 pub enum FixedData {
-    Int(Vec<i64>),
+    /// Indices into /particles/automata (the file names the group with `particles_group`).
+    Automata(Vec<i64>),
     /// Values with their shape (empty shape: a scalar) and unit.
     Float {
         data: Vec<f64>,
@@ -181,7 +182,7 @@ impl SeriesLayout {
         }
         for (_, d) in &self.fixed {
             bytes += match d {
-                FixedData::Int(v) => 8 * v.len() as u64,
+                FixedData::Automata(v) => 8 * v.len() as u64,
                 FixedData::Float { data, .. } => 8 * data.len() as u64,
             };
         }
@@ -354,7 +355,7 @@ fn probe_layout(
     let mut fixed = vec![
         (
             "automaton".to_string(),
-            FixedData::Int(automata.iter().map(|&i| i as i64).collect()),
+            FixedData::Automata(automata.iter().map(|&i| i as i64).collect()),
         ),
         (
             "initial_position".to_string(),
@@ -687,7 +688,7 @@ pub fn resolve_layers(
         let weights: Vec<f64> = automata.iter().map(|&i| weight(i)).collect();
         let mut fixed = vec![(
             "automaton".to_string(),
-            FixedData::Int(automata.iter().map(|&i| i as i64).collect()),
+            FixedData::Automata(automata.iter().map(|&i| i as i64).collect()),
         )];
         let mut attrs = vec![
             (

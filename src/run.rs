@@ -259,6 +259,7 @@ pub fn execute(
             &books,
             &energies,
             spare,
+            writer.frame_rows(),
         );
         balance.record(sim.step, f.observables[3], &books);
         writer.write(f)

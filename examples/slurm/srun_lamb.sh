@@ -1,8 +1,8 @@
 #!/bin/bash
 # The Lamb run decomposed over MPI ranks (the `mpi` build), hybrid: each rank runs rayon
 # threads on the cores SLURM gives its task. The file equals the one-process file, bit for
-# bit, apart from /parameters/provenance; all tasks write it together through MPI-IO, so the
-# output must be on a file system that supports it (Lustre, GPFS, a local disk).
+# bit, apart from /parameters/provenance. Rank 0 writes it; add --mpi-io to the mdca line to
+# have all tasks write it together through MPI-IO (on Lustre, GPFS or a local disk).
 #
 #   module load openmpi hdf5-mpi             # the cluster's MPI and parallel HDF5
 #   HDF5_DIR=<that HDF5> cargo build --release --features mpi

@@ -688,6 +688,9 @@ impl Decomposed {
             }
             if step.is_multiple_of(frame_every) || step == steps {
                 self.send(Gather::Full);
+                if let Some(o) = &mut output {
+                    o.capture_frame(&self.local.sys);
+                }
                 gathered = true;
             }
             // As rank 0 decides in `run::execute` (`Engine::checkpoint_due`).

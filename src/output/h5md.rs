@@ -562,13 +562,15 @@ impl State {
         master
             .new_dataset::<i64>()
             .shape((0..,))
-            .alloc_time(alloc)
+            .alloc_time(alloc.0)
+            .fill_time(alloc.1)
             .chunk(1024)
             .create("step")?;
         let time = master
             .new_dataset::<f64>()
             .shape((0..,))
-            .alloc_time(alloc)
+            .alloc_time(alloc.0)
+            .fill_time(alloc.1)
             .chunk(1024)
             .create("time")?;
         unit_attr(&time, "s", settings)?;
@@ -600,7 +602,8 @@ impl State {
             // rather than a later flush of several half-registered chunks.
             let mut builder = builder
                 .shape((0.., n, c))
-                .alloc_time(alloc)
+                .alloc_time(alloc.0)
+                .fill_time(alloc.1)
                 .chunk((1, rows, c))
                 .chunk_cache(0, 0, 1.0);
             if settings.compression {
@@ -629,7 +632,8 @@ impl State {
             let v = bx
                 .new_dataset::<f64>()
                 .shape((0.., 3))
-                .alloc_time(alloc)
+                .alloc_time(alloc.0)
+                .fill_time(alloc.1)
                 .chunk((1024, 3))
                 .create("edges/value")?;
             length_unit(&v, settings)?;
@@ -702,7 +706,8 @@ impl State {
             let v = g
                 .new_dataset::<f64>()
                 .shape((0..,))
-                .alloc_time(alloc)
+                .alloc_time(alloc.0)
+                .fill_time(alloc.1)
                 .chunk(1024)
                 .create("value")?;
             // Energies of a 2D model are per unit thickness.
@@ -1124,11 +1129,24 @@ fn write_parameter_data(parameters: &Group, meta: &RunMetadata) -> hdf5::Result<
     Ok(())
 }
 
+/// When the time series allocate space, and when they are filled.
+type SeriesAlloc = (
+    Option<hdf5::plist::dataset_create::AllocTime>,
+    hdf5::plist::dataset_create::FillTime,
+);
+
 /// The allocation of the time series: early in a file that the ranks of a decomposed run
 /// write together (`strong`), since the MPI-IO driver of HDF5 1.10 allocates space only
-/// collectively; else HDF5's default (incremental), each chunk when it is written.
-fn series_alloc(strong: bool) -> Option<hdf5::plist::dataset_create::AllocTime> {
-    strong.then_some(hdf5::plist::dataset_create::AllocTime::Early)
+/// collectively, and never filled (every sample a series grows by is written at once; a fill
+/// at allocation would write every frame twice); else as hdf5-metno creates datasets
+/// (incremental, each chunk when it is written, filled at allocation).
+fn series_alloc(strong: bool) -> SeriesAlloc {
+    use hdf5::plist::dataset_create::{AllocTime, FillTime};
+    if strong {
+        (Some(AllocTime::Early), FillTime::Never)
+    } else {
+        (Some(AllocTime::Incr), FillTime::Alloc)
+    }
 }
 
 /// Whether the time series of the file at `path` allocate their space early, as a file of a
@@ -1250,7 +1268,7 @@ fn create_series(
     obs: &Group,
     l: &SeriesLayout,
     settings: &OutputSettings,
-    alloc: Option<hdf5::plist::dataset_create::AllocTime>,
+    alloc: SeriesAlloc,
 ) -> hdf5::Result<()> {
     let g = obs.create_group(&l.name)?;
     let file = obs.file()?;
@@ -1268,14 +1286,12 @@ fn create_series(
     }
     for (name, data) in &l.fixed {
         match data {
-            FixedData::Int(v) => {
+            FixedData::Automata(v) => {
                 let ds = g
                     .new_dataset_builder()
                     .with_data(v.as_slice())
                     .create(name.as_str())?;
-                if name == "automaton" {
-                    particles_group_attr(&ds, &file)?;
-                }
+                particles_group_attr(&ds, &file)?;
             }
             FixedData::Float { data, shape, unit } => {
                 let ds = g
@@ -1301,13 +1317,15 @@ fn create_series(
     master
         .new_dataset::<i64>()
         .shape((0..,))
-        .alloc_time(alloc)
+        .alloc_time(alloc.0)
+        .fill_time(alloc.1)
         .chunk(t_chunk)
         .create("step")?;
     let time = master
         .new_dataset::<f64>()
         .shape((0..,))
-        .alloc_time(alloc)
+        .alloc_time(alloc.0)
+        .fill_time(alloc.1)
         .chunk(t_chunk)
         .create("time")?;
     unit_attr(&time, "s", settings)?;
@@ -1342,7 +1360,8 @@ fn create_series(
                 };
                 let mut b = builder
                     .shape((0.., n, e.comps))
-                    .alloc_time(alloc)
+                    .alloc_time(alloc.0)
+                    .fill_time(alloc.1)
                     .chunk(chunk);
                 if one_sample {
                     // As for the fields: written by the call that fills the chunk.
@@ -1355,7 +1374,8 @@ fn create_series(
             }
             None => builder
                 .shape((0.., e.comps))
-                .alloc_time(alloc)
+                .alloc_time(alloc.0)
+                .fill_time(alloc.1)
                 .chunk((t_chunk, e.comps))
                 .create("value")?,
         };
@@ -1631,6 +1651,15 @@ impl H5mdWriter {
             return Err(self.join_error());
         }
         Ok(())
+    }
+
+    /// The automata whose frame rows this process writes, when not all (`collective`).
+    pub fn frame_rows(&self) -> Option<&[u32]> {
+        #[cfg(feature = "mpi")]
+        if let Some(w) = &self.collective {
+            return Some(w.rows());
+        }
+        None
     }
 
     /// The end of an output session of a decomposed run (`collective::Writer`): what waits is

@@ -222,20 +222,6 @@ pub fn capture_rows(sys: &System, settings: &OutputSettings, slots: &[u32]) -> V
         .collect()
 }
 
-/// The rows `rows` (`width` values each) of a captured field.
-pub fn select_rows(data: &FieldData, rows: &[u32], width: usize) -> FieldData {
-    fn pick<T: Copy>(v: &[T], rows: &[u32], width: usize) -> Vec<T> {
-        rows.iter()
-            .flat_map(|&r| &v[r as usize * width..(r as usize + 1) * width])
-            .copied()
-            .collect()
-    }
-    match data {
-        FieldData::F64(v) => FieldData::F64(pick(v, rows, width)),
-        FieldData::F32(v) => FieldData::F32(pick(v, rows, width)),
-    }
-}
-
 /// Capture a frame of the real automata.
 pub fn capture(
     sys: &System,
@@ -245,11 +231,12 @@ pub fn capture(
     books: &Books,
 ) -> Frame {
     let e = observables::energies(sys);
-    capture_into(sys, settings, step, time, books, &e, None)
+    capture_into(sys, settings, step, time, books, &e, None, None)
 }
 
 /// Capture a frame with the energies `e` of the current state, reusing the buffers of a
-/// written one.
+/// written one. With `rows`, the fields hold only those automata (ascending; rank 0 of a
+/// decomposed run writes its own rows, `capture_rows`).
 #[allow(clippy::too_many_arguments)]
 pub fn capture_into(
     sys: &System,
@@ -259,7 +246,26 @@ pub fn capture_into(
     books: &Books,
     e: &Energies,
     spare: Option<Frame>,
+    rows: Option<&[u32]>,
 ) -> Frame {
+    let observables = [
+        e.kinetic,
+        e.rotational,
+        e.elastic,
+        e.total(),
+        books.external_work,
+        books.dissipated_work,
+        books.shadow_correction,
+        books.max_bond_strain,
+    ];
+    if let Some(rows) = rows {
+        return Frame {
+            step,
+            time,
+            fields: capture_rows(sys, settings, rows),
+            observables,
+        };
+    }
     let n = sys.n_real;
     let length = settings.length_scale();
     let mut spare = spare.map(|f| f.fields.into_iter()).into_iter().flatten();
@@ -291,15 +297,6 @@ pub fn capture_into(
         step,
         time,
         fields,
-        observables: [
-            e.kinetic,
-            e.rotational,
-            e.elastic,
-            e.total(),
-            books.external_work,
-            books.dissipated_work,
-            books.shadow_correction,
-            books.max_bond_strain,
-        ],
+        observables,
     }
 }

@@ -89,9 +89,9 @@ impl System {
 
     /// A damped half kick `v += h F_damped/m` (and ω), for local and global damping. Books the
     /// work of the damping impulses on each real automaton into `dissipated` (unweighted: the
-    /// energy they took out, ≥ 0 up to round-off). Returns false (and does nothing) when the
-    /// damping does not act in the kicks.
-    pub fn damped_kick(&mut self, h: f64, half: HalfKick) -> bool {
+    /// energy they took out, ≥ 0 up to round-off). Does nothing when the damping does not act
+    /// in the kicks (the caller takes the undamped kick then).
+    pub fn damped_kick(&mut self, h: f64, half: HalfKick) {
         let n = self.n_real;
         let own = self.rotation.mode.has_own_dof();
         let sum = |w: DVec3| w.x + w.y + w.z;
@@ -110,7 +110,6 @@ impl System {
                         (w, sum(e))
                     });
                 }
-                true
             }
             Damping::Global { c } => {
                 crate::soa::par_map_book(&mut self.vel, n, book, |i, v| {
@@ -123,9 +122,8 @@ impl System {
                         (w, sum(e))
                     });
                 }
-                true
             }
-            Damping::None | Damping::Pair(_) => false,
+            Damping::None | Damping::Pair(_) => {}
         }
     }
 }

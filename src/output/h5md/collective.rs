@@ -280,6 +280,10 @@ impl Writer {
         })
     }
 
+    pub(super) fn rows(&self) -> &[u32] {
+        &self.rows
+    }
+
     pub(super) fn write(&mut self, frame: Frame) {
         self.queue.push(Item::Frame(frame));
     }
@@ -310,13 +314,9 @@ impl Writer {
                     st.at_step = f.step;
                     let t = st.frames;
                     broadcast(&mut [FRAME, t as u64, 0, 0]);
-                    let mine: Vec<FieldData> = (f.fields.iter().zip(&st.settings.fields))
-                        .map(|(d, field)| {
-                            super::super::select_rows(d, &self.rows, field.components())
-                        })
-                        .collect();
+                    // The frame holds the rows of rank 0 only (`H5mdWriter::frame_rows`).
                     let meta = Some((&f, &st.box_edges));
-                    frame_ops(&st.h, &st.settings, t, meta, &self.rows, &mine)
+                    frame_ops(&st.h, &st.settings, t, meta, &self.rows, &f.fields)
                         .map_err(|e| failed(st, &e))?;
                     st.frames += 1;
                     st.commit_pending();
@@ -445,6 +445,8 @@ pub struct Follower {
     /// The automata of this rank, ascending, and their slots in its local system.
     rows: Vec<u32>,
     slots: Vec<u32>,
+    /// The rows of the frame of this step, captured while rank 0 makes its frame.
+    frame: Option<Vec<FieldData>>,
 }
 
 impl Follower {
@@ -461,7 +463,18 @@ impl Follower {
             layouts,
             rows: owned.iter().map(|o| o.0).collect(),
             slots: owned.iter().map(|o| o.1).collect(),
+            frame: None,
         }
+    }
+
+    /// Capture this rank's rows of the frame at this step (after its part of the gather, while
+    /// rank 0 computes the energies and its own rows).
+    pub fn capture_frame(&mut self, local: &crate::system::System) {
+        self.frame = Some(super::super::capture_rows(
+            local,
+            &self.settings,
+            &self.slots,
+        ));
     }
 
     /// Carry out rank 0's commands until it ends the session; `Ok(true)` once the file is
@@ -488,7 +501,10 @@ impl Follower {
                     Ok(())
                 }
                 FRAME => {
-                    let mine = super::super::capture_rows(local, &self.settings, &self.slots);
+                    let mine = match self.frame.take() {
+                        Some(f) => f,
+                        None => super::super::capture_rows(local, &self.settings, &self.slots),
+                    };
                     frame_ops(
                         self.parts()?,
                         &self.settings,
