@@ -4,6 +4,7 @@
 
 use crate::loading::TimeFunction;
 use crate::rotation::RotationMode;
+use crate::soa::Soa3;
 use crate::system::System;
 use glam::DVec3;
 
@@ -112,6 +113,13 @@ impl Constraints {
 /// of their source, after the halo exchange of a decomposed model has filled the halo
 /// automata (mirror sources may be among them).
 pub fn refresh_ghost_kinematics(sys: &mut System) {
+    post_kinematics(sys);
+    finish_ghost_kinematics(sys);
+}
+
+/// The first half of `refresh_ghost_kinematics`: send the positions and velocities that
+/// other ranks receive (final for this step) and post the receives.
+pub fn post_kinematics(sys: &mut System) {
     let System {
         halo,
         pos,
@@ -119,7 +127,32 @@ pub fn refresh_ghost_kinematics(sys: &mut System) {
         omega,
         ..
     } = sys;
-    halo.exchange(&mut [
+    halo.post(&kinematics(pos, vel, omega));
+}
+
+/// The second half of `refresh_ghost_kinematics`: the halo automata take their owners'
+/// values, then the ghosts their sources'.
+pub fn finish_ghost_kinematics(sys: &mut System) {
+    let System {
+        halo,
+        pos,
+        vel,
+        omega,
+        ..
+    } = sys;
+    halo.complete(&mut kinematics(pos, vel, omega));
+    let n = sys.n_real;
+    for (k, g) in sys.ghosts.iter().enumerate() {
+        let s = g.source as usize;
+        sys.pos.set(n + k, g.position(sys.pos.get(s)));
+        sys.vel.set(n + k, g.polar(sys.vel.get(s)));
+        sys.omega.set(n + k, g.axial(sys.omega.get(s)));
+    }
+}
+
+/// The arrays of the kinematic halo step, in the order of its messages.
+fn kinematics<'a>(pos: &'a mut Soa3, vel: &'a mut Soa3, omega: &'a mut Soa3) -> [&'a mut [f64]; 9] {
+    [
         &mut pos.x,
         &mut pos.y,
         &mut pos.z,
@@ -129,14 +162,7 @@ pub fn refresh_ghost_kinematics(sys: &mut System) {
         &mut omega.x,
         &mut omega.y,
         &mut omega.z,
-    ]);
-    let n = sys.n_real;
-    for (k, g) in sys.ghosts.iter().enumerate() {
-        let s = g.source as usize;
-        sys.pos.set(n + k, g.position(sys.pos.get(s)));
-        sys.vel.set(n + k, g.polar(sys.vel.get(s)));
-        sys.omega.set(n + k, g.axial(sys.omega.get(s)));
-    }
+    ]
 }
 
 /// Halo step, the Ω-reaction of the conservative averaged modes: ghosts take the

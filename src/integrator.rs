@@ -19,6 +19,7 @@ use crate::energy::{Books, Ledger};
 use crate::interaction::StepKernels;
 use crate::loading::ForceLoad;
 use crate::observables::{self, Energies};
+use crate::soa::{self, Pieces};
 use crate::system::System;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -136,6 +137,42 @@ pub struct Simulation {
     /// (preallocated; see `kick_and_drift`).
     constrained_before: Vec<(DVec3, DVec3)>,
     ledger: Ledger,
+    /// A rank of a decomposed model: its automata in the two parts of the kick and drift.
+    drift_parts: Option<DriftParts>,
+}
+
+/// The real automata of a rank in two parts for the kick and drift: first those that other
+/// ranks receive and the constrained ones, then the rest, which are updated while the halo
+/// messages travel. Every automaton takes the operations of the one-process step, so the
+/// bits do not change.
+struct DriftParts {
+    first: Pieces,
+    rest: Pieces,
+}
+
+impl DriftParts {
+    fn new(sys: &System, cons: &Constraints) -> Option<DriftParts> {
+        let sent = sys.halo.sent()?;
+        let mut first = vec![false; sys.n_real];
+        for &i in sent {
+            first[i as usize] = true;
+        }
+        for i in cons.automata() {
+            first[i] = true;
+        }
+        Some(DriftParts {
+            first: Pieces::where_mask(&first, true),
+            rest: Pieces::where_mask(&first, false),
+        })
+    }
+}
+
+/// The automata that one pass of the kick and drift updates.
+#[derive(Clone, Copy)]
+enum Part<'a> {
+    /// Every real automaton.
+    All,
+    Only(&'a Pieces),
 }
 
 impl Simulation {
@@ -173,6 +210,7 @@ impl Simulation {
         }
         let ledger = Ledger::new(&sys, &constraints);
         let speed_limit = sys.material.vp();
+        let drift_parts = DriftParts::new(&sys, &constraints);
         let mut sim = Simulation {
             sys,
             constraints,
@@ -192,6 +230,7 @@ impl Simulation {
             prescribed_vhalf,
             constrained_before: Vec::new(),
             ledger,
+            drift_parts,
         };
         sim.constraints.apply(&mut sim.sys, 0.0);
         boundary::refresh_ghost_kinematics(&mut sim.sys);
@@ -354,7 +393,10 @@ impl Simulation {
     /// the drift are one pass over the state; the constrained automata are then drifted
     /// again from their saved positions with their constrained velocities, which gives the
     /// bits of the three separate steps.
-    fn kick_and_drift(&mut self, t_half: f64) {
+    /// The kick to t + Δt/2 and the drift to t + Δt, with the constraints at t + Δt/2. A rank
+    /// of a decomposed model posts the kinematic halo exchange in between, once the
+    /// automata that its neighbours receive are final; it returns whether it did.
+    fn kick_and_drift(&mut self, t_half: f64) -> bool {
         let dt = self.dt;
         let h = 0.5 * dt;
         let (sys, cons) = (&mut self.sys, &self.constraints);
@@ -367,7 +409,7 @@ impl Simulation {
                 .time(Stage::Boundary, || cons.apply(sys, t_half));
             self.counters
                 .time(Stage::Integrate, || Self::drift(sys, dt));
-            return;
+            return false;
         }
         let rotates =
             sys.rotation.mode != crate::rotation::RotationMode::None && !sys.theta.is_empty();
@@ -383,34 +425,14 @@ impl Simulation {
                 saved.push((sys.pos.get(i), th));
             }
         });
+        let first = match &self.drift_parts {
+            Some(p) => Part::Only(&p.first),
+            None => Part::All,
+        };
         self.counters.time(Stage::Integrate, || {
-            let n = sys.n_real;
-            crate::soa::par_kick_drift(
-                &mut sys.vel,
-                &mut sys.pos,
-                &sys.force,
-                &sys.inv_mass,
-                h,
-                dt,
-                n,
-            );
-            let own = sys.rotation.mode.has_own_dof();
-            if own && rotates {
-                crate::soa::par_kick_drift(
-                    &mut sys.omega,
-                    &mut sys.theta,
-                    &sys.moment,
-                    &sys.inv_inertia,
-                    h,
-                    dt,
-                    n,
-                );
-            } else if own {
-                crate::soa::par_add_scaled(&mut sys.omega, n, &sys.moment, &sys.inv_inertia, h);
-            } else if rotates {
-                crate::soa::par_add_uniform(&mut sys.theta, n, &sys.omega, dt);
-            }
+            Self::kick_drift_part(sys, h, dt, rotates, first)
         });
+        // Every constrained automaton is in the first part.
         self.counters.time(Stage::Boundary, || {
             cons.apply(sys, t_half);
             for (i, &(x, th)) in cons.automata().zip(saved.iter()) {
@@ -420,6 +442,54 @@ impl Simulation {
                 }
             }
         });
+        let Some(parts) = &self.drift_parts else {
+            return false;
+        };
+        self.counters
+            .time(Stage::Boundary, || boundary::post_kinematics(sys));
+        self.counters.time(Stage::Integrate, || {
+            Self::kick_drift_part(sys, h, dt, rotates, Part::Only(&parts.rest))
+        });
+        true
+    }
+
+    /// The fused kick and drift of the automata of `part` (no constraints).
+    fn kick_drift_part(sys: &mut System, h: f64, dt: f64, rotates: bool, part: Part) {
+        let n = sys.n_real;
+        let own = sys.rotation.mode.has_own_dof();
+        match part {
+            Part::All => {
+                soa::par_kick_drift(
+                    &mut sys.vel,
+                    &mut sys.pos,
+                    &sys.force,
+                    &sys.inv_mass,
+                    h,
+                    dt,
+                    n,
+                );
+                if own && rotates {
+                    let (w, th) = (&mut sys.omega, &mut sys.theta);
+                    soa::par_kick_drift(w, th, &sys.moment, &sys.inv_inertia, h, dt, n);
+                } else if own {
+                    soa::par_add_scaled(&mut sys.omega, n, &sys.moment, &sys.inv_inertia, h);
+                } else if rotates {
+                    soa::par_add_uniform(&mut sys.theta, n, &sys.omega, dt);
+                }
+            }
+            Part::Only(p) => {
+                let (v, x) = (&mut sys.vel, &mut sys.pos);
+                soa::par_kick_drift_on(v, x, &sys.force, &sys.inv_mass, h, dt, p);
+                if own && rotates {
+                    let (w, th) = (&mut sys.omega, &mut sys.theta);
+                    soa::par_kick_drift_on(w, th, &sys.moment, &sys.inv_inertia, h, dt, p);
+                } else if own {
+                    soa::par_add_scaled_on(&mut sys.omega, p, &sys.moment, &sys.inv_inertia, h);
+                } else if rotates {
+                    soa::par_add_uniform_on(&mut sys.theta, p, &sys.omega, dt);
+                }
+            }
+        }
     }
 
     fn drift(sys: &mut System, dt: f64) {
@@ -447,12 +517,17 @@ impl Simulation {
         let dt = self.dt;
         let t_half = self.time + 0.5 * dt;
         let t_new = self.time + dt;
-        self.kick_and_drift(t_half);
+        let posted = self.kick_and_drift(t_half);
         // The old viscous forces over this drift (before pass C replaces them).
         self.book_viscous_work();
         let sys = &mut self.sys;
-        self.counters
-            .time(Stage::Boundary, || boundary::refresh_ghost_kinematics(sys));
+        self.counters.time(Stage::Boundary, || {
+            if posted {
+                boundary::finish_ghost_kinematics(sys)
+            } else {
+                boundary::refresh_ghost_kinematics(sys)
+            }
+        });
         self.compute_strain();
         // Passes B and C fused: each bond is updated, then its force added, in one visit.
         let sys = &mut self.sys;

@@ -4,6 +4,8 @@
 
 use glam::DVec3;
 use rayon::prelude::*;
+use std::marker::PhantomData;
+use std::ops::Range;
 
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Soa3 {
@@ -143,11 +145,7 @@ pub fn par_add_scaled(t: &mut Soa3, n: usize, s: &Soa3, w: &[f64], h: f64) {
             .par_chunks_mut(CHUNK)
             .zip(s[..n].par_chunks(CHUNK))
             .zip(w.par_chunks(CHUNK))
-            .for_each(|((t, s), w)| {
-                for ((t, s), w) in t.iter_mut().zip(s).zip(w) {
-                    *t += s * (h * w);
-                }
-            })
+            .for_each(|((t, s), w)| add_scaled(t, s, w, h))
     };
     each(&mut t.x, &s.x);
     each(&mut t.y, &s.y);
@@ -164,12 +162,7 @@ pub fn par_kick_drift(v: &mut Soa3, x: &mut Soa3, f: &Soa3, w: &[f64], h: f64, d
             .zip(x[..n].par_chunks_mut(CHUNK))
             .zip(f[..n].par_chunks(CHUNK))
             .zip(w.par_chunks(CHUNK))
-            .for_each(|(((v, x), f), w)| {
-                for (((v, x), f), w) in v.iter_mut().zip(x.iter_mut()).zip(f).zip(w) {
-                    *v += f * (h * w);
-                    *x += *v * dt;
-                }
-            })
+            .for_each(|(((v, x), f), w)| kick_drift(v, x, f, w, h, dt))
     };
     each(&mut v.x, &mut x.x, &f.x);
     each(&mut v.y, &mut x.y, &f.y);
@@ -182,11 +175,148 @@ pub fn par_add_uniform(t: &mut Soa3, n: usize, s: &Soa3, h: f64) {
         t[..n]
             .par_chunks_mut(CHUNK)
             .zip(s[..n].par_chunks(CHUNK))
-            .for_each(|(t, s)| {
-                for (t, s) in t.iter_mut().zip(s) {
-                    *t += s * h;
-                }
-            })
+            .for_each(|(t, s)| add_uniform(t, s, h))
+    };
+    each(&mut t.x, &s.x);
+    each(&mut t.y, &s.y);
+    each(&mut t.z, &s.z);
+}
+
+// The element-wise bodies, shared by the passes over the first n elements and over pieces,
+// so that both give the same bits.
+#[inline(always)]
+fn add_scaled(t: &mut [f64], s: &[f64], w: &[f64], h: f64) {
+    for ((t, s), w) in t.iter_mut().zip(s).zip(w) {
+        *t += s * (h * w);
+    }
+}
+
+#[inline(always)]
+fn kick_drift(v: &mut [f64], x: &mut [f64], f: &[f64], w: &[f64], h: f64, dt: f64) {
+    for (((v, x), f), w) in v.iter_mut().zip(x.iter_mut()).zip(f).zip(w) {
+        *v += f * (h * w);
+        *x += *v * dt;
+    }
+}
+
+#[inline(always)]
+fn add_uniform(t: &mut [f64], s: &[f64], h: f64) {
+    for (t, s) in t.iter_mut().zip(s) {
+        *t += s * h;
+    }
+}
+
+/// A part of the elements: ascending, disjoint ranges, none longer than the task size of the
+/// element-wise passes. The passes `*_on` update only these elements (a rank updates the
+/// automata its neighbours receive before the others; docs/architecture.md, "Domains").
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Pieces {
+    ranges: Vec<Range<usize>>,
+}
+
+impl Pieces {
+    /// The elements i < mask.len() with mask[i] == want, in runs cut to tasks.
+    pub fn where_mask(mask: &[bool], want: bool) -> Pieces {
+        let mut ranges: Vec<Range<usize>> = Vec::new();
+        for (i, _) in mask.iter().enumerate().filter(|&(_, &m)| m == want) {
+            match ranges.last_mut() {
+                Some(r) if r.end == i && r.len() < CHUNK => r.end = i + 1,
+                _ => ranges.push(i..i + 1),
+            }
+        }
+        Pieces { ranges }
+    }
+
+    pub fn ranges(&self) -> &[Range<usize>] {
+        &self.ranges
+    }
+
+    /// The number of elements.
+    pub fn count(&self) -> usize {
+        self.ranges.iter().map(|r| r.len()).sum()
+    }
+
+    /// One past the last element (0 when empty).
+    fn end(&self) -> usize {
+        self.ranges.last().map_or(0, |r| r.end)
+    }
+}
+
+/// A slice that parallel tasks write at the disjoint ranges of one `Pieces`.
+struct Disjoint<'a> {
+    ptr: *mut f64,
+    _slice: PhantomData<&'a mut [f64]>,
+}
+
+// SAFETY: tasks write through it only at disjoint ranges (`piece`).
+unsafe impl Send for Disjoint<'_> {}
+unsafe impl Sync for Disjoint<'_> {}
+
+impl<'a> Disjoint<'a> {
+    fn new(s: &'a mut [f64], pieces: &Pieces) -> Self {
+        assert!(pieces.end() <= s.len(), "pieces past the end of the array");
+        Disjoint {
+            ptr: s.as_mut_ptr(),
+            _slice: PhantomData,
+        }
+    }
+
+    /// # Safety
+    /// `r` is one range of the `Pieces` given to `new`, and no other task holds it.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn piece(&self, r: &Range<usize>) -> &'a mut [f64] {
+        // SAFETY: in bounds (checked in `new`), and disjoint from every other task's range.
+        unsafe { std::slice::from_raw_parts_mut(self.ptr.add(r.start), r.len()) }
+    }
+}
+
+/// `par_add_scaled` on the elements of `pieces`.
+pub fn par_add_scaled_on(t: &mut Soa3, pieces: &Pieces, s: &Soa3, w: &[f64], h: f64) {
+    let each = |t: &mut [f64], s: &[f64]| {
+        let t = Disjoint::new(t, pieces);
+        pieces.ranges.par_iter().for_each(|r| {
+            // SAFETY: each task takes its own range of the pieces.
+            let t = unsafe { t.piece(r) };
+            add_scaled(t, &s[r.clone()], &w[r.clone()], h);
+        })
+    };
+    each(&mut t.x, &s.x);
+    each(&mut t.y, &s.y);
+    each(&mut t.z, &s.z);
+}
+
+/// `par_kick_drift` on the elements of `pieces`.
+pub fn par_kick_drift_on(
+    v: &mut Soa3,
+    x: &mut Soa3,
+    f: &Soa3,
+    w: &[f64],
+    h: f64,
+    dt: f64,
+    pieces: &Pieces,
+) {
+    let each = |v: &mut [f64], x: &mut [f64], f: &[f64]| {
+        let (v, x) = (Disjoint::new(v, pieces), Disjoint::new(x, pieces));
+        pieces.ranges.par_iter().for_each(|r| {
+            // SAFETY: each task takes its own range of the pieces.
+            let (v, x) = unsafe { (v.piece(r), x.piece(r)) };
+            kick_drift(v, x, &f[r.clone()], &w[r.clone()], h, dt);
+        })
+    };
+    each(&mut v.x, &mut x.x, &f.x);
+    each(&mut v.y, &mut x.y, &f.y);
+    each(&mut v.z, &mut x.z, &f.z);
+}
+
+/// `par_add_uniform` on the elements of `pieces`.
+pub fn par_add_uniform_on(t: &mut Soa3, pieces: &Pieces, s: &Soa3, h: f64) {
+    let each = |t: &mut [f64], s: &[f64]| {
+        let t = Disjoint::new(t, pieces);
+        pieces.ranges.par_iter().for_each(|r| {
+            // SAFETY: each task takes its own range of the pieces.
+            let t = unsafe { t.piece(r) };
+            add_uniform(t, &s[r.clone()], h);
+        })
     };
     each(&mut t.x, &s.x);
     each(&mut t.y, &s.y);
@@ -280,5 +410,63 @@ pub fn empty_mut<'a>() -> Soa3Mut<'a> {
         x: &mut [],
         y: &mut [],
         z: &mut [],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ramp(n: usize, k: f64) -> Soa3 {
+        let v: Vec<DVec3> = (0..n)
+            .map(|i| DVec3::new(k * i as f64, 1.0 / (i as f64 + k), (i as f64 * k).sin()))
+            .collect();
+        Soa3::from_vecs(&v)
+    }
+
+    #[test]
+    fn pieces_cover_a_mask_in_runs_cut_to_tasks() {
+        let n = 2 * CHUNK + 37;
+        let mask: Vec<bool> = (0..n).map(|i| i % 7 == 3 || i < CHUNK + 5).collect();
+        let on = Pieces::where_mask(&mask, true);
+        let off = Pieces::where_mask(&mask, false);
+        assert_eq!(on.count() + off.count(), n);
+        for (p, want) in [(&on, true), (&off, false)] {
+            let mut last = 0;
+            for r in p.ranges() {
+                assert!(r.start >= last && !r.is_empty() && r.len() <= CHUNK);
+                assert!(r.clone().all(|i| mask[i] == want));
+                last = r.end;
+            }
+        }
+        // The leading run of CHUNK + 5 elements is cut in two.
+        assert_eq!(on.ranges()[0], 0..CHUNK);
+        assert_eq!(on.ranges()[1], CHUNK..CHUNK + 5);
+    }
+
+    #[test]
+    fn two_complementary_parts_give_the_bits_of_one_pass() {
+        let n = CHUNK + 1000;
+        let mask: Vec<bool> = (0..n).map(|i| (i / 3) % 5 == 1).collect();
+        let (f, w) = (ramp(n, 0.7), ramp(n, 1.3).x);
+        let (mut v1, mut x1) = (ramp(n, 0.2), ramp(n, 0.9));
+        let (mut v2, mut x2) = (v1.clone(), x1.clone());
+        let (h, dt) = (0.37, 0.74);
+        par_kick_drift(&mut v1, &mut x1, &f, &w, h, dt, n);
+        par_add_scaled(&mut x1, n, &f, &w, h);
+        par_add_uniform(&mut v1, n, &f, dt);
+        for want in [true, false] {
+            let p = Pieces::where_mask(&mask, want);
+            par_kick_drift_on(&mut v2, &mut x2, &f, &w, h, dt, &p);
+            par_add_scaled_on(&mut x2, &p, &f, &w, h);
+            par_add_uniform_on(&mut v2, &p, &f, dt);
+        }
+        assert_eq!(v1, v2);
+        assert_eq!(x1, x2);
+        // One part alone leaves the other's elements as they were.
+        let (before, mut v3) = (ramp(n, 0.2), ramp(n, 0.2));
+        par_add_uniform_on(&mut v3, &Pieces::where_mask(&mask, true), &f, dt);
+        assert!((0..n).all(|i| mask[i] || v3.get(i) == before.get(i)));
+        assert!((0..n).any(|i| mask[i] && v3.get(i) != before.get(i)));
     }
 }

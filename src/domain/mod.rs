@@ -551,16 +551,57 @@ impl Halo {
         }
     }
 
+    /// The local automata that other ranks receive, ascending; None without a halo.
+    pub fn sent(&self) -> Option<&[u32]> {
+        match self {
+            Halo::None => None,
+            Halo::Threads(t) => Some(&t.sent),
+            #[cfg(feature = "mpi")]
+            Halo::Mpi(m) => Some(&m.sent),
+        }
+    }
+
     /// Fill the halo slots of every array of `fields` (indexed by local automaton) with the
     /// values of their owners. Every rank calls it with the same fields.
     pub fn exchange(&self, fields: &mut [&mut [f64]]) {
+        self.post(fields);
+        self.complete(fields);
+    }
+
+    /// Start an exchange: send the values of `fields` that other ranks receive (they must be
+    /// final), and post the receives. The rank may then work on anything but the halo slots
+    /// and the sent values until `complete` with the same fields.
+    pub fn post(&self, fields: &[&mut [f64]]) {
         match self {
             Halo::None => {}
-            Halo::Threads(t) => t.exchange(fields),
+            Halo::Threads(t) => t.post(fields),
             #[cfg(feature = "mpi")]
-            Halo::Mpi(m) => m.exchange(fields),
+            Halo::Mpi(m) => m.post(fields),
         }
     }
+
+    /// Finish the exchange that `post` started: wait for the neighbours' values and write
+    /// them into the halo slots.
+    pub fn complete(&self, fields: &mut [&mut [f64]]) {
+        match self {
+            Halo::None => {}
+            Halo::Threads(t) => t.complete(fields),
+            #[cfg(feature = "mpi")]
+            Halo::Mpi(m) => m.complete(fields),
+        }
+    }
+}
+
+/// The local automata of a subdomain that some other rank receives, ascending.
+pub(crate) fn sent_automata(sub: &Subdomain) -> Vec<u32> {
+    let mut sent: Vec<u32> = sub
+        .send
+        .iter()
+        .flat_map(|(_, l)| l.iter().copied())
+        .collect();
+    sent.sort_unstable();
+    sent.dedup();
+    sent
 }
 
 /// Mailboxes between ranks that are threads: `boxes[src * ranks + dst]`.
@@ -587,6 +628,7 @@ pub struct ThreadHalo {
     hub: Arc<ThreadHub>,
     rank: usize,
     owned: Arc<[u32]>,
+    sent: Arc<[u32]>,
     send: Vec<(usize, Vec<u32>)>,
     recv: Vec<(usize, Vec<u32>)>,
 }
@@ -597,12 +639,13 @@ impl ThreadHalo {
             hub: hub.clone(),
             rank: sub.rank,
             owned: sub.owned_local.clone(),
+            sent: sent_automata(sub).into(),
             send: sub.send.clone(),
             recv: sub.recv.clone(),
         })
     }
 
-    fn exchange(&self, fields: &mut [&mut [f64]]) {
+    fn post(&self, fields: &[&mut [f64]]) {
         let hub = &*self.hub;
         for (dst, list) in &self.send {
             let mut b = hub.boxes[self.rank * hub.ranks + dst]
@@ -613,6 +656,11 @@ impl ThreadHalo {
                 b.extend(list.iter().map(|&i| f[i as usize]));
             }
         }
+    }
+
+    fn complete(&self, fields: &mut [&mut [f64]]) {
+        let hub = &*self.hub;
+        // Every rank has filled its mailboxes.
         hub.barrier.wait();
         for (src, list) in &self.recv {
             let b = hub.boxes[src * hub.ranks + self.rank]

@@ -17,6 +17,8 @@ struct Buffers {
     send: Vec<Vec<f64>>,
     recv: Vec<Vec<f64>>,
     requests: Vec<mpi::ffi::MPI_Request>,
+    /// An exchange is posted and not yet completed.
+    pending: bool,
 }
 
 // SAFETY: MPI request handles are plain values; only the thread that steps the model uses
@@ -30,6 +32,7 @@ const HALO_TAG: i32 = 17;
 #[derive(Debug)]
 pub struct MpiHalo {
     pub(super) owned: Arc<[u32]>,
+    pub(super) sent: Arc<[u32]>,
     send: Vec<(usize, Vec<u32>)>,
     recv: Vec<(usize, Vec<u32>)>,
     buffers: Mutex<Buffers>,
@@ -43,12 +46,14 @@ impl MpiHalo {
     pub fn halo(sub: &Subdomain) -> Halo {
         Halo::Mpi(Arc::new(MpiHalo {
             owned: sub.owned_local.clone(),
+            sent: super::sent_automata(sub).into(),
             send: sub.send.clone(),
             recv: sub.recv.clone(),
             buffers: Mutex::new(Buffers {
                 send: vec![Vec::new(); sub.send.len()],
                 recv: vec![Vec::new(); sub.recv.len()],
                 requests: Vec::with_capacity(sub.send.len() + sub.recv.len()),
+                pending: false,
             }),
             bytes_sent: AtomicU64::new(0),
             exchanges: AtomicU64::new(0),
@@ -66,14 +71,17 @@ impl MpiHalo {
         )
     }
 
-    pub(super) fn exchange(&self, fields: &mut [&mut [f64]]) {
+    pub(super) fn post(&self, fields: &[&mut [f64]]) {
         let world = SimpleCommunicator::world();
         let mut guard = self.buffers.lock().expect("halo buffers");
         let Buffers {
             send,
             recv,
             requests,
+            pending,
         } = &mut *guard;
+        assert!(!*pending, "a halo exchange posted twice");
+        *pending = true;
         let mut bytes = 0;
         for ((_, list), b) in self.send.iter().zip(send.iter_mut()) {
             b.clear();
@@ -122,6 +130,25 @@ impl MpiHalo {
                 );
                 requests.push(r);
             }
+        }
+        self.wait_ns
+            .fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        self.bytes_sent.fetch_add(bytes, Ordering::Relaxed);
+    }
+
+    pub(super) fn complete(&self, fields: &mut [&mut [f64]]) {
+        let mut guard = self.buffers.lock().expect("halo buffers");
+        let Buffers {
+            recv,
+            requests,
+            pending,
+            ..
+        } = &mut *guard;
+        assert!(*pending, "a halo exchange completed that was not posted");
+        *pending = false;
+        let t0 = std::time::Instant::now();
+        // SAFETY: the requests of `post`, whose buffers are alive and untouched until now.
+        unsafe {
             mpi::ffi::MPI_Waitall(
                 requests.len() as i32,
                 requests.as_mut_ptr(),
@@ -139,7 +166,6 @@ impl MpiHalo {
                 }
             }
         }
-        self.bytes_sent.fetch_add(bytes, Ordering::Relaxed);
         self.exchanges.fetch_add(1, Ordering::Relaxed);
     }
 }
