@@ -2,9 +2,9 @@
 //! constraints of symmetry planes through automata, fixed layers and prescribed motions.
 //! Free faces need nothing; periodic faces live in the bond images.
 
+use crate::domain::Halo;
 use crate::loading::TimeFunction;
 use crate::rotation::RotationMode;
-use crate::soa::Soa3;
 use crate::system::System;
 use glam::DVec3;
 
@@ -120,27 +120,15 @@ pub fn refresh_ghost_kinematics(sys: &mut System) {
 /// The first half of `refresh_ghost_kinematics`: send the positions and velocities that
 /// other ranks receive (final for this step) and post the receives.
 pub fn post_kinematics(sys: &mut System) {
-    let System {
-        halo,
-        pos,
-        vel,
-        omega,
-        ..
-    } = sys;
-    halo.post(&kinematics(pos, vel, omega));
+    let (halo, fields) = kinematics(sys);
+    halo.post(&fields);
 }
 
 /// The second half of `refresh_ghost_kinematics`: the halo automata take their owners'
 /// values, then the ghosts their sources'.
 pub fn finish_ghost_kinematics(sys: &mut System) {
-    let System {
-        halo,
-        pos,
-        vel,
-        omega,
-        ..
-    } = sys;
-    halo.complete(&mut kinematics(pos, vel, omega));
+    let (halo, mut fields) = kinematics(sys);
+    halo.complete(&mut fields);
     let n = sys.n_real;
     for (k, g) in sys.ghosts.iter().enumerate() {
         let s = g.source as usize;
@@ -150,10 +138,18 @@ pub fn finish_ghost_kinematics(sys: &mut System) {
     }
 }
 
-/// The arrays of the kinematic halo step, in the order of its messages.
-fn kinematics<'a>(pos: &'a mut Soa3, vel: &'a mut Soa3, omega: &'a mut Soa3) -> [&'a mut [f64]; 9] {
-    [
-        &mut pos.x,
+/// The halo exchange and the arrays of the kinematic halo step, in the order of its
+/// messages.
+fn kinematics(sys: &mut System) -> (&Halo, [&mut [f64]; 9]) {
+    let System {
+        halo,
+        pos,
+        vel,
+        omega,
+        ..
+    } = sys;
+    let fields = [
+        &mut pos.x[..],
         &mut pos.y,
         &mut pos.z,
         &mut vel.x,
@@ -162,7 +158,8 @@ fn kinematics<'a>(pos: &'a mut Soa3, vel: &'a mut Soa3, omega: &'a mut Soa3) -> 
         &mut omega.x,
         &mut omega.y,
         &mut omega.z,
-    ]
+    ];
+    (halo, fields)
 }
 
 /// Halo step, the Ω-reaction of the conservative averaged modes: ghosts take the

@@ -199,9 +199,16 @@ const EXIT_RESUMABLE: u8 = 75;
 
 /// Set from --ignore-memory-limit before any scenario is loaded.
 static IGNORE_MEMORY_LIMIT: AtomicBool = AtomicBool::new(false);
-/// Set from `run --mpi-io`.
-#[cfg_attr(not(feature = "mpi"), allow(dead_code))]
-static MPI_IO: AtomicBool = AtomicBool::new(false);
+/// The options of `run` that shape how it goes, not what it computes.
+struct Launch<'a> {
+    quiet: bool,
+    flags: &'a CheckpointFlags,
+    /// Under mpirun: the process grid (None: the one of least halo).
+    grid: Option<[usize; 3]>,
+    /// Under mpirun: every rank writes the output file (`--mpi-io`).
+    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+    mpi_io: bool,
+}
 
 enum Failure {
     BadInput(String),
@@ -452,6 +459,7 @@ fn cmd_run(
     resume: Option<PathBuf>,
     grid: Option<&str>,
     flags: &CheckpointFlags,
+    mpi_io: bool,
 ) -> Result<ExitCode, Failure> {
     set_threads(threads)?;
     let grid = grid
@@ -506,16 +514,20 @@ fn cmd_run(
             (None, (force, from_option))
         }
     };
+    let launch = Launch {
+        quiet,
+        flags,
+        grid,
+        mpi_io,
+    };
     run_prepared(
         scenario,
         text,
         setup,
-        quiet,
-        flags,
+        &launch,
         fingerprint,
         resume,
         target_rule,
-        grid,
     )
 }
 
@@ -539,18 +551,18 @@ fn prepare_target(
 }
 
 /// Run (or resume) a loaded scenario whose output file is settled.
-#[allow(clippy::too_many_arguments)]
 fn run_prepared(
     scenario: &Path,
     text: ScenarioText,
     setup: mdca::scenario::Setup,
-    quiet: bool,
-    flags: &CheckpointFlags,
+    launch: &Launch,
     fingerprint: Vec<(String, String)>,
     resume: Option<mdca::checkpoint::Checkpoint>,
     force_and_option: (bool, bool),
-    grid: Option<[usize; 3]>,
 ) -> Result<ExitCode, Failure> {
+    let &Launch {
+        quiet, flags, grid, ..
+    } = launch;
     let file = setup.output.file.clone();
     let (plan, requested) = checkpoint_plan(
         flags,
@@ -629,7 +641,7 @@ fn run_prepared(
             resume.is_none()
                 || mdca::output::h5md::allocates_early(&setup.output.file, &setup.output)
         };
-        let collective = MPI_IO.load(Ordering::Relaxed)
+        let collective = launch.mpi_io
             && !setup.output.live
             && mdca::domain::mpi::broadcast_flag(ranks::first() && parallel_file());
         if collective {
@@ -1006,9 +1018,6 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     }
     IGNORE_MEMORY_LIMIT.store(cli.ignore_memory_limit, Ordering::Relaxed);
-    if let Command::Run { mpi_io, .. } = &cli.command {
-        MPI_IO.store(*mpi_io, Ordering::Relaxed);
-    }
     let result = match cli.command {
         Command::Run {
             scenario,
@@ -1020,7 +1029,7 @@ fn main() -> ExitCode {
             log,
             resume,
             grid,
-            mpi_io: _,
+            mpi_io,
             checkpoint,
         } => log.as_deref().map(open_log).transpose().and_then(|_| {
             cmd_run(
@@ -1033,6 +1042,7 @@ fn main() -> ExitCode {
                 resume,
                 grid.as_deref(),
                 &checkpoint,
+                mpi_io,
             )
         }),
         Command::Check { scenario, set } => cmd_check(&scenario, &set),

@@ -341,6 +341,36 @@ impl State {
     /// attributes and cutting series, which the end of a run and a resume need. The counts of
     /// frames and samples carry over.
     fn reopened(self, swmr: bool) -> Result<State, (Target, hdf5::Error)> {
+        let close = |h: Parts| {
+            // Every handle goes, so that HDF5 closes the file.
+            drop(h);
+            Ok(())
+        };
+        let mut state = self.reopened_with(close, |path, settings, layouts, started| {
+            let file = open_file(path, false, false)?;
+            if swmr {
+                file.start_swmr()?;
+            }
+            open_parts(file, settings, layouts, started)
+        })?;
+        state.swmr = swmr;
+        Ok(state)
+    }
+
+    /// Close the file with `close` and open it again with `open` (given the file's current
+    /// path, the settings, the layouts of the sampled series and the start of the run): the
+    /// step, the counts of frames and samples and the box edges carry over. On failure the
+    /// target comes back, for the report.
+    pub(super) fn reopened_with(
+        self,
+        close: impl FnOnce(Parts) -> hdf5::Result<()>,
+        open: impl FnOnce(
+            &Path,
+            &OutputSettings,
+            &[SeriesLayout],
+            std::time::Instant,
+        ) -> hdf5::Result<Parts>,
+    ) -> Result<State, (Target, hdf5::Error)> {
         let State {
             h,
             target,
@@ -354,22 +384,13 @@ impl State {
         } = self;
         let counts: Vec<(usize, usize)> = h.series.iter().map(|s| (s.samples, s.pending)).collect();
         let started = h.started;
-        // Every handle goes, so that HDF5 closes the file.
-        drop(h);
         let path = if target.is_published() {
             target.path()
         } else {
             target.temp_path()
         }
         .to_path_buf();
-        let open = || -> hdf5::Result<Parts> {
-            let file = open_file(&path, false, false)?;
-            if swmr {
-                file.start_swmr()?;
-            }
-            open_parts(file, &settings, &layouts, started)
-        };
-        let parts = match open() {
+        let parts = match close(h).and_then(|()| open(&path, &settings, &layouts, started)) {
             Ok(p) => p,
             Err(e) => return Err((target, e)),
         };
@@ -377,7 +398,6 @@ impl State {
         state.at_step = at_step;
         state.frames = frames;
         state.wall_before = wall_before;
-        state.swmr = swmr;
         state.box_edges = box_edges;
         for (s, (samples, pending)) in state.h.series.iter_mut().zip(counts) {
             (s.samples, s.pending) = (samples, pending);
@@ -1462,12 +1482,12 @@ impl H5mdWriter {
         meta: RunMetadata,
     ) -> Result<Self, OutputError> {
         let path = target.path().to_path_buf();
-        let state = Self::created(target, settings, &meta, false)?;
+        let state = Self::created_state(target, settings, &meta, false)?;
         drop(meta);
         Self::spawn(state, path)
     }
 
-    fn created(
+    fn created_state(
         target: Target,
         settings: &OutputSettings,
         meta: &RunMetadata,
@@ -1499,11 +1519,11 @@ impl H5mdWriter {
         resumed_at: u64,
     ) -> Result<Self, OutputError> {
         let path = target.path().to_path_buf();
-        let state = Self::reopened(target, settings, &meta, lengths, resumed_at, false)?;
+        let state = Self::resumed_state(target, settings, &meta, lengths, resumed_at, false)?;
         Self::spawn(state, path)
     }
 
-    fn reopened(
+    fn resumed_state(
         target: Target,
         settings: &OutputSettings,
         meta: &RunMetadata,
@@ -1536,8 +1556,8 @@ impl H5mdWriter {
     ) -> Result<Self, OutputError> {
         let path = target.path().to_path_buf();
         let state = match resume {
-            None => Self::created(target, settings, &meta, true)?,
-            Some((lengths, at)) => Self::reopened(target, settings, &meta, lengths, at, true)?,
+            None => Self::created_state(target, settings, &meta, true)?,
+            Some((lengths, at)) => Self::resumed_state(target, settings, &meta, lengths, at, true)?,
         };
         drop(meta);
         let writer = collective::Writer::new(state, rows)?;

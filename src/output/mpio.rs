@@ -32,23 +32,23 @@ pub enum Transfer {
 /// after its handle is dropped (hdf5-metno 0.15), and MPI-IO's default degree (semi) then
 /// refuses to close the file.
 pub fn create(path: &Path, comm: &SimpleCommunicator) -> hdf5::Result<File> {
-    File::with_options()
-        .with_fapl(|p| {
-            p.mpio(comm.as_raw(), None)
-                .fclose_degree(FileCloseDegree::Strong)
-        })
-        .create(path)
+    shared(comm).create(path)
 }
 
 /// Open an existing file read-write as one file of every rank of `comm` (strong close degree,
 /// as `create`); every rank calls it.
 pub fn open(path: &Path, comm: &SimpleCommunicator) -> hdf5::Result<File> {
-    File::with_options()
-        .with_fapl(|p| {
-            p.mpio(comm.as_raw(), None)
-                .fclose_degree(FileCloseDegree::Strong)
-        })
-        .open_rw(path)
+    shared(comm).open_rw(path)
+}
+
+/// The file access of `create` and `open`: the MPI-IO driver over `comm`, strong close degree.
+fn shared(comm: &SimpleCommunicator) -> hdf5::file::FileBuilder {
+    let mut builder = File::with_options();
+    builder.with_fapl(|p| {
+        p.mpio(comm.as_raw(), None)
+            .fclose_degree(FileCloseDegree::Strong)
+    });
+    builder
 }
 
 /// Values in memory, in the type of the dataset (no conversion on the way to the file).

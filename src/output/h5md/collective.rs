@@ -232,44 +232,19 @@ impl Writer {
     /// Rank 0: the file created alone (`state`, with a strong close degree), closed and opened
     /// again by every rank. Starts the first session.
     pub(super) fn new(state: State, rows: Vec<u32>) -> Result<Writer, OutputError> {
-        let State {
-            h,
-            target,
-            at_step,
-            settings,
-            frames,
-            wall_before,
-            layouts,
-            box_edges,
-            ..
-        } = state;
-        let counts: Vec<(usize, usize)> = h.series.iter().map(|s| (s.samples, s.pending)).collect();
-        let started = h.started;
-        let path = if target.is_published() {
-            target.path()
-        } else {
-            target.temp_path()
-        }
-        .to_path_buf();
-        let opened = close_all(h).and_then(|()| {
+        let open = |path: &Path, settings: &OutputSettings, layouts: &[SeriesLayout], started| {
             broadcast(&mut [OPEN, 0, 0, 0]);
-            open_all(&path, &settings, &layouts, started)
-        });
-        let parts = opened.map_err(|e| {
-            let (_, why) = cause(&e);
-            OutputError::failed(format!(
-                "{}: cannot open the file on every rank through MPI-IO: {why}",
-                path.display()
-            ))
-        })?;
-        let mut state = parts.into_state(target, &settings, &layouts);
-        state.at_step = at_step;
-        state.frames = frames;
-        state.wall_before = wall_before;
-        state.box_edges = box_edges;
-        for (s, (samples, pending)) in state.h.series.iter_mut().zip(counts) {
-            (s.samples, s.pending) = (samples, pending);
-        }
+            open_all(path, settings, layouts, started)
+        };
+        let state = state
+            .reopened_with(close_all, open)
+            .map_err(|(target, e)| {
+                OutputError::failed(format!(
+                    "{}: cannot open the file on every rank through MPI-IO: {}",
+                    target.path().display(),
+                    cause(&e).1
+                ))
+            })?;
         Ok(Writer {
             state,
             rows,
@@ -385,44 +360,17 @@ impl Writer {
         broadcast(&mut [CLOSE, 0, 0, 0]);
         let mut state = self.state;
         state.commit_pending();
-        let State {
-            h,
-            target,
-            at_step,
-            settings,
-            frames,
-            wall_before,
-            layouts,
-            box_edges,
-            ..
-        } = state;
-        let counts: Vec<(usize, usize)> = h.series.iter().map(|s| (s.samples, s.pending)).collect();
-        let started = h.started;
-        let path = target.path().display().to_string();
-        close_all(h)
-            .map_err(|e| OutputError::failed(format!("cannot close {path}: {}", cause(&e).1)))?;
-        let file_path = if target.is_published() {
-            target.path()
-        } else {
-            target.temp_path()
-        }
-        .to_path_buf();
-        let parts = open_file(&file_path, false, false)
-            .and_then(|file| open_parts(file, &settings, &layouts, started))
-            .map_err(|e| {
-                OutputError::failed(format!(
-                    "{path}: cannot reopen the file to record its status: {}; the frames are kept",
-                    cause(&e).1
-                ))
-            })?;
-        let mut state = parts.into_state(target, &settings, &layouts);
-        state.at_step = at_step;
-        state.frames = frames;
-        state.wall_before = wall_before;
-        state.box_edges = box_edges;
-        for (s, (samples, pending)) in state.h.series.iter_mut().zip(counts) {
-            (s.samples, s.pending) = (samples, pending);
-        }
+        let open = |path: &Path, settings: &OutputSettings, layouts: &[SeriesLayout], started| {
+            open_file(path, false, false)
+                .and_then(|file| open_parts(file, settings, layouts, started))
+        };
+        let mut state = state.reopened_with(close_all, open).map_err(|(target, e)| {
+            OutputError::failed(format!(
+                "{}: cannot close the file on every rank and open it alone to record its status: {}; the frames flushed so far are kept",
+                target.path().display(),
+                cause(&e).1
+            ))
+        })?;
         state.target.publish()?;
         let recorded = state
             .write_balance(balance)
