@@ -137,22 +137,26 @@ pub struct Simulation {
     /// (preallocated; see `kick_and_drift`).
     constrained_before: Vec<(DVec3, DVec3)>,
     ledger: Ledger,
-    /// A rank of a decomposed model: its automata in the two parts of the kick and drift.
-    drift_parts: Option<DriftParts>,
+    drift_parts: DriftParts,
 }
 
-/// The real automata of a rank in two parts for the kick and drift: first those that other
-/// ranks receive and the constrained ones, then the rest, which are updated while the halo
-/// messages travel. Every automaton takes the operations of the one-process step, so the
-/// bits do not change.
+/// The real automata in the parts of the fused kick and drift. One process: all of them,
+/// in one part. A rank of a decomposed model: first those that other ranks receive and the
+/// constrained ones, then (`rest`) the others, updated while the halo messages travel.
+/// Every automaton takes the operations of the one-process step, so the bits do not change.
 struct DriftParts {
     first: Pieces,
-    rest: Pieces,
+    rest: Option<Pieces>,
 }
 
 impl DriftParts {
-    fn new(sys: &System, cons: &Constraints) -> Option<DriftParts> {
-        let sent = sys.halo.sent()?;
+    fn new(sys: &System, cons: &Constraints) -> DriftParts {
+        let Some(sent) = sys.halo.sent() else {
+            return DriftParts {
+                first: Pieces::all(sys.n_real),
+                rest: None,
+            };
+        };
         let mut first = vec![false; sys.n_real];
         for &i in sent {
             first[i as usize] = true;
@@ -160,19 +164,11 @@ impl DriftParts {
         for i in cons.automata() {
             first[i] = true;
         }
-        Some(DriftParts {
+        DriftParts {
             first: Pieces::where_mask(&first, true),
-            rest: Pieces::where_mask(&first, false),
-        })
+            rest: Some(Pieces::where_mask(&first, false)),
+        }
     }
-}
-
-/// The automata that one pass of the kick and drift updates.
-#[derive(Clone, Copy)]
-enum Part<'a> {
-    /// Every real automaton.
-    All,
-    Only(&'a Pieces),
 }
 
 impl Simulation {
@@ -392,10 +388,9 @@ impl Simulation {
     /// Half kick, constraints at t + Δt/2, drift. Without damping in the kicks the kick and
     /// the drift are one pass over the state; the constrained automata are then drifted
     /// again from their saved positions with their constrained velocities, which gives the
-    /// bits of the three separate steps.
-    /// The kick to t + Δt/2 and the drift to t + Δt, with the constraints at t + Δt/2. A rank
-    /// of a decomposed model posts the kinematic halo exchange in between, once the
-    /// automata that its neighbours receive are final; it returns whether it did.
+    /// bits of the three separate steps. A rank of a decomposed model posts the kinematic
+    /// halo exchange in between, once the automata that its neighbours receive are final;
+    /// it returns whether it did.
     fn kick_and_drift(&mut self, t_half: f64) -> bool {
         let dt = self.dt;
         let h = 0.5 * dt;
@@ -425,12 +420,9 @@ impl Simulation {
                 saved.push((sys.pos.get(i), th));
             }
         });
-        let first = match &self.drift_parts {
-            Some(p) => Part::Only(&p.first),
-            None => Part::All,
-        };
+        let parts = &self.drift_parts;
         self.counters.time(Stage::Integrate, || {
-            Self::kick_drift_part(sys, h, dt, rotates, first)
+            Self::kick_drift_part(sys, h, dt, rotates, &parts.first)
         });
         // Every constrained automaton is in the first part.
         self.counters.time(Stage::Boundary, || {
@@ -442,53 +434,29 @@ impl Simulation {
                 }
             }
         });
-        let Some(parts) = &self.drift_parts else {
+        let Some(rest) = &parts.rest else {
             return false;
         };
         self.counters
             .time(Stage::Boundary, || boundary::post_kinematics(sys));
         self.counters.time(Stage::Integrate, || {
-            Self::kick_drift_part(sys, h, dt, rotates, Part::Only(&parts.rest))
+            Self::kick_drift_part(sys, h, dt, rotates, rest)
         });
         true
     }
 
     /// The fused kick and drift of the automata of `part` (no constraints).
-    fn kick_drift_part(sys: &mut System, h: f64, dt: f64, rotates: bool, part: Part) {
-        let n = sys.n_real;
+    fn kick_drift_part(sys: &mut System, h: f64, dt: f64, rotates: bool, part: &Pieces) {
         let own = sys.rotation.mode.has_own_dof();
-        match part {
-            Part::All => {
-                soa::par_kick_drift(
-                    &mut sys.vel,
-                    &mut sys.pos,
-                    &sys.force,
-                    &sys.inv_mass,
-                    h,
-                    dt,
-                    n,
-                );
-                if own && rotates {
-                    let (w, th) = (&mut sys.omega, &mut sys.theta);
-                    soa::par_kick_drift(w, th, &sys.moment, &sys.inv_inertia, h, dt, n);
-                } else if own {
-                    soa::par_add_scaled(&mut sys.omega, n, &sys.moment, &sys.inv_inertia, h);
-                } else if rotates {
-                    soa::par_add_uniform(&mut sys.theta, n, &sys.omega, dt);
-                }
-            }
-            Part::Only(p) => {
-                let (v, x) = (&mut sys.vel, &mut sys.pos);
-                soa::par_kick_drift_on(v, x, &sys.force, &sys.inv_mass, h, dt, p);
-                if own && rotates {
-                    let (w, th) = (&mut sys.omega, &mut sys.theta);
-                    soa::par_kick_drift_on(w, th, &sys.moment, &sys.inv_inertia, h, dt, p);
-                } else if own {
-                    soa::par_add_scaled_on(&mut sys.omega, p, &sys.moment, &sys.inv_inertia, h);
-                } else if rotates {
-                    soa::par_add_uniform_on(&mut sys.theta, p, &sys.omega, dt);
-                }
-            }
+        let (v, x) = (&mut sys.vel, &mut sys.pos);
+        soa::par_kick_drift_on(v, x, &sys.force, &sys.inv_mass, h, dt, part);
+        if own && rotates {
+            let (w, th) = (&mut sys.omega, &mut sys.theta);
+            soa::par_kick_drift_on(w, th, &sys.moment, &sys.inv_inertia, h, dt, part);
+        } else if own {
+            soa::par_add_scaled_on(&mut sys.omega, part, &sys.moment, &sys.inv_inertia, h);
+        } else if rotates {
+            soa::par_add_uniform_on(&mut sys.theta, part, &sys.omega, dt);
         }
     }
 

@@ -152,23 +152,6 @@ pub fn par_add_scaled(t: &mut Soa3, n: usize, s: &Soa3, w: &[f64], h: f64) {
     each(&mut t.z, &s.z);
 }
 
-/// The kick and the drift in one pass, for i < n: `v[i] += f[i]·(h·w[i])`, then
-/// `x[i] += v[i]·dt` (the operations of `par_add_scaled` and `par_add_uniform` in turn).
-pub fn par_kick_drift(v: &mut Soa3, x: &mut Soa3, f: &Soa3, w: &[f64], h: f64, dt: f64, n: usize) {
-    let w = &w[..n];
-    let each = |v: &mut [f64], x: &mut [f64], f: &[f64]| {
-        v[..n]
-            .par_chunks_mut(CHUNK)
-            .zip(x[..n].par_chunks_mut(CHUNK))
-            .zip(f[..n].par_chunks(CHUNK))
-            .zip(w.par_chunks(CHUNK))
-            .for_each(|(((v, x), f), w)| kick_drift(v, x, f, w, h, dt))
-    };
-    each(&mut v.x, &mut x.x, &f.x);
-    each(&mut v.y, &mut x.y, &f.y);
-    each(&mut v.z, &mut x.z, &f.z);
-}
-
 /// `t[i] += s[i] · h` for i < n, in parallel.
 pub fn par_add_uniform(t: &mut Soa3, n: usize, s: &Soa3, h: f64) {
     let each = |t: &mut [f64], s: &[f64]| {
@@ -215,6 +198,15 @@ pub struct Pieces {
 }
 
 impl Pieces {
+    /// The elements i < n, in tasks.
+    pub fn all(n: usize) -> Pieces {
+        let ranges = (0..n)
+            .step_by(CHUNK)
+            .map(|a| a..(a + CHUNK).min(n))
+            .collect();
+        Pieces { ranges }
+    }
+
     /// The elements i < mask.len() with mask[i] == want, in runs cut to tasks.
     pub fn where_mask(mask: &[bool], want: bool) -> Pieces {
         let mut ranges: Vec<Range<usize>> = Vec::new();
@@ -285,7 +277,8 @@ pub fn par_add_scaled_on(t: &mut Soa3, pieces: &Pieces, s: &Soa3, w: &[f64], h: 
     each(&mut t.z, &s.z);
 }
 
-/// `par_kick_drift` on the elements of `pieces`.
+/// The kick and the drift in one pass, on the elements of `pieces`: `v[i] += f[i]·(h·w[i])`,
+/// then `x[i] += v[i]·dt` (the operations of `par_add_scaled` and `par_add_uniform` in turn).
 pub fn par_kick_drift_on(
     v: &mut Soa3,
     x: &mut Soa3,
@@ -452,7 +445,8 @@ mod tests {
         let (mut v1, mut x1) = (ramp(n, 0.2), ramp(n, 0.9));
         let (mut v2, mut x2) = (v1.clone(), x1.clone());
         let (h, dt) = (0.37, 0.74);
-        par_kick_drift(&mut v1, &mut x1, &f, &w, h, dt, n);
+        par_add_scaled(&mut v1, n, &f, &w, h);
+        par_add_uniform(&mut x1, n, &v1, dt);
         par_add_scaled(&mut x1, n, &f, &w, h);
         par_add_uniform(&mut v1, n, &f, dt);
         for want in [true, false] {
