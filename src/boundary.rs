@@ -9,7 +9,7 @@ use crate::system::System;
 use glam::DVec3;
 
 /// A velocity (or angular velocity) prescribed on a set of automata: `value · f(t − start)`.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct PrescribedMotion {
     pub automata: Vec<u32>,
     pub value: DVec3,
@@ -32,7 +32,7 @@ impl PrescribedMotion {
 }
 
 /// All kinematic constraints of a run.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Constraints {
     /// Automata held at rest (v = 0, ω = 0).
     pub fixed: Vec<u32>,

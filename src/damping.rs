@@ -29,7 +29,7 @@
 use glam::DVec3;
 
 /// The damping of a run.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Damping {
     #[default]
     None,
@@ -42,12 +42,13 @@ pub enum Damping {
 }
 
 /// Damping ratios of the pair viscosity and the coefficients they give per bond.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PairViscosity {
     pub ratio_normal: f64,
     pub ratio_tangential: f64,
     pub ratio_rotational: f64,
     /// Per bond: c_n, c_t (N s m-1), c_rt, c_rb (N m s).
+    #[serde(deserialize_with = "crate::soa::exact")]
     pub coef: Vec<[f64; 4]>,
 }
 

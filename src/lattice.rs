@@ -325,7 +325,7 @@ impl LatticeSpec {
 }
 
 /// A ghost automaton: the mirror image of a real one across one or more symmetry planes.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Ghost {
     pub source: u32,
     /// Component signs of the reflection (−1 on mirrored axes).

@@ -3,7 +3,7 @@
 use glam::DVec3;
 
 /// A dimensionless time function f(t) that scales a load or a prescribed motion.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum TimeFunction {
     /// f = 1.
     Constant,
@@ -85,7 +85,7 @@ impl TimeFunction {
 }
 
 /// A force applied to a set of automata: each gets `force · f(t − start)`.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct ForceLoad {
     pub automata: Vec<u32>,
     /// Force on each automaton at f = 1 (N).

@@ -585,54 +585,51 @@ fn run_prepared(
         decomposed_go(false);
     }
     let target = target.transpose()?;
-    #[cfg_attr(not(feature = "mpi"), allow(unused_mut))]
-    let mut built = setup.build().map_err(|e| bad(&text, scenario, e))?;
-    // Every rank knows the count: all refuse alike, before rank 0 would say go.
-    if ranks::decomposed() && built.sim.sys.n_real < ranks::count() {
-        return Err(Failure::BadInput(format!(
-            "{} MPI ranks for {} automata: each rank needs at least one automaton",
-            ranks::count(),
-            built.sim.sys.n_real
-        )));
-    }
-    // The partition, from the model that every rank built alike.
-    #[cfg_attr(not(feature = "mpi"), allow(unused_variables))]
-    let partition = match grid {
-        _ if !ranks::decomposed() => None,
-        Some(g) => Some(
-            mdca::domain::Partition::grid(&built.sim.sys, g)
-                .map_err(|m| Failure::BadInput(format!("--grid: {m}")))?,
-        ),
-        None => Some(mdca::domain::Partition::auto(
-            &built.sim.sys,
-            ranks::count(),
-        )),
+    // Rank 0 alone builds the model and partitions it; the others receive their parts from
+    // it (`Decomposed::join`), so that no other rank holds the whole model.
+    let model = if ranks::first() {
+        let built = setup.build().map_err(|e| bad(&text, scenario, e));
+        let model = built.and_then(|built| {
+            let partition = partition_of(&built.sim.sys, grid)?;
+            Ok((built, partition))
+        });
+        if model.is_err() {
+            decomposed_go(false);
+        }
+        Some(model?)
+    } else {
+        None
     };
-    if let Some(p) = &partition {
-        mdca::provenance::set_grid(p.grid_shape());
-    }
     if ranks::decomposed() && !decomposed_go(true) {
-        // Rank 0 could not prepare the output and said why.
+        // Rank 0 could not prepare the output or build the model, and said why.
         return Ok(ExitCode::from(2));
     }
     #[cfg(feature = "mpi")]
+    let mut model = model;
+    #[cfg(feature = "mpi")]
     let mut engine: Box<dyn run::Engine> = if ranks::decomposed() {
-        // Every rank sets the model from the checkpoint before it takes its part, so that a
-        // run continues on any number of ranks.
-        if let Some(c) = &resume
-            && let Err(m) = c.restore(&mut built.sim)
-        {
-            abort_all(&format!("error: --resume: {m}"), 2);
+        let mut d = match &mut model {
+            Some((built, partition)) => {
+                // Rank 0 sets the model from the checkpoint before it sends the parts, so
+                // that a run continues on any number of ranks.
+                if let Some(c) = &resume
+                    && let Err(m) = c.restore(&mut built.sim)
+                {
+                    abort_all(&format!("error: --resume: {m}"), 2);
+                }
+                mdca::domain::mpi::Decomposed::lead(
+                    &mut built.sim,
+                    partition
+                        .as_ref()
+                        .expect("a decomposed run has a partition"),
+                    &built.samplers,
+                    resume.is_some(),
+                )
+            }
+            None => mdca::domain::mpi::Decomposed::join(),
         }
-        let mut d = mdca::domain::mpi::Decomposed::new(
-            &mut built.sim,
-            partition
-                .as_ref()
-                .expect("a decomposed run has a partition"),
-            &built.samplers,
-            resume.is_some(),
-        )
         .unwrap_or_else(|m| abort_all(&format!("the decomposition failed: {m}"), 1));
+        mdca::provenance::set_grid(d.grid());
         // With --mpi-io every rank writes the file, except a live one (SWMR does not work
         // over MPI-IO) and the file of a resume that a single process or rank 0 alone began
         // (its series allocate space incrementally, which the MPI-IO driver cannot do):
@@ -648,28 +645,10 @@ fn run_prepared(
             d.write_output_collectively();
         }
         if !ranks::first() {
-            // This rank now runs its part alone: the whole model goes (rank 0 keeps it for
-            // the output and the checkpoints).
-            let samplers = std::mem::take(&mut built.samplers);
-            drop(built);
-            // glibc keeps freed heap pages in the process unless asked.
-            #[cfg(target_env = "gnu")]
-            // SAFETY: malloc_trim only returns free pages of the allocator to the system.
-            unsafe {
-                libc::malloc_trim(0);
-            }
             let follower = collective.then(|| {
-                let layouts = samplers.iter().map(|s| s.layout.clone()).collect();
-                mdca::output::h5md::Follower::new(&setup.output, layouts, d.owned())
+                mdca::output::h5md::Follower::new(&setup.output, d.series_layouts(), d.owned())
             });
-            let code = d.follow(
-                setup.steps,
-                setup.output.every,
-                plan.every,
-                &samplers,
-                &stop,
-                follower,
-            );
+            let code = d.follow(setup.steps, setup.output.every, plan.every, &stop, follower);
             return Ok(ExitCode::from(code));
         }
         Box::new(d)
@@ -678,6 +657,7 @@ fn run_prepared(
     };
     #[cfg(not(feature = "mpi"))]
     let mut engine: Box<dyn run::Engine> = Box::new(run::OneProcess);
+    let (built, _) = model.expect("rank 0 has the model");
     let target = target.expect("rank 0 has the output");
     if stop.requested() {
         warn!(
@@ -960,6 +940,29 @@ fn launched_ranks() -> Option<usize> {
     ]
     .iter()
     .find_map(|k| std::env::var(k).ok()?.parse().ok())
+}
+
+/// The partition of a model over the MPI ranks (None in one process): the process grid
+/// `grid`, or the one of least halo.
+fn partition_of(
+    sys: &mdca::system::System,
+    grid: Option<[usize; 3]>,
+) -> Result<Option<mdca::domain::Partition>, Failure> {
+    if !ranks::decomposed() {
+        return Ok(None);
+    }
+    if sys.n_real < ranks::count() {
+        return Err(Failure::BadInput(format!(
+            "{} MPI ranks for {} automata: each rank needs at least one automaton",
+            ranks::count(),
+            sys.n_real
+        )));
+    }
+    Ok(Some(match grid {
+        Some(g) => mdca::domain::Partition::grid(sys, g)
+            .map_err(|m| Failure::BadInput(format!("--grid: {m}")))?,
+        None => mdca::domain::Partition::auto(sys, ranks::count()),
+    }))
 }
 
 /// Rank 0 tells every rank whether the run goes on (`ok`); returns the answer. One rank:

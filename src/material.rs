@@ -3,7 +3,7 @@
 use std::fmt;
 
 /// An isotropic elastic material. All values in SI units.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Material {
     pub density: f64,
     /// Shear modulus G (Pa).
@@ -13,7 +13,7 @@ pub struct Material {
 }
 
 /// How a two-dimensional model treats the out-of-plane direction (docs/theory.md §2.5).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum Plane {
     /// ε_zz = 0 (σ_zz = ν(σ_xx + σ_yy)): the EV form with the areal strain and λ unchanged.
     #[default]

@@ -200,7 +200,7 @@ impl SeriesLayout {
 impl Sampler {
     /// A series is sampled at step 0, every `every` steps and at the last step.
     pub fn due(&self, step: u64, last_step: u64) -> bool {
-        step.is_multiple_of(self.every) || step == last_step
+        due_every(self.every, step, last_step)
     }
 
     /// Whether a sample reads the neighbours of its automata (the stress).
@@ -215,6 +215,12 @@ impl Sampler {
             What::Layer(l) => &l.automata,
         }
     }
+}
+
+/// Whether a series sampled every `every` steps is due at `step` of a run of `last_step`
+/// steps.
+pub fn due_every(every: u64, step: u64, last_step: u64) -> bool {
+    step.is_multiple_of(every) || step == last_step
 }
 
 /// Whether any of `samplers` is due at `step` of a run of `last_step` steps.

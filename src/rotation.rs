@@ -3,7 +3,7 @@
 //! Euler's equation is integrated, and which moments exist.
 
 /// How automata rotate.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum RotationMode {
     /// (a) No rotation: ω̃ = 0, no Euler equation.
     None,
@@ -40,7 +40,7 @@ impl RotationMode {
 }
 
 /// Moment of inertia of one automaton as a fraction of m·d².
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Inertia {
     /// Cube: J = m d²/6.
     Cube,
@@ -81,7 +81,7 @@ impl Inertia {
 }
 
 /// Rotation settings after validation.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Rotation {
     pub mode: RotationMode,
     /// Torsion modulus of the relative-rotation moment (Pa).

@@ -7,11 +7,39 @@ use rayon::prelude::*;
 use std::marker::PhantomData;
 use std::ops::Range;
 
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Soa3 {
+    #[serde(deserialize_with = "exact")]
     pub x: Vec<f64>,
+    #[serde(deserialize_with = "exact")]
     pub y: Vec<f64>,
+    #[serde(deserialize_with = "exact")]
     pub z: Vec<f64>,
+}
+
+/// Deserialize a sequence into a vector of exactly its length. Serde's own grows the vector
+/// by doubling beyond 1 MiB, which leaves up to half of a large array unused (the arrays of
+/// a rank's part, `domain::LocalPart`).
+pub fn exact<'de, D, T>(d: D) -> Result<Vec<T>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: serde::Deserialize<'de>,
+{
+    struct Exact<T>(std::marker::PhantomData<T>);
+    impl<'de, T: serde::Deserialize<'de>> serde::de::Visitor<'de> for Exact<T> {
+        type Value = Vec<T>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a sequence")
+        }
+        fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<T>, A::Error> {
+            let mut v = Vec::with_capacity(seq.size_hint().unwrap_or(0));
+            while let Some(x) = seq.next_element()? {
+                v.push(x);
+            }
+            Ok(v)
+        }
+    }
+    d.deserialize_seq(Exact(std::marker::PhantomData))
 }
 
 impl Soa3 {

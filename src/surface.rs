@@ -40,7 +40,7 @@ impl SurfaceTreatment {
 
 /// A bond whose ends weigh it differently in εv: c = (w_i − w_j) S0/2 (S0 the contact area
 /// before the factor f).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CompletedBond {
     pub bond: u32,
     pub c: f64,

@@ -28,7 +28,7 @@ const MAX_PARALLEL_PHASES: usize = 63;
 
 /// A phase of the bond passes: tasks (bond ranges) that write disjoint automata when
 /// `parallel`, else tasks to run one after the other.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Phase {
     pub parallel: bool,
     pub tasks: Vec<std::ops::Range<usize>>,
@@ -81,6 +81,50 @@ pub struct Topology {
     phases: Vec<Phase>,
     adjacency: std::sync::OnceLock<Adjacency>,
     gather: std::sync::OnceLock<GatherTable>,
+}
+
+/// The wire form of a topology: its bonds and schedule (the adjacency and the gather
+/// table are derived again when needed).
+#[derive(serde::Serialize)]
+struct TopologyRef<'a> {
+    n_real: usize,
+    n_all: usize,
+    ends: &'a [[u32; 2]],
+    image: &'a [u8],
+    phases: &'a [Phase],
+}
+
+#[derive(serde::Deserialize)]
+struct TopologyOwned {
+    n_real: usize,
+    n_all: usize,
+    #[serde(deserialize_with = "crate::soa::exact")]
+    ends: Vec<[u32; 2]>,
+    #[serde(deserialize_with = "crate::soa::exact")]
+    image: Vec<u8>,
+    phases: Vec<Phase>,
+}
+
+impl serde::Serialize for Topology {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        TopologyRef {
+            n_real: self.n_real,
+            n_all: self.n_all,
+            ends: &self.ends,
+            image: &self.image,
+            phases: &self.phases,
+        }
+        .serialize(s)
+    }
+}
+
+/// Checked as `Topology::with_phases` checks a schedule: the kernels index without checks.
+impl<'de> serde::Deserialize<'de> for Topology {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let t = TopologyOwned::deserialize(d)?;
+        Topology::with_phases(t.n_real, t.n_all, t.ends, t.image, t.phases)
+            .map_err(serde::de::Error::custom)
+    }
 }
 
 impl Topology {
@@ -381,7 +425,7 @@ pub enum DampingStore {
     Pair,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct System {
     pub n_real: usize,
     pub size: f64,
@@ -404,6 +448,7 @@ pub struct System {
     /// W_i = A_i⁻¹ M_i, and the ghosts take the W of their sources (the halo step).
     pub reaction: Soa3,
     /// Volumetric strain εv (docs/theory.md §2.4).
+    #[serde(deserialize_with = "crate::soa::exact")]
     pub eps_v: Vec<f64>,
 
     // Per real automaton.
@@ -413,12 +458,16 @@ pub struct System {
     pub force: Soa3,
     pub moment: Soa3,
     pub pos0: Soa3,
+    #[serde(deserialize_with = "crate::soa::exact")]
     pub inv_mass: Vec<f64>,
+    #[serde(deserialize_with = "crate::soa::exact")]
     pub inv_inertia: Vec<f64>,
+    #[serde(deserialize_with = "crate::soa::exact")]
     pub inv_volume: Vec<f64>,
     /// A_i⁻¹ with A_i = Σ (r²𝟙 − r⊗r) over the current bond vectors, symmetric (xx, yy, zz,
     /// xy, xz, yz); averaged modes only. Pass A recomputes it every step, so that Ω and the
     /// Ω-reaction use the same A and the angular momentum balance is exact.
+    #[serde(deserialize_with = "crate::soa::exact")]
     pub a_inv: Vec<[f64; 6]>,
     /// The automata whose initial A is singular (≤ 2 neighbours, or collinear ones), with
     /// the pseudo-inverse of that A: they keep it (a current A would be near-singular).
@@ -432,8 +481,10 @@ pub struct System {
 
     // Per bond.
     /// Reference length r0 (initial distance).
+    #[serde(deserialize_with = "crate::soa::exact")]
     pub r0: Vec<f64>,
     /// Contact area S.
+    #[serde(deserialize_with = "crate::soa::exact")]
     pub area: Vec<f64>,
     /// Tangential specific force τ on i (Pa), ⊥ n.
     pub tau: Soa3,
@@ -467,6 +518,7 @@ pub struct System {
 
     /// The halo exchange of a rank's part of a decomposed model (`domain`; none in one
     /// process): the halo steps fill the halo slots from their owners before the mirrors.
+    #[serde(skip)]
     pub halo: crate::domain::Halo,
 }
 

@@ -6,7 +6,7 @@
 mod common;
 
 use common::*;
-use mdca::domain::{self, Partition, Subdomain, ThreadHalo, ThreadHub};
+use mdca::domain::{self, LocalPart, Partition, Subdomain, ThreadHalo, ThreadHub};
 use mdca::integrator::Simulation;
 use mdca::lattice::{FaceTopology, Packing};
 use mdca::rotation::RotationMode;
@@ -23,15 +23,20 @@ fn same_as_one_process(global: Simulation, ranks: usize, steps: usize, what: &st
 fn same_on_partition(mut global: Simulation, parts: &Partition, steps: usize, what: &str) {
     let ranks = parts.ranks();
     let subs = domain::split(&global.sys, parts);
+    // As rank 0 sends every rank its part (`domain::mpi`): as bytes.
+    let wires = wires(&subs, |sub| LocalPart::of(&global, sub));
     let hub = ThreadHub::new(ranks);
     let locals: Vec<Simulation> = std::thread::scope(|s| {
         let handles: Vec<_> = subs
             .iter()
-            .map(|sub| {
-                let (global, hub) = (&global, &hub);
+            .zip(&wires)
+            .map(|(sub, wire)| {
+                let hub = &hub;
                 s.spawn(move || {
-                    let mut sim =
-                        domain::local_simulation(global, sub, ThreadHalo::halo(hub, sub)).unwrap();
+                    let mut sim = LocalPart::from_bytes(wire)
+                        .unwrap()
+                        .simulation(ThreadHalo::halo(hub, sub))
+                        .unwrap();
                     for _ in 0..steps {
                         sim.step().unwrap();
                     }
@@ -68,6 +73,29 @@ fn same_on_partition(mut global: Simulation, parts: &Partition, steps: usize, wh
             &format!("{what}, rank {} of {ranks}", sub.rank),
         );
     }
+}
+
+/// The parts of every rank as bytes, and each byte string read back as rank 0 wrote it.
+fn wires(
+    subs: &[Subdomain],
+    mut part: impl FnMut(&Subdomain) -> Result<LocalPart, String>,
+) -> Vec<Vec<u8>> {
+    subs.iter()
+        .map(|sub| {
+            let p = part(sub).unwrap();
+            let bytes = p.to_bytes().unwrap();
+            let back = LocalPart::from_bytes(&bytes).unwrap();
+            assert_eq!(back.sys.n_real, p.sys.n_real);
+            assert_eq!(back.sys.ends(), p.sys.ends());
+            assert_eq!(
+                back.to_bytes().unwrap(),
+                bytes,
+                "rank {}: read back",
+                sub.rank
+            );
+            bytes
+        })
+        .collect()
 }
 
 fn compare(global: &Simulation, local: &Simulation, sub: &Subdomain, what: &str) {
@@ -361,11 +389,11 @@ enum Split {
 }
 
 /// A run stopped after `before` steps and continued from its state on `ranks` thread ranks,
-/// as `--resume` continues a checkpoint on another number of MPI ranks: every rank builds the
+/// as `--resume` continues a checkpoint on another number of MPI ranks: rank 0 builds the
 /// model at its start (`make`), sets it from the stopped run's state (what a checkpoint
-/// holds, `Simulation::state_slots`), splits it and takes its part's state
-/// (`domain::take_state`). Compared after `after` more steps with the uninterrupted
-/// one-process run.
+/// holds, `Simulation::state_slots`), splits it and sends every rank its part with the
+/// part's state (`LocalPart::resumed`, as bytes). Compared after `after` more steps with the
+/// uninterrupted one-process run.
 fn resumed_same_as_one_process(
     make: &(dyn Fn() -> Simulation + Sync),
     ranks: Split,
@@ -391,13 +419,15 @@ fn resumed_same_as_one_process(
         g.step = step;
         g
     };
-    let start = restored();
+    let mut start = restored();
     let parts = match ranks {
         Split::Slabs(n) => Partition::slabs(start.sys.n_real, n),
         Split::Grid(g) => Partition::grid(&start.sys, g).unwrap(),
     };
     let ranks = parts.ranks();
     let subs = domain::split(&start.sys, &parts);
+    // Rank 0 alone holds the model; it sends every rank its part with the part's state.
+    let wires = wires(&subs, |sub| LocalPart::resumed(&mut start, sub));
     let hub = ThreadHub::new(ranks);
     // The external-work terms of every step (loads, then prescribed motions, in list order):
     // a rank's are those of its automata, from the histories the state carries.
@@ -405,13 +435,14 @@ fn resumed_same_as_one_process(
     let locals: Vec<(Simulation, Terms)> = std::thread::scope(|s| {
         let handles: Vec<_> = subs
             .iter()
-            .map(|sub| {
-                let (hub, restored) = (&hub, &restored);
+            .zip(&wires)
+            .map(|(sub, wire)| {
+                let hub = &hub;
                 s.spawn(move || {
-                    let mut global = restored();
-                    let mut sim =
-                        domain::local_simulation(&global, sub, ThreadHalo::halo(hub, sub)).unwrap();
-                    domain::take_state(&mut global, &mut sim, sub).unwrap();
+                    let mut sim = LocalPart::from_bytes(wire)
+                        .unwrap()
+                        .simulation(ThreadHalo::halo(hub, sub))
+                        .unwrap();
                     sim.record_work_terms = true;
                     let mut terms = Vec::new();
                     for _ in 0..after {

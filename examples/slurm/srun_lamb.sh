@@ -10,9 +10,10 @@
 #
 # Checkpoints and --resume work under MPI (a resume may use another number of tasks), and so
 # does [damping].
-# Every rank builds the whole model before it keeps its part, so each task needs the memory
-# of the whole model (about 0.5 kB per automaton) while it starts: give it --mem-per-cpu
-# accordingly. Then the tasks other than rank 0 keep only their part.
+# Rank 0 alone builds the whole model and sends every other task its part: rank 0 needs the
+# memory of the whole model (about 0.5 kB per automaton), the others that of their part
+# (about 0.6 kB per automaton of it). --mem-per-cpu must cover rank 0's whole model on the
+# cores of its task; the other tasks use far less of theirs.
 #
 #SBATCH --job-name=lamb-mpi
 #SBATCH --nodes=2

@@ -32,21 +32,25 @@ const ABSENT: u32 = u32::MAX;
 
 /// One rank's part of the model: which global automata and bonds it holds, in which
 /// local order, and what it sends and receives in a halo exchange.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Subdomain {
     pub rank: usize,
     pub ranks: usize,
     /// Global indices of the owned real automata, ascending.
+    #[serde(deserialize_with = "crate::soa::exact")]
     pub owned: Vec<u32>,
     /// Local indices of the owned automata, ascending (the local order is the global one).
     pub owned_local: Arc<[u32]>,
     /// Whether local real automaton i is owned here.
+    #[serde(deserialize_with = "crate::soa::exact")]
     pub owned_mask: Vec<bool>,
     /// Local real automaton → global real automaton, ascending.
+    #[serde(deserialize_with = "crate::soa::exact")]
     pub real_global: Vec<u32>,
     /// Local ghost k → global ghost, ascending.
     pub ghost_global: Vec<u32>,
     /// Local bond → global bond, ascending.
+    #[serde(deserialize_with = "crate::soa::exact")]
     pub bond_global: Vec<u32>,
     /// The schedule of the local bonds: the global phases and tasks cut to the kept groups.
     pub phases: Vec<Phase>,
@@ -429,15 +433,100 @@ pub fn local_simulation(
     sub: &Subdomain,
     halo: Halo,
 ) -> Result<Simulation, String> {
-    let sys = local_system(&global.sys, sub, halo)?;
-    let mut sim = Simulation::new(
-        sys,
-        local_constraints(&global.constraints, sub),
-        local_loads(&global.loads, sub),
-        global.dt,
-    );
-    sim.speed_limit = global.speed_limit;
-    Ok(sim)
+    LocalPart::of(global, sub)?.simulation(halo)
+}
+
+/// A rank's part of a model at its start, without its halo exchange: what the rank's
+/// `Simulation::new` takes, and (`state`) the values of a resume. Rank 0 makes every part
+/// and sends each to its rank as bytes (`domain::mpi`), so that the other ranks never build
+/// the whole model.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+pub struct LocalPart {
+    pub sys: System,
+    pub constraints: Constraints,
+    pub loads: Vec<ForceLoad>,
+    pub dt: f64,
+    pub speed_limit: f64,
+    /// A resume: the state of the part.
+    pub state: Option<PartState>,
+}
+
+/// The step and every `Simulation::state_slots` array of a part by name, flattened.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+pub struct PartState {
+    pub step: u64,
+    pub slots: Vec<(String, Vec<f64>)>,
+}
+
+impl LocalPart {
+    /// The part of `global` (a simulation at its start) on `sub`.
+    pub fn of(global: &Simulation, sub: &Subdomain) -> Result<LocalPart, String> {
+        Ok(LocalPart {
+            sys: local_system(&global.sys, sub, Halo::None)?,
+            constraints: local_constraints(&global.constraints, sub),
+            loads: local_loads(&global.loads, sub),
+            dt: global.dt,
+            speed_limit: global.speed_limit,
+            state: None,
+        })
+    }
+
+    /// The part of `global` on `sub` with the state of `global`, which was set from a
+    /// checkpoint (`take_state`, on a throw-away simulation of the part that only lends
+    /// the arrays their local shape).
+    pub fn resumed(global: &mut Simulation, sub: &Subdomain) -> Result<LocalPart, String> {
+        let mut part = LocalPart::of(global, sub)?;
+        let mut shape = Simulation::new(
+            part.sys.clone(),
+            part.constraints.clone(),
+            part.loads.clone(),
+            part.dt,
+        );
+        take_state(global, &mut shape, sub)?;
+        let slots = shape
+            .state_slots()
+            .into_iter()
+            .map(|(name, slot)| (name, slot.flat()))
+            .collect();
+        part.state = Some(PartState {
+            step: shape.step,
+            slots,
+        });
+        Ok(part)
+    }
+
+    /// The rank's simulation, with its halo exchange. Every rank must build its own at the
+    /// same time: the set-up computes the initial forces, which exchanges halos.
+    pub fn simulation(self, halo: Halo) -> Result<Simulation, String> {
+        let mut sys = self.sys;
+        sys.halo = halo;
+        let mut sim = Simulation::new(sys, self.constraints, self.loads, self.dt);
+        sim.speed_limit = self.speed_limit;
+        if let Some(PartState { step, slots }) = self.state {
+            sim.step = step;
+            let mut to = sim.state_slots();
+            if to.len() != slots.len() {
+                return Err("the part's state differs from the model in its arrays".into());
+            }
+            for ((name, slot), (sent, values)) in to.iter_mut().zip(&slots) {
+                if name != sent {
+                    return Err(format!("state array {sent} where {name} was expected"));
+                }
+                slot.set(values)
+                    .map_err(|m| format!("state array {name}: {m}"))?;
+            }
+        }
+        Ok(sim)
+    }
+
+    pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
+        postcard::to_stdvec(self).map_err(|e| format!("the part of a rank: {e}"))
+    }
+
+    /// A part from `to_bytes`, its bond graph and schedule checked again.
+    pub fn from_bytes(bytes: &[u8]) -> Result<LocalPart, String> {
+        postcard::from_bytes(bytes).map_err(|e| format!("the part of a rank: {e}"))
+    }
 }
 
 /// Give `local` (the part of `global` on `sub`, just built by `local_simulation`) the state

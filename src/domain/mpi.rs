@@ -193,7 +193,7 @@ pub fn abort(code: i32) -> ! {
 type Entry = (u32, u32);
 
 /// Which local values a rank sends to rank 0, and which global slots they fill there.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 struct Lists {
     reals: (Vec<u32>, Vec<u32>),
     ghosts: (Vec<u32>, Vec<u32>),
@@ -523,19 +523,175 @@ pub struct Decomposed {
     collective_output: bool,
     /// Rank 0: a gather happened at this step, after which the others serve the output.
     session: bool,
+    /// When the samplers sample, and what the other ranks open of their series.
+    plan: SamplePlan,
+}
+
+/// What a rank other than 0 receives from rank 0 before its part.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Welcome {
+    sub: Subdomain,
+    lists: Lists,
+    grid: [usize; 3],
+    plan: SamplePlan,
+}
+
+/// The samplers as the ranks other than 0 follow them: when each samples, whether a sample
+/// reads the neighbours (the whole state is gathered then), and the series they open.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct SamplePlan {
+    every: Vec<u64>,
+    full: bool,
+    series: Vec<SeriesWire>,
+}
+
+impl SamplePlan {
+    fn due(&self, step: u64, last_step: u64) -> bool {
+        self.every
+            .iter()
+            .any(|&every| crate::probes::due_every(every, step, last_step))
+    }
+}
+
+/// Of a series layout, what a rank other than 0 opens in a collectively written file: the
+/// names, the rows and each element's components and type.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct SeriesWire {
+    name: String,
+    rows: Option<usize>,
+    elements: Vec<(String, usize, bool)>,
+}
+
+impl SeriesWire {
+    fn of(l: &crate::probes::SeriesLayout) -> SeriesWire {
+        SeriesWire {
+            name: l.name.clone(),
+            rows: l.rows,
+            elements: (l.elements.iter())
+                .map(|e| (e.name.to_string(), e.comps, e.f32))
+                .collect(),
+        }
+    }
+
+    fn layout(&self) -> crate::probes::SeriesLayout {
+        crate::probes::SeriesLayout {
+            name: self.name.clone(),
+            rows: self.rows,
+            elements: (self.elements.iter())
+                .map(|(name, comps, f32)| crate::probes::ElementLayout {
+                    // A layout names its elements with static strings; these few names are
+                    // made once per run.
+                    name: Box::leak(name.clone().into_boxed_str()),
+                    unit: "",
+                    comps: *comps,
+                    f32: *f32,
+                    components: None,
+                })
+                .collect(),
+            fixed: Vec::new(),
+            attrs: Vec::new(),
+            samples: None,
+        }
+    }
+}
+
+/// Bytes per message of a streamed value (`send_value`): the receiver holds one message,
+/// not the whole value in bytes as well as the value.
+const STREAM_BYTES: usize = 1 << 26;
+
+/// Send `value` to one rank as bytes (postcard), in messages of at most `STREAM_BYTES`.
+fn send_value<T: serde::Serialize>(
+    to: &mpi::topology::Process<'_>,
+    value: &T,
+) -> Result<(), String> {
+    use std::io::Write as _;
+    let stream = SendStream {
+        to,
+        buffer: Vec::with_capacity(STREAM_BYTES),
+    };
+    postcard::to_io(value, stream)
+        .map_err(|e| e.to_string())?
+        .flush()
+        .map_err(|e| e.to_string())
+}
+
+/// A value from `send_value`.
+fn receive_value<T: serde::de::DeserializeOwned>(
+    from: &mpi::topology::Process<'_>,
+) -> Result<T, String> {
+    // Scratch for the longest string of the value.
+    let mut scratch = vec![0u8; 1 << 16];
+    let stream = ReceiveStream {
+        from,
+        buffer: Vec::new(),
+        at: 0,
+    };
+    postcard::from_io((stream, &mut scratch[..]))
+        .map(|(value, _)| value)
+        .map_err(|e| e.to_string())
+}
+
+/// Sends what it is given in messages of `STREAM_BYTES`, the rest at `flush`; never an
+/// empty message, so the receiver takes exactly the messages that its value needs.
+struct SendStream<'a> {
+    to: &'a mpi::topology::Process<'a>,
+    buffer: Vec<u8>,
+}
+
+impl std::io::Write for SendStream<'_> {
+    fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
+        let n = (STREAM_BYTES - self.buffer.len()).min(bytes.len());
+        self.buffer.extend_from_slice(&bytes[..n]);
+        if self.buffer.len() == STREAM_BYTES {
+            self.flush()?;
+        }
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        if !self.buffer.is_empty() {
+            self.to.send(&self.buffer[..]);
+            self.buffer.clear();
+        }
+        Ok(())
+    }
+}
+
+/// Reads the messages of a `SendStream`, each when the one before is used up.
+struct ReceiveStream<'a> {
+    from: &'a mpi::topology::Process<'a>,
+    buffer: Vec<u8>,
+    at: usize,
+}
+
+impl std::io::Read for ReceiveStream<'_> {
+    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
+        if out.is_empty() {
+            return Ok(0);
+        }
+        if self.at == self.buffer.len() {
+            (self.buffer, _) = self.from.receive_vec::<u8>();
+            self.at = 0;
+        }
+        let n = (self.buffer.len() - self.at).min(out.len());
+        out[..n].copy_from_slice(&self.buffer[self.at..self.at + n]);
+        self.at += n;
+        Ok(n)
+    }
 }
 
 impl Decomposed {
-    /// Split `global` (a simulation at its start, built alike on every rank, or set from the
-    /// checkpoint of a resume: `resumed`) over the ranks of `MPI_COMM_WORLD` and set up this
-    /// rank's part.
-    pub fn new(
+    /// Rank 0: split `global` (the simulation at its start, or set from the checkpoint of a
+    /// resume: `resumed`) over the ranks of `MPI_COMM_WORLD`, send every other rank its part
+    /// (`join` receives it) and set up rank 0's own. Only rank 0 builds the whole model.
+    pub fn lead(
         global: &mut Simulation,
         parts: &Partition,
         samplers: &[crate::probes::Sampler],
         resumed: bool,
     ) -> Result<Self, String> {
         let (rank, ranks) = rank_and_size();
+        assert_eq!(rank, 0, "rank 0 leads the decomposition");
         if parts.ranks() != ranks {
             return Err(format!(
                 "a partition of {} ranks for {ranks} MPI ranks",
@@ -550,11 +706,31 @@ impl Decomposed {
         sampled.sort_unstable();
         sampled.dedup();
         let lists = lists(global, &subs, &sampled);
-        let mut local = super::local_simulation(global, &subs[rank], MpiHalo::halo(&subs[rank]))?;
-        if resumed {
-            super::take_state(global, &mut local, &subs[rank])?;
+        let plan = SamplePlan {
+            every: samplers.iter().map(|s| s.every).collect(),
+            full: samplers.iter().any(|s| s.reads_neighbours()),
+            series: samplers.iter().map(|s| SeriesWire::of(&s.layout)).collect(),
+        };
+        let part = |sub: &Subdomain, global: &mut Simulation| {
+            if resumed {
+                super::LocalPart::resumed(global, sub)
+            } else {
+                super::LocalPart::of(global, sub)
+            }
+        };
+        let world = SimpleCommunicator::world();
+        for (r, sub) in subs.iter().enumerate().skip(1) {
+            let welcome = Welcome {
+                sub: sub.clone(),
+                lists: lists[r].clone(),
+                grid: parts.grid_shape(),
+                plan: plan.clone(),
+            };
+            let to = world.process_at_rank(r as i32);
+            send_value(&to, &welcome)?;
+            send_value(&to, &part(sub, global)?)?;
         }
-        local.record_work_terms = true;
+        let local = part(&subs[0], global)?.simulation(MpiHalo::halo(&subs[0]))?;
         let term_owner: Vec<u32> = global
             .loads
             .iter()
@@ -566,24 +742,84 @@ impl Decomposed {
         let terms = (0..ranks)
             .map(|r| vec![0.0; term_owner.iter().filter(|&&o| o as usize == r).count()])
             .collect();
-        Ok(Decomposed {
-            term_owner,
-            terms,
+        Ok(
+            Decomposed::with(local, &subs[0], lists, parts.grid_shape(), plan)
+                .with_terms(term_owner, terms),
+        )
+    }
+
+    /// A rank other than 0: receive this rank's part from rank 0 (`lead`) and set it up.
+    /// The rank never holds more of the model than its part.
+    pub fn join() -> Result<Self, String> {
+        let (rank, ranks) = rank_and_size();
+        let world = SimpleCommunicator::world();
+        let root = world.process_at_rank(0);
+        let welcome: Welcome = receive_value(&root)?;
+        let part: super::LocalPart =
+            receive_value(&root).map_err(|e| format!("the part of rank {rank}: {e}"))?;
+        if welcome.sub.rank != rank || welcome.sub.ranks != ranks {
+            return Err(format!(
+                "rank {rank} of {ranks} received the part of rank {} of {}",
+                welcome.sub.rank, welcome.sub.ranks
+            ));
+        }
+        let local = part.simulation(MpiHalo::halo(&welcome.sub))?;
+        let mut lists = vec![Lists::default(); ranks];
+        lists[rank] = welcome.lists;
+        Ok(Decomposed::with(
+            local,
+            &welcome.sub,
+            lists,
+            welcome.grid,
+            welcome.plan,
+        ))
+    }
+
+    fn with(
+        mut local: Simulation,
+        sub: &Subdomain,
+        lists: Vec<Lists>,
+        grid: [usize; 3],
+        plan: SamplePlan,
+    ) -> Self {
+        local.record_work_terms = true;
+        let ranks = lists.len();
+        Decomposed {
+            term_owner: Vec::new(),
+            terms: Vec::new(),
             next: vec![0; ranks],
             local,
             lists,
-            rank,
-            full_samples: samplers.iter().any(|s| s.reads_neighbours()),
+            rank: sub.rank,
+            full_samples: plan.full,
+            plan,
             buffer: Vec::new(),
             stop: false,
             signalled: false,
             wall_pending: false,
             wall_now: false,
-            grid: parts.grid_shape(),
-            received: subs[rank].received(),
+            grid,
+            received: sub.received(),
             collective_output: false,
             session: false,
-        })
+        }
+    }
+
+    fn with_terms(mut self, term_owner: Vec<u32>, terms: Vec<Vec<f64>>) -> Self {
+        self.term_owner = term_owner;
+        self.terms = terms;
+        self
+    }
+
+    /// The process grid (ranks along x, y and z).
+    pub fn grid(&self) -> [usize; 3] {
+        self.grid
+    }
+
+    /// The layouts of the sampled series, as a rank other than 0 opens them in a
+    /// collectively written file.
+    pub fn series_layouts(&self) -> Vec<crate::probes::SeriesLayout> {
+        self.plan.series.iter().map(SeriesWire::layout).collect()
     }
 
     /// Write the output file from every rank (`output::h5md::collective`): rank 0 runs the
@@ -674,7 +910,6 @@ impl Decomposed {
         steps: u64,
         frame_every: u64,
         checkpoint_every: Option<u64>,
-        samplers: &[crate::probes::Sampler],
         stop: &crate::run::StopRequest,
         mut output: Option<crate::output::h5md::Follower>,
     ) -> u8 {
@@ -704,7 +939,7 @@ impl Decomposed {
             }
             let step = self.local.step;
             let mut gathered = false;
-            if crate::probes::any_due(samplers, step, steps) {
+            if self.plan.due(step, steps) {
                 self.send(if self.full_samples {
                     Gather::Full
                 } else {
