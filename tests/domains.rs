@@ -533,3 +533,153 @@ fn a_stopped_run_continues_bit_for_bit_on_another_number_of_ranks() {
         "simple shear on 2x2x1",
     );
 }
+
+/// The subdomain of `rank` as the first split computed it, with a map of the whole model per
+/// rank: the reference of `domain::split`'s one pass over the bond groups.
+fn reference_subdomain(sys: &mdca::system::System, parts: &Partition, rank: usize) -> Subdomain {
+    use mdca::simd::LANES;
+    let n = sys.n_real;
+    let ends = sys.ends();
+    let is_owned = |a: u32| (a as usize) < n && parts.owner(a as usize) == rank;
+    let owned: Vec<u32> = (0..n as u32).filter(|&a| is_owned(a)).collect();
+    let mut keep = vec![false; ends.len()];
+    for phase in sys.topology.phases() {
+        for task in &phase.tasks {
+            for b in task.clone().step_by(LANES) {
+                let group = b..(b + LANES).min(task.end);
+                if ends[group.clone()]
+                    .iter()
+                    .any(|&[i, j]| is_owned(i) || is_owned(j))
+                {
+                    keep[group].fill(true);
+                }
+            }
+        }
+    }
+    let bond_global: Vec<u32> = (0..ends.len() as u32)
+        .filter(|&b| keep[b as usize])
+        .collect();
+    let mut need = vec![false; sys.pos.len()];
+    let mut near = vec![false; sys.pos.len()];
+    for &a in &owned {
+        need[a as usize] = true;
+    }
+    for &b in &bond_global {
+        let [i, j] = ends[b as usize];
+        need[i as usize] = true;
+        need[j as usize] = true;
+        if is_owned(i) || is_owned(j) {
+            near[i as usize] = true;
+            near[j as usize] = true;
+        }
+    }
+    for (k, g) in sys.ghosts.iter().enumerate() {
+        need[g.source as usize] |= need[n + k];
+        near[g.source as usize] |= near[n + k];
+    }
+    let real_global: Vec<u32> = (0..n as u32).filter(|&a| need[a as usize]).collect();
+    let ghost_global: Vec<u32> = (0..sys.ghosts.len() as u32)
+        .filter(|&k| need[n + k as usize])
+        .collect();
+    let owned_mask: Vec<bool> = real_global.iter().map(|&g| is_owned(g)).collect();
+    let far: Vec<u32> = (0..real_global.len() as u32)
+        .filter(|&l| !owned_mask[l as usize] && !near[real_global[l as usize] as usize])
+        .collect();
+    let phases = sys
+        .topology
+        .phases()
+        .iter()
+        .filter_map(|p| {
+            let tasks: Vec<std::ops::Range<usize>> = p
+                .tasks
+                .iter()
+                .map(|t| {
+                    let lo = bond_global.partition_point(|&b| (b as usize) < t.start);
+                    let hi = bond_global.partition_point(|&b| (b as usize) < t.end);
+                    lo..hi
+                })
+                .filter(|t| !t.is_empty())
+                .collect();
+            (!tasks.is_empty()).then_some(mdca::system::Phase {
+                parallel: p.parallel,
+                tasks,
+            })
+        })
+        .collect();
+    let mut recv: Vec<(usize, Vec<u32>)> = Vec::new();
+    for (l, &g) in real_global.iter().enumerate() {
+        if !owned_mask[l] && near[g as usize] {
+            let src = parts.owner(g as usize);
+            match recv.iter_mut().find(|x| x.0 == src) {
+                Some(x) => x.1.push(l as u32),
+                None => recv.push((src, vec![l as u32])),
+            }
+        }
+    }
+    recv.sort_by_key(|x| x.0);
+    Subdomain {
+        rank,
+        ranks: parts.ranks(),
+        owned,
+        owned_local: (0..real_global.len() as u32)
+            .filter(|&l| owned_mask[l as usize])
+            .collect(),
+        owned_mask,
+        real_global,
+        ghost_global,
+        bond_global,
+        phases,
+        recv,
+        far,
+        send: Vec::new(),
+    }
+}
+
+#[test]
+fn the_split_in_one_pass_equals_the_reference_split_rank_by_rank() {
+    let cases = [
+        (Packing::Cubic, FaceTopology::Symmetry, Split::Slabs(3)),
+        (Packing::Fcc, FaceTopology::Periodic, Split::Grid([2, 2, 1])),
+        (
+            Packing::Cubic,
+            FaceTopology::Periodic,
+            Split::Grid([2, 1, 2]),
+        ),
+        (Packing::Fcc, FaceTopology::Symmetry, Split::Grid([1, 2, 3])),
+    ];
+    for (packing, faces, split) in cases {
+        let sim = agitated(packing, RotationMode::Averaged, 8, faces, 1.0);
+        let parts = match split {
+            Split::Slabs(n) => Partition::slabs(sim.sys.n_real, n),
+            Split::Grid(g) => Partition::grid(&sim.sys, g).unwrap(),
+        };
+        let subs = domain::split(&sim.sys, &parts);
+        assert_eq!(subs.len(), parts.ranks());
+        for (r, sub) in subs.iter().enumerate() {
+            let want = reference_subdomain(&sim.sys, &parts, r);
+            let what = format!(
+                "{packing:?}, {faces:?} faces, rank {r} of {}",
+                parts.ranks()
+            );
+            assert_eq!(sub.owned, want.owned, "{what}: owned");
+            assert_eq!(sub.owned_local, want.owned_local, "{what}: owned_local");
+            assert_eq!(sub.owned_mask, want.owned_mask, "{what}: owned_mask");
+            assert_eq!(sub.real_global, want.real_global, "{what}: real_global");
+            assert_eq!(sub.ghost_global, want.ghost_global, "{what}: ghost_global");
+            assert_eq!(sub.bond_global, want.bond_global, "{what}: bond_global");
+            assert_eq!(sub.recv, want.recv, "{what}: recv");
+            assert_eq!(sub.far, want.far, "{what}: far");
+            let tasks = |s: &Subdomain| -> Vec<(bool, Vec<std::ops::Range<usize>>)> {
+                s.phases
+                    .iter()
+                    .map(|p| (p.parallel, p.tasks.clone()))
+                    .collect()
+            };
+            assert_eq!(tasks(sub), tasks(&want), "{what}: phases");
+            assert!(
+                !sub.recv.is_empty() && !sub.send.is_empty(),
+                "{what}: no halo"
+            );
+        }
+    }
+}

@@ -27,9 +27,6 @@ pub mod partition;
 
 pub use partition::Partition;
 
-/// Marks a global automaton or bond that is not in the local system.
-const ABSENT: u32 = u32::MAX;
-
 /// One rank's part of the model: which global automata and bonds it holds, in which
 /// local order, and what it sends and receives in a halo exchange.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -100,10 +97,25 @@ impl Subdomain {
     }
 }
 
-/// Split a system into the subdomains of a partition (one per rank).
+/// Split a system into the subdomains of a partition (one per rank), in a time linear in the
+/// model and the parts: one pass over the bond groups, then each rank's own lists. (Rank 0
+/// splits the model for every rank.)
 pub fn split(sys: &System, parts: &Partition) -> Vec<Subdomain> {
     let ranks = parts.ranks();
-    let mut subs: Vec<Subdomain> = (0..ranks).map(|r| subdomain(sys, parts, r)).collect();
+    let mut owned: Vec<Vec<u32>> = vec![Vec::new(); ranks];
+    for a in 0..sys.n_real {
+        owned[parts.owner(a)].push(a as u32);
+    }
+    let mut marks = Marks {
+        need: vec![u32::MAX; sys.pos.len()],
+        near: vec![u32::MAX; sys.pos.len()],
+    };
+    let mut subs: Vec<Subdomain> = owned
+        .into_iter()
+        .zip(kept_bonds(sys, parts))
+        .enumerate()
+        .map(|(r, (owned, bonds))| subdomain(sys, parts, r, owned, bonds, &mut marks))
+        .collect();
     for r in 0..ranks {
         for (src, list) in subs[r].recv.clone() {
             let from = &subs[src];
@@ -127,96 +139,114 @@ pub fn split(sys: &System, parts: &Partition) -> Vec<Subdomain> {
     subs
 }
 
-/// The kept bonds, automata and schedule of rank `rank` (its send lists empty).
-fn subdomain(sys: &System, parts: &Partition, rank: usize) -> Subdomain {
+/// Per rank, the bonds of the whole groups of the kernels that touch an automaton it owns,
+/// ascending.
+fn kept_bonds(sys: &System, parts: &Partition) -> Vec<Vec<u32>> {
     let n = sys.n_real;
     let ends = sys.ends();
-    let is_owned = |a: u32| (a as usize) < n && parts.owner(a as usize) == rank;
-    let owned: Vec<u32> = (0..n as u32).filter(|&a| is_owned(a)).collect();
-    // Whole groups of the kernels that touch an owned automaton.
-    let mut keep = vec![false; ends.len()];
+    let mut kept: Vec<Vec<u32>> = vec![Vec::new(); parts.ranks()];
+    let mut touching: Vec<usize> = Vec::with_capacity(2 * LANES);
     for phase in sys.topology.phases() {
         for task in &phase.tasks {
             for b in task.clone().step_by(LANES) {
                 let group = b..(b + LANES).min(task.end);
-                if ends[group.clone()]
-                    .iter()
-                    .any(|&[i, j]| is_owned(i) || is_owned(j))
-                {
-                    keep[group].fill(true);
+                touching.clear();
+                for &a in ends[group.clone()].iter().flatten() {
+                    if (a as usize) < n {
+                        touching.push(parts.owner(a as usize));
+                    }
+                }
+                touching.sort_unstable();
+                touching.dedup();
+                for &r in &touching {
+                    kept[r].extend(group.clone().map(|b| b as u32));
                 }
             }
         }
     }
-    let bond_global: Vec<u32> = (0..ends.len() as u32)
-        .filter(|&b| keep[b as usize])
-        .collect();
-    let mut need = vec![false; sys.pos.len()];
+    // The phases visit the tasks out of bond order: a few ascending runs, which the stable
+    // sort merges.
+    for k in &mut kept {
+        k.sort();
+    }
+    kept
+}
+
+/// Per automaton (reals, then ghosts) of the whole model, the last rank whose subdomain
+/// needs it, and the last whose owned automata's bonds read it: one pair of arrays for every
+/// rank of a split.
+struct Marks {
+    need: Vec<u32>,
+    near: Vec<u32>,
+}
+
+/// Mark `a` for `rank`; whether it was not marked yet.
+fn mark(marks: &mut [u32], a: u32, rank: u32) -> bool {
+    std::mem::replace(&mut marks[a as usize], rank) != rank
+}
+
+/// The automata and schedule of rank `rank`, which owns `owned` and keeps `bond_global`
+/// (both ascending); its send lists empty.
+fn subdomain(
+    sys: &System,
+    parts: &Partition,
+    rank: usize,
+    owned: Vec<u32>,
+    bond_global: Vec<u32>,
+    marks: &mut Marks,
+) -> Subdomain {
+    let n = sys.n_real;
+    let ends = sys.ends();
+    let is_owned = |a: u32| (a as usize) < n && parts.owner(a as usize) == rank;
+    let tag = rank as u32;
+    // What the kept bonds read (`need`), and what an owned automaton's bonds read (`near`):
+    // their ends, and the sources of the mirror ghosts among them.
+    let mut reals = owned.clone();
+    let mut ghosts = Vec::new();
     for &a in &owned {
-        need[a as usize] = true;
+        mark(&mut marks.need, a, tag);
     }
     for &b in &bond_global {
         let [i, j] = ends[b as usize];
-        need[i as usize] = true;
-        need[j as usize] = true;
-    }
-    for (k, g) in sys.ghosts.iter().enumerate() {
-        if need[n + k] {
-            need[g.source as usize] = true;
+        let near = is_owned(i) || is_owned(j);
+        for a in [i, j] {
+            if mark(&mut marks.need, a, tag) {
+                if (a as usize) < n {
+                    reals.push(a);
+                } else {
+                    ghosts.push(a - n as u32);
+                }
+            }
+            if near {
+                mark(&mut marks.near, a, tag);
+            }
         }
     }
-    let real_global: Vec<u32> = (0..n as u32).filter(|&a| need[a as usize]).collect();
-    let ghost_global: Vec<u32> = (0..sys.ghosts.len() as u32)
-        .filter(|&k| need[n + k as usize])
-        .collect();
-    // What an owned automaton's bonds read: their other ends, and the sources of the mirror
-    // ghosts among them.
-    let mut near = vec![false; sys.pos.len()];
-    for &b in &bond_global {
-        let [i, j] = ends[b as usize];
-        if is_owned(i) || is_owned(j) {
-            near[i as usize] = true;
-            near[j as usize] = true;
+    ghosts.sort_unstable();
+    for &k in &ghosts {
+        let source = sys.ghosts[k as usize].source;
+        if mark(&mut marks.need, source, tag) {
+            reals.push(source);
+        }
+        if marks.near[n + k as usize] == tag {
+            mark(&mut marks.near, source, tag);
         }
     }
-    for (k, g) in sys.ghosts.iter().enumerate() {
-        if near[n + k] {
-            near[g.source as usize] = true;
-        }
-    }
+    reals.sort_unstable();
+    let (real_global, ghost_global) = (reals, ghosts);
+    let near = |g: u32| marks.near[g as usize] == tag;
     let owned_mask: Vec<bool> = real_global.iter().map(|&g| is_owned(g)).collect();
     let far: Vec<u32> = (0..real_global.len() as u32)
-        .filter(|&l| !owned_mask[l as usize] && !near[real_global[l as usize] as usize])
+        .filter(|&l| !owned_mask[l as usize] && !near(real_global[l as usize]))
         .collect();
     let owned_local: Arc<[u32]> = (0..real_global.len() as u32)
         .filter(|&l| owned_mask[l as usize])
         .collect();
-
-    let phases = sys
-        .topology
-        .phases()
-        .iter()
-        .filter_map(|p| {
-            let tasks: Vec<Range<usize>> = p
-                .tasks
-                .iter()
-                .map(|t| {
-                    let lo = bond_global.partition_point(|&b| (b as usize) < t.start);
-                    let hi = bond_global.partition_point(|&b| (b as usize) < t.end);
-                    lo..hi
-                })
-                .filter(|t| !t.is_empty())
-                .collect();
-            (!tasks.is_empty()).then_some(Phase {
-                parallel: p.parallel,
-                tasks,
-            })
-        })
-        .collect();
+    let phases = local_phases(sys.topology.phases(), &bond_global);
 
     let mut recv: Vec<(usize, Vec<u32>)> = Vec::new();
     for (l, &g) in real_global.iter().enumerate() {
-        if owned_mask[l] || !near[g as usize] {
+        if owned_mask[l] || !near(g) {
             continue;
         }
         let src = parts.owner(g as usize);
@@ -242,28 +272,69 @@ fn subdomain(sys: &System, parts: &Partition, rank: usize) -> Subdomain {
     }
 }
 
-/// Dense global → local maps of a subdomain (automata: reals then ghosts; bonds).
-struct LocalMaps {
-    automaton: Vec<u32>,
-    bond: Vec<u32>,
+/// The global phases and tasks cut to the kept bonds `bond_global` (ascending), as ranges of
+/// local bonds; the empty ones dropped. Only the tasks that overlap the kept bonds' span are
+/// looked at (a phase lists its tasks in bond order).
+fn local_phases(global: &[Phase], bond_global: &[u32]) -> Vec<Phase> {
+    let (Some(&first), Some(&last)) = (bond_global.first(), bond_global.last()) else {
+        return Vec::new();
+    };
+    let local = |t: &Range<usize>| {
+        let lo = bond_global.partition_point(|&b| (b as usize) < t.start);
+        let hi = bond_global.partition_point(|&b| (b as usize) < t.end);
+        lo..hi
+    };
+    global
+        .iter()
+        .filter_map(|p| {
+            let ordered = p.tasks.is_sorted_by_key(|t| t.start);
+            let from = if ordered {
+                p.tasks.partition_point(|t| t.end <= first as usize)
+            } else {
+                0
+            };
+            let tasks: Vec<Range<usize>> = p.tasks[from..]
+                .iter()
+                .take_while(|t| !ordered || t.start <= last as usize)
+                .map(local)
+                .filter(|t| !t.is_empty())
+                .collect();
+            (!tasks.is_empty()).then_some(Phase {
+                parallel: p.parallel,
+                tasks,
+            })
+        })
+        .collect()
 }
 
-impl LocalMaps {
-    fn new(sys: &System, sub: &Subdomain) -> LocalMaps {
-        let n = sys.n_real;
-        let mut automaton = vec![ABSENT; sys.pos.len()];
-        for (l, &g) in sub.real_global.iter().enumerate() {
-            automaton[g as usize] = l as u32;
+/// Global → local indices of a subdomain (automata: reals then ghosts; bonds), by binary
+/// search in its ascending lists: no map of the whole model per rank.
+struct LocalMaps<'a> {
+    n_global: usize,
+    sub: &'a Subdomain,
+}
+
+impl LocalMaps<'_> {
+    fn automaton(&self, g: u32) -> Option<u32> {
+        let n = self.n_global as u32;
+        if g < n {
+            self.sub
+                .real_global
+                .binary_search(&g)
+                .ok()
+                .map(|l| l as u32)
+        } else {
+            let k = self.sub.ghost_global.binary_search(&(g - n)).ok()?;
+            Some((self.sub.real_global.len() + k) as u32)
         }
-        let n_local = sub.real_global.len();
-        for (k, &g) in sub.ghost_global.iter().enumerate() {
-            automaton[n + g as usize] = (n_local + k) as u32;
-        }
-        let mut bond = vec![ABSENT; sys.n_bonds()];
-        for (l, &g) in sub.bond_global.iter().enumerate() {
-            bond[g as usize] = l as u32;
-        }
-        LocalMaps { automaton, bond }
+    }
+
+    fn bond(&self, g: u32) -> Option<u32> {
+        self.sub
+            .bond_global
+            .binary_search(&g)
+            .ok()
+            .map(|l| l as u32)
     }
 }
 
@@ -286,7 +357,7 @@ fn gather3(v: &Soa3, at: &[usize]) -> Soa3 {
 /// global system, indices renumbered, the halo exchange `halo` installed.
 pub fn local_system(sys: &System, sub: &Subdomain, halo: Halo) -> Result<System, String> {
     let n = sys.n_real;
-    let maps = LocalMaps::new(sys, sub);
+    let maps = LocalMaps { n_global: n, sub };
     let reals: Vec<usize> = sub.real_global.iter().map(|&g| g as usize).collect();
     let all: Vec<usize> = reals
         .iter()
@@ -294,7 +365,7 @@ pub fn local_system(sys: &System, sub: &Subdomain, halo: Halo) -> Result<System,
         .chain(sub.ghost_global.iter().map(|&k| n + k as usize))
         .collect();
     let bonds: Vec<usize> = sub.bond_global.iter().map(|&b| b as usize).collect();
-    let local = |g: u32| maps.automaton[g as usize];
+    let local = |g: u32| maps.automaton(g).expect("a kept bond's ends are held");
     let ends: Vec<[u32; 2]> = bonds.iter().map(|&b| sys.ends()[b].map(local)).collect();
     let image: Vec<u8> = bonds.iter().map(|&b| sys.topology.image()[b]).collect();
     let topology = Topology::with_phases(reals.len(), all.len(), ends, image, sub.phases.clone())?;
@@ -309,10 +380,9 @@ pub fn local_system(sys: &System, sub: &Subdomain, halo: Halo) -> Result<System,
             }
         })
         .collect();
-    let pick = |v: &Vec<(u32, f64)>, map: &[u32]| -> Vec<(u32, f64)> {
+    let pick = |v: &Vec<(u32, f64)>, map: &dyn Fn(u32) -> Option<u32>| -> Vec<(u32, f64)> {
         v.iter()
-            .filter(|&&(i, _)| map[i as usize] != ABSENT)
-            .map(|&(i, w)| (map[i as usize], w))
+            .filter_map(|&(i, w)| map(i).map(|l| (l, w)))
             .collect()
     };
     let local_sys = System {
@@ -342,8 +412,7 @@ pub fn local_system(sys: &System, sub: &Subdomain, halo: Halo) -> Result<System,
         a_singular: sys
             .a_singular
             .iter()
-            .filter(|s| maps.automaton[s.0 as usize] != ABSENT)
-            .map(|&(i, a)| (local(i), a))
+            .filter_map(|&(i, a)| maps.automaton(i).map(|l| (l, a)))
             .collect(),
         ghosts,
         topology,
@@ -353,8 +422,8 @@ pub fn local_system(sys: &System, sub: &Subdomain, halo: Halo) -> Result<System,
         tau: gather3(&sys.tau, &bonds),
         tau_couple: gather3(&sys.tau_couple, &bonds),
         phi: gather3(&sys.phi, &bonds),
-        automaton_weights: pick(&sys.automaton_weights, &maps.automaton),
-        bond_weights: pick(&sys.bond_weights, &maps.bond),
+        automaton_weights: pick(&sys.automaton_weights, &|g| maps.automaton(g)),
+        bond_weights: pick(&sys.bond_weights, &|b| maps.bond(b)),
         damping: match &sys.damping {
             crate::damping::Damping::Pair(p) => {
                 crate::damping::Damping::Pair(crate::damping::PairViscosity {
@@ -370,10 +439,9 @@ pub fn local_system(sys: &System, sub: &Subdomain, halo: Halo) -> Result<System,
         completion: sys
             .completion
             .iter()
-            .filter(|c| maps.bond[c.bond as usize] != ABSENT)
-            .map(|c| crate::surface::CompletedBond {
-                bond: maps.bond[c.bond as usize],
-                ..*c
+            .filter_map(|c| {
+                maps.bond(c.bond)
+                    .map(|bond| crate::surface::CompletedBond { bond, ..*c })
             })
             .collect(),
         halo,
