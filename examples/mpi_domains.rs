@@ -28,10 +28,10 @@ fn main() {
             std::process::exit(2)
         });
     let mut global = built.sim;
-    // MDCA_GRID=PXxPYxPZ: that process grid, else the automatic one.
+    // MDCA_GRID=PXxPYxPZ or bisection: that partition, else the automatic one.
     let parts = match std::env::var("MDCA_GRID") {
         Ok(g) => domain::partition::parse_grid(&g)
-            .and_then(|g| domain::Partition::grid(&global.sys, g))
+            .and_then(|g| domain::Partition::given(&global.sys, g, ranks))
             .expect("MDCA_GRID"),
         Err(_) => domain::Partition::auto(&global.sys, ranks),
     };
@@ -66,9 +66,10 @@ fn main() {
     if rank == 0 {
         let n = global.sys.n_real;
         println!(
-            "{} ranks, {} automata, {} steps: {}; halo {:.1} kB per step ({} exchanges per step); \
+            "{} ranks ({}), {} automata, {} steps: {}; halo {:.1} kB per step ({} exchanges per step); \
              decomposed steps {:.3} s ({:.3e} automaton-steps/s), in messages up to {:.1} %",
             ranks,
+            domain::partition::layout(parts.grid_shape()),
             n,
             steps,
             if bad == 0 {

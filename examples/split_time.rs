@@ -1,9 +1,11 @@
 //! The time rank 0 takes to split a model over N ranks (`domain::split`), for the start-up of
-//! large decomposed runs (docs/scaling.md):
+//! large decomposed runs, and the exchanged halo of the automatic partition against slabs
+//! across z (docs/scaling.md):
 //!
 //!     cargo run --release --example split_time -- scenarios/lamb.toml 2,64,1000 [KEY=VALUE ...]
 
-use mdca::domain::{Partition, split};
+use mdca::domain::partition::layout;
+use mdca::domain::{Partition, Subdomain, split};
 use mdca::scenario::ScenarioText;
 
 fn main() -> Result<(), String> {
@@ -20,15 +22,25 @@ fn main() -> Result<(), String> {
         .sim;
     for count in counts.split(',') {
         let ranks: usize = count.parse().map_err(|_| format!("rank count {count}"))?;
+        let started = std::time::Instant::now();
         let parts = Partition::auto(&sim.sys, ranks);
+        let chosen = started.elapsed().as_secs_f64();
         let started = std::time::Instant::now();
         let subs = split(&sim.sys, &parts);
         let seconds = started.elapsed().as_secs_f64();
         let kept: usize = subs.iter().map(|s| s.bond_global.len()).sum();
+        let halo = |subs: &[Subdomain]| subs.iter().map(Subdomain::received).sum::<usize>();
+        let slabs = Partition::grid(&sim.sys, [1, 1, ranks])
+            .map(|p| halo(&split(&sim.sys, &p)).to_string())
+            .unwrap_or_else(|e| e);
         println!(
-            "{} automata, {} bonds, {ranks} ranks: split in {seconds:.3} s ({kept} bonds kept over all ranks)",
+            "{} automata, {} bonds, {ranks} ranks ({}, chosen in {chosen:.3} s): split in \
+             {seconds:.3} s ({kept} bonds kept over all ranks), {} halo automata (slabs \
+             across z: {slabs})",
             sim.sys.n_real,
-            sim.sys.n_bonds()
+            sim.sys.n_bonds(),
+            layout(parts.grid_shape()),
+            halo(&subs)
         );
     }
     Ok(())

@@ -126,9 +126,10 @@ enum Command {
         /// the run that was stopped; `--set time.end=...` extends it).
         #[arg(long, value_name = "CHECKPOINT")]
         resume: Option<PathBuf>,
-        /// Under mpirun: the process grid PXxPYxPZ, ranks along x, y and z (default: the
-        /// grid of least exchanged halo for the model).
-        #[arg(long, value_name = "PXxPYxPZ")]
+        /// Under mpirun: the process grid PXxPYxPZ, ranks along x, y and z, or
+        /// "bisection" (a recursive bisection, for any rank count; default: the grid or
+        /// bisection of least exchanged halo for the model).
+        #[arg(long, value_name = "PXxPYxPZ|bisection")]
         grid: Option<String>,
         /// Under mpirun: every rank writes the output file through MPI-IO (parallel HDF5),
         /// each the frame rows of its own automata (default: rank 0 writes it, on a thread
@@ -469,6 +470,7 @@ fn cmd_run(
         })
         .transpose()?;
     if let Some(g) = grid
+        && g != mdca::domain::partition::BISECTION
         && g.iter().product::<usize>() != ranks::count()
     {
         return Err(Failure::BadInput(format!(
@@ -959,7 +961,7 @@ fn partition_of(
         )));
     }
     Ok(Some(match grid {
-        Some(g) => mdca::domain::Partition::grid(sys, g)
+        Some(g) => mdca::domain::Partition::given(sys, g, ranks::count())
             .map_err(|m| Failure::BadInput(format!("--grid: {m}")))?,
         None => mdca::domain::Partition::auto(sys, ranks::count()),
     }))

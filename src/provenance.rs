@@ -38,7 +38,7 @@ pub struct Provenance {
     pub threads: usize,
     /// MPI ranks (1 for one process).
     pub ranks: usize,
-    /// Ranks along x, y and z ([1, 1, 1] for one process).
+    /// Ranks along x, y and z ([1, 1, 1] for one process; [0, 0, 0] for a bisection).
     pub grid: [usize; 3],
     pub hdf5_version: String,
     /// Names this run's output file; a checkpoint carries it so that a resume finds its file.
@@ -73,9 +73,9 @@ impl Provenance {
     pub fn line(&self) -> String {
         let workers = if self.ranks > 1 {
             format!(
-                "{} MPI ranks (grid {}) × {} threads",
+                "{} MPI ranks ({}) × {} threads",
                 self.ranks,
-                crate::domain::partition::show(self.grid),
+                crate::domain::partition::layout(self.grid),
                 self.threads
             )
         } else {

@@ -159,9 +159,12 @@ fn a_process_grid_that_does_not_fit_the_run_is_refused() {
         assert_refused(&o, fragments);
         assert!(entries(tmp.path()).is_empty(), "--grid {grid} left a file");
     }
-    // One process is the grid 1x1x1.
-    let o = run(quick_run(&out).args(["--grid", "1x1x1", "--set", "time.end=\"1 us\""]));
-    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    // One process is the grid 1x1x1, and a bisection of one rank.
+    for grid in ["1x1x1", "bisection"] {
+        let o = run(quick_run(&out).args(["--grid", grid, "--set", "time.end=\"1 us\""]));
+        assert_eq!(o.status.code(), Some(0), "--grid {grid}: {}", describe(&o));
+        fs::remove_file(&out).unwrap();
+    }
 }
 
 #[test]

@@ -171,8 +171,21 @@ fn a_2d_model_is_bit_identical_on_a_grid_and_refuses_cuts_along_z() {
                 }
             }
             let sim = Simulation::new(sys, Default::default(), Vec::new(), dt_default());
-            let shape = Partition::auto(&sim.sys, 4).grid_shape();
-            assert_eq!(shape[2], 1, "{packing:?}: the automatic grid {shape:?}");
+            // The automatic partition: a grid with pz = 1, or a bisection (which never cuts
+            // a 2D model across z). On the hexagonal packing the bisection exchanges less
+            // halo than the 2x2x1 grid.
+            let auto = Partition::auto(&sim.sys, 4);
+            let grid = Partition::grid(&sim.sys, [2, 2, 1]).unwrap();
+            let want = match packing {
+                Packing::Hexagonal => domain::partition::BISECTION,
+                _ => [2, 2, 1],
+            };
+            assert_eq!(
+                auto.grid_shape(),
+                want,
+                "{packing:?}: the automatic partition"
+            );
+            assert!(exchanged_halo(&sim, &auto) <= exchanged_halo(&sim, &grid));
             let e = Partition::grid(&sim.sys, [2, 1, 2]).unwrap_err();
             assert!(e.contains("pz = 1"), "{e}");
             let parts = Partition::grid(&sim.sys, [2, 2, 1]).unwrap();
@@ -199,21 +212,29 @@ fn a_periodic_block_is_bit_identical_on_a_grid_cut_along_every_axis() {
     same_on_partition(sim, &parts, 25, "periodic cosserat on 2x2x2");
 }
 
-#[test]
-fn the_automatic_grid_of_a_cube_has_less_halo_than_slabs() {
-    let sim = agitated(
+/// An open agitated cube of 12³ automata with nearest-neighbour bonds.
+fn cube_of_12() -> Simulation {
+    agitated(
         Packing::Cubic,
         RotationMode::Independent,
         12,
         FaceTopology::Open,
         2.0,
-    );
-    let halo = |p: &Partition| -> usize {
-        domain::split(&sim.sys, p)
-            .iter()
-            .map(Subdomain::received)
-            .sum()
-    };
+    )
+}
+
+/// The halo automata that all ranks of a partition receive in an exchange.
+fn exchanged_halo(sim: &Simulation, parts: &Partition) -> usize {
+    domain::split(&sim.sys, parts)
+        .iter()
+        .map(Subdomain::received)
+        .sum()
+}
+
+#[test]
+fn the_automatic_grid_of_a_cube_has_less_halo_than_slabs() {
+    let sim = cube_of_12();
+    let halo = |p: &Partition| exchanged_halo(&sim, p);
     // Nearest-neighbour bonds: a plane cut exchanges the layer on each side of it, 2 × 12²
     // automata, along every axis (the far ends of the kept groups of 4 bonds are held, not
     // exchanged).
@@ -271,6 +292,86 @@ fn the_automatic_grid_of_a_cube_has_less_halo_than_slabs() {
     assert_eq!(shape[2], 1, "the plate is cut along z: {shape:?}");
     let e = Partition::grid(&plate.sys, [1, 0, 4]).unwrap_err();
     assert!(e.contains("1x0x4"), "{e}");
+}
+
+#[test]
+fn a_bisection_cuts_any_rank_count_into_blocks_with_less_halo_than_slabs() {
+    let sim = cube_of_12();
+    let halo = |p: &Partition| exchanged_halo(&sim, p);
+    let n = sim.sys.n_real;
+    let layer = 12 * 12;
+    for ranks in [3, 5, 6, 7, 11] {
+        let bisected = Partition::bisection(&sim.sys, ranks).unwrap();
+        assert_eq!(bisected.grid_shape(), domain::partition::BISECTION);
+        // Every rank owns automata, each within a layer of its share: a cut moves to a gap
+        // between layers at most half a share away, and a part's own cuts add theirs.
+        let counts = bisected.counts();
+        assert_eq!(counts.len(), ranks);
+        assert_eq!(counts.iter().sum::<usize>(), n);
+        for &c in &counts {
+            assert!(
+                c > 0 && c.abs_diff(n / ranks) <= layer,
+                "{ranks} ranks: unbalanced {counts:?}"
+            );
+        }
+        let slabs = Partition::slabs(n, ranks);
+        assert!(
+            halo(&bisected) < halo(&slabs),
+            "{ranks} ranks: bisection halo {} against {} of slabs",
+            halo(&bisected),
+            halo(&slabs)
+        );
+        // The automatic partition is the bisection where it beats every grid.
+        let auto = Partition::auto(&sim.sys, ranks);
+        assert!(halo(&auto) <= halo(&bisected), "{ranks} ranks");
+    }
+    // A prime count has only slabs for grids: the automatic partition is the bisection.
+    // 3 ranks: a cut of the whole cross-section at 2/3 (2 × 144 automata), then the larger
+    // side across y or x (2 × 96), against two whole cross-sections (4 × 144) of slabs.
+    let three = Partition::auto(&sim.sys, 3);
+    assert_eq!(three.grid_shape(), domain::partition::BISECTION);
+    assert_eq!(halo(&three), 2 * 144 + 2 * 96);
+    // A power of two: the bisection is a grid, and the grid is kept.
+    assert_eq!(Partition::auto(&sim.sys, 8).grid_shape(), [2, 2, 2]);
+}
+
+#[test]
+fn bisections_are_bit_identical_in_every_mode_and_packing() {
+    for packing in [Packing::Cubic, Packing::Fcc] {
+        for mode in MODES {
+            let n = if packing == Packing::Fcc { 7 } else { 9 };
+            for ranks in [3, 5] {
+                let sim = agitated(packing, mode, n, FaceTopology::Open, 2.0);
+                let parts = Partition::bisection(&sim.sys, ranks).unwrap();
+                let what = format!("{packing:?} {mode:?} bisected into {ranks}");
+                same_on_partition(sim, &parts, 20, &what);
+            }
+        }
+    }
+    // Periodic faces, and a 2D model (never cut along z).
+    let sim = agitated(
+        Packing::Cubic,
+        RotationMode::Cosserat,
+        8,
+        FaceTopology::Periodic,
+        2.0,
+    );
+    let parts = Partition::bisection(&sim.sys, 7).unwrap();
+    same_on_partition(sim, &parts, 20, "periodic cosserat bisected into 7");
+    let mut sys = system(
+        Packing::Hexagonal,
+        RotationMode::Independent,
+        [10, 9, 1],
+        [[FaceTopology::Open; 2]; 3],
+    );
+    for i in 0..sys.n_real {
+        let v = random_vec(i, 1) * 2.0;
+        sys.vel.set(i, glam::DVec3::new(v.x, v.y, 0.0));
+        sys.omega.set(i, glam::DVec3::new(0.0, 0.0, v.z / D));
+    }
+    let sim = Simulation::new(sys, Default::default(), Vec::new(), dt_default());
+    let parts = Partition::bisection(&sim.sys, 5).unwrap();
+    same_on_partition(sim, &parts, 25, "2D hexagonal bisected into 5");
 }
 
 /// A scenario built as the CLI builds it, then agitated so that every rank moves at once.

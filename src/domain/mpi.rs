@@ -1001,11 +1001,11 @@ impl Decomposed {
         );
         (self.rank == 0).then(|| {
             format!(
-                "decomposition: {} ranks (grid {}), {} halo automata on rank 0 ({} exchanged), \
+                "decomposition: {} ranks ({}), {} halo automata on rank 0 ({} exchanged), \
                  halo {:.1} kB per step over all ranks, at most {:.1} % of a rank's step time \
                  in the halo messages",
                 self.lists.len(),
-                super::partition::show(self.grid),
+                super::partition::layout(self.grid),
                 self.local.sys.n_real - self.lists[0].reals.0.len(),
                 self.received,
                 all_bytes as f64 / steps as f64 / 1e3,
