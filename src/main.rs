@@ -541,6 +541,13 @@ fn prepare_target(
     file: &Path,
     (force, from_option): (bool, bool),
 ) -> Result<Target, Failure> {
+    for stale in mdca::output::target::remove_stale_partials(file) {
+        warn!(
+            "mdca: removed {}, the temporary output file of an earlier run on this host that \
+             was killed before its first frame",
+            stale.display()
+        );
+    }
     Target::prepare(file, force).map_err(|e| match e {
         PathError::Io(m) => Failure::Run(m),
         PathError::Exists(m) => Failure::BadInput(m),

@@ -112,7 +112,7 @@ fn run_id() -> String {
     format!("{}-{}-{nanos:x}", host_name(), std::process::id())
 }
 
-fn host_name() -> String {
+pub fn host_name() -> String {
     for path in ["/proc/sys/kernel/hostname", "/etc/hostname"] {
         if let Ok(s) = std::fs::read_to_string(path) {
             let s = s.trim();

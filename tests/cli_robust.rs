@@ -493,3 +493,69 @@ fn full_disk_at_the_start_leaves_nothing() {
         assert!(entries(&disk.path).is_empty(), "{:?}", entries(&disk.path));
     }
 }
+
+#[test]
+fn a_run_killed_before_its_first_frame_leaves_a_file_that_the_next_run_removes() {
+    let tmp = tempdir();
+    let out = tmp.path().join("k.h5");
+    // A model of 10^6 automata takes seconds to build: killed once its temporary file is
+    // there, long before the first frame.
+    let mut big = mdca()
+        .arg("run")
+        .arg(scenario("lamb.toml"))
+        .arg("-o")
+        .arg(&out)
+        .args(["--quiet", "-j", "1"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("cannot start mdca");
+    let started = Instant::now();
+    while entries(tmp.path()).is_empty() && started.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    big.kill().unwrap();
+    big.wait().unwrap();
+    let left = entries(tmp.path());
+    let stale = match &left[..] {
+        [one] if one.starts_with(".k.h5.partial-") => one.clone(),
+        _ => panic!("not one temporary file after the kill: {left:?}"),
+    };
+    // ".k.h5.partial-<host>-<pid>": files of the same host for a live process, of another
+    // host, and of another output stay.
+    let of_host = stale
+        .trim_end_matches(|c: char| c.is_ascii_digit())
+        .to_string();
+    let mut alive = Command::new("sleep").arg("30").spawn().unwrap();
+    let kept = [
+        format!("{of_host}{}", alive.id()),
+        ".k.h5.partial-elsewhere-1".to_string(),
+        format!(".other.h5{}", &of_host[".k.h5".len()..]) + &big.id().to_string(),
+    ];
+    for k in &kept {
+        fs::write(tmp.path().join(k), b"").unwrap();
+    }
+    // A file of an ended process that a process holds a lock on (as HDF5 locks the files
+    // it writes) stays too: a writer in another PID namespace of this host.
+    let mut ended = Command::new("true").spawn().unwrap();
+    ended.wait().unwrap();
+    let locked_name = format!("{of_host}{}", ended.id());
+    let locked = fs::File::create(tmp.path().join(&locked_name)).unwrap();
+    locked.lock().unwrap();
+    let o = run(quick_run(&out).args(["--set", "time.end=\"1 us\""]));
+    drop(locked);
+    alive.kill().unwrap();
+    alive.wait().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let said = text(&o.stderr);
+    assert!(
+        said.contains(&format!("removed {}", tmp.path().join(&stale).display())),
+        "{said}"
+    );
+    let after = entries(tmp.path());
+    assert!(!after.contains(&stale), "{after:?}");
+    for k in kept.iter().chain([&locked_name]) {
+        assert!(after.contains(k), "{k} was removed: {after:?}");
+    }
+    assert!(after.contains(&"k.h5".to_string()), "{after:?}");
+}

@@ -7,7 +7,9 @@
 //! atomically, and only if it is a regular file mdca wrote. A run that fails before its
 //! first frame leaves the folder as it was. A small reserve of disk space, held by an
 //! unlinked file, is given back when the disk fills up so that the writer can still record
-//! the status and close a readable file.
+//! the status and close a readable file. The temporary name carries the host and process,
+//! so that a later run on the same output removes what a run killed before its first frame
+//! left, once that process is gone (`remove_stale_partials`).
 
 use std::ffi::OsString;
 use std::fs::{self, File};
@@ -74,6 +76,77 @@ fn sibling(path: &Path, suffix: &str) -> PathBuf {
     name.push(path.file_name().unwrap_or_default());
     name.push(format!(".{suffix}"));
     folder_of(path).join(name)
+}
+
+/// The temporary name's suffix for process `pid` of this host: "partial-<host>-<pid>".
+fn partial_suffix(pid: u32) -> String {
+    format!("{}{pid}", partial_of_host())
+}
+
+/// "partial-<host>-": the start of the suffixes of this host's processes.
+fn partial_of_host() -> String {
+    format!("partial-{}-", host_tag())
+}
+
+/// The host name with every character but letters, digits, `.` and `_` as `_`.
+fn host_tag() -> String {
+    crate::provenance::host_name()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// Remove the temporary files of `path` that runs on this host left when they were killed
+/// before their first frame (SIGKILL, a node's out-of-memory killer): regular files named
+/// for a process of this host that no longer runs, which no process holds a lock on (HDF5
+/// locks the files it has open; this guards against another PID namespace). Nothing is
+/// removed where /proc cannot tell which processes run. Returns the removed files.
+pub fn remove_stale_partials(path: &Path) -> Vec<PathBuf> {
+    let proc = Path::new("/proc");
+    if !proc.join("self").exists() {
+        return Vec::new();
+    }
+    let mut prefix = OsString::from(".");
+    prefix.push(path.file_name().unwrap_or_default());
+    let Some(prefix) = prefix
+        .to_str()
+        .map(|p| format!("{p}.{}", partial_of_host()))
+    else {
+        return Vec::new();
+    };
+    let Ok(entries) = fs::read_dir(folder_of(path)) else {
+        return Vec::new();
+    };
+    let mut removed = Vec::new();
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(pid) = name
+            .to_str()
+            .and_then(|n| n.strip_prefix(prefix.as_str()))
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        let file = entry.path();
+        let regular = file
+            .symlink_metadata()
+            .is_ok_and(|m| m.file_type().is_file());
+        if !regular || pid == std::process::id() || proc.join(pid.to_string()).exists() {
+            continue;
+        }
+        let unlocked = File::open(&file).is_ok_and(|f| f.try_lock().is_ok());
+        if unlocked && fs::remove_file(&file).is_ok() {
+            removed.push(file);
+        }
+    }
+    removed.sort();
+    removed
 }
 
 /// Whether `--force` may replace this regular file: an empty file, or an HDF5 file whose
@@ -199,7 +272,7 @@ impl Target {
             }
         }
         check_final(path, force)?;
-        let temp = sibling(path, &format!("partial-{}", std::process::id()));
+        let temp = sibling(path, &partial_suffix(std::process::id()));
         let created = File::options().write(true).create_new(true).open(&temp);
         if let Err(e) = created {
             let m = format!("cannot create a file in `{}`: {e}", folder.display());
