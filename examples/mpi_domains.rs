@@ -39,6 +39,11 @@ fn main() {
     let sub = &subs[rank];
     let mut local = domain::local_simulation(&global, sub, domain::mpi::MpiHalo::halo(sub))
         .expect("local system");
+    // The set-up's exchange waited for the other ranks' builds: not part of the steps.
+    let waited_before = match &local.sys.halo {
+        Halo::Mpi(halo) => halo.traffic().2,
+        _ => unreachable!(),
+    };
     world.barrier();
     let t0 = Instant::now();
     for _ in 0..steps {
@@ -59,6 +64,7 @@ fn main() {
         unreachable!()
     };
     let (bytes, exchanges, wait) = halo.traffic();
+    let wait = wait - waited_before;
     let mut total_bytes = 0u64;
     world.all_reduce_into(&bytes, &mut total_bytes, SystemOperation::sum());
     let mut max_wait = 0.0f64;

@@ -519,6 +519,9 @@ pub struct Decomposed {
     grid: [usize; 3],
     /// Halo automata of this rank that the exchange fills.
     received: usize,
+    /// Seconds this rank waited in the set-up's halo exchanges (for the other ranks to
+    /// finish building their parts), left out of the share of the steps in messages.
+    setup_wait: f64,
     /// Every rank writes the output file (`output::h5md::collective`).
     collective_output: bool,
     /// Rank 0: a gather happened at this step, after which the others serve the output.
@@ -784,7 +787,12 @@ impl Decomposed {
     ) -> Self {
         local.record_work_terms = true;
         let ranks = lists.len();
+        let setup_wait = match &local.sys.halo {
+            Halo::Mpi(halo) => halo.traffic().2,
+            _ => 0.0,
+        };
         Decomposed {
+            setup_wait,
             term_owner: Vec::new(),
             terms: Vec::new(),
             next: vec![0; ranks],
@@ -989,7 +997,7 @@ impl Decomposed {
         let (bytes, _, wait) = halo.traffic();
         let steps = self.local.step.max(1);
         let step_seconds = self.local.counters.total().as_secs_f64().max(1e-12);
-        let share = wait / step_seconds;
+        let share = (wait - self.setup_wait) / step_seconds;
         let mut all_bytes = 0u64;
         let mut max_share = 0.0f64;
         let sum = mpi::collective::SystemOperation::sum();
