@@ -53,8 +53,14 @@ fn main() {
         StepKernels::update_bonds_and_forces(&mut s.sys, dt)
     });
     time("whole step", &mut |s| s.step().unwrap());
+    time("bond energy", &mut |s| {
+        std::hint::black_box(StepKernels::bond_energy(&s.sys));
+    });
     time("energies", &mut |s| {
         std::hint::black_box(s.energies());
+    });
+    time("frame sums", &mut |s| {
+        std::hint::black_box(s.frame_sums(None));
     });
     let settings = mdca::output::OutputSettings {
         file: "unused.h5".into(),

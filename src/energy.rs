@@ -17,6 +17,7 @@
 
 use crate::boundary::Constraints;
 use crate::damping::HalfKick;
+use crate::exact_sum::ExactSum;
 use crate::system::System;
 use glam::DVec3;
 use std::collections::BTreeMap;
@@ -83,9 +84,15 @@ impl Ledger {
     /// B = (Δt²/8)(Σ w|F|²/m + Σ w|M|²/J) over the free components of the current force
     /// and moment (the moment only for modes with an own rotation). One pass, at frames.
     pub fn shadow_correction(&self, sys: &System, dt: f64) -> f64 {
+        0.125 * dt * dt * self.shadow_sum(sys, None).value()
+    }
+
+    /// The sum of `shadow_correction` before its factor Δt²/8, exact, over the automata
+    /// that `owned` marks (all without it).
+    pub fn shadow_sum(&self, sys: &System, owned: Option<&[bool]>) -> ExactSum {
         let own = sys.rotation.mode.has_own_dof();
         let (f, m, im, ij) = (&sys.force, &sys.moment, &sys.inv_mass, &sys.inv_inertia);
-        let sum = crate::observables::deterministic_sum(sys.n_real, |i| {
+        let mut sum = crate::observables::exact_over(sys.n_real, owned, |i| {
             let t = f.get(i).length_squared() * im[i];
             if own {
                 t + m.get(i).length_squared() * ij[i]
@@ -93,20 +100,18 @@ impl Ledger {
                 t
             }
         });
-        let correction: f64 = self
-            .special
-            .iter()
-            .map(|&(i, wt, wr)| {
-                let i = i as usize;
+        for &(i, wt, wr) in &self.special {
+            let i = i as usize;
+            if owned.is_none_or(|o| o[i]) {
                 let t = wt.dot(f.get(i) * f.get(i)) * im[i];
-                if own {
+                sum.add(if own {
                     t + wr.dot(m.get(i) * m.get(i)) * ij[i]
                 } else {
                     t
-                }
-            })
-            .sum();
-        0.125 * dt * dt * (sum + correction)
+                });
+            }
+        }
+        sum
     }
 
     /// Book `scale` times the power w (F_v·v + M_v·ω) of the pair-viscous forces and moments

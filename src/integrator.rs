@@ -16,9 +16,10 @@ use crate::boundary::{self, Constraints};
 use crate::counters::{Counters, Stage};
 use crate::damping::HalfKick;
 use crate::energy::{Books, Ledger};
+use crate::exact_sum::ExactSum;
 use crate::interaction::StepKernels;
 use crate::loading::ForceLoad;
-use crate::observables::{self, Energies};
+use crate::observables::{self, Energies, FrameSums};
 use crate::soa::{self, Pieces};
 use crate::system::System;
 use glam::DVec3;
@@ -317,7 +318,7 @@ impl Simulation {
     /// and the largest bond strain (`energy`; one pass over the automata and one over the
     /// bonds).
     pub fn books(&self) -> Books {
-        self.books_with(observables::energies_and_peak_strain(&self.sys).1)
+        self.books_of(&self.frame_sums(None))
     }
 
     /// Everything a step reads from the steps before it, by name: the per-automaton and
@@ -366,22 +367,35 @@ impl Simulation {
     }
 
     /// Work done against the damping forces: the energy they took out (symmetry-weighted;
-    /// 0 without damping). The sum of the per-automaton books in global order, in fixed
-    /// chunks: the same for any number of threads or ranks.
+    /// 0 without damping). The exact sum of the per-automaton books: the same for any
+    /// number of threads or ranks.
     pub fn dissipated_work(&self) -> f64 {
-        let d = &self.sys.dissipated;
-        crate::observables::deterministic_sum(d.len(), |i| d[i])
+        self.dissipated_sum(None).value()
     }
 
-    /// `books` with the largest bond strain already measured (by
-    /// `observables::energies_and_peak_strain` of the current state, which a frame needs
-    /// anyway).
-    pub fn books_with(&self, max_bond_strain: f64) -> Books {
+    fn dissipated_sum(&self, owned: Option<&[bool]>) -> ExactSum {
+        let d = &self.sys.dissipated;
+        crate::observables::exact_over(d.len(), owned, |i| d[i])
+    }
+
+    /// The exact sums of a frame (energies, dissipated work, shadow correction, largest bond
+    /// strain) over the automata that `owned` marks and the bonds of their first ends (all
+    /// without it): a rank's parts, merged, give the bits of one process.
+    pub fn frame_sums(&self, owned: Option<&[bool]>) -> FrameSums {
+        FrameSums {
+            dissipated: self.dissipated_sum(owned),
+            shadow: self.ledger.shadow_sum(&self.sys, owned),
+            ..observables::energy_sums(&self.sys, owned)
+        }
+    }
+
+    /// `books` from the sums of a frame (`frame_sums`, of this model or merged from ranks).
+    pub fn books_of(&self, sums: &FrameSums) -> Books {
         Books {
             external_work: self.external_work,
-            dissipated_work: self.dissipated_work(),
-            shadow_correction: self.ledger.shadow_correction(&self.sys, self.dt),
-            max_bond_strain,
+            dissipated_work: sums.dissipated.value(),
+            shadow_correction: 0.125 * self.dt * self.dt * sums.shadow.value(),
+            max_bond_strain: sums.peak_strain,
         }
     }
 

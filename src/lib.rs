@@ -11,6 +11,7 @@ pub mod counters;
 pub mod damping;
 pub mod domain;
 pub mod energy;
+pub mod exact_sum;
 pub mod integrator;
 pub mod interaction;
 pub mod lattice;

@@ -1,6 +1,7 @@
 //! Observables computed from the state: energies, momenta, automaton stress tensors.
 //! Sums use fixed-size chunks combined in order, so they do not depend on the thread count.
 
+use crate::exact_sum::ExactSum;
 use crate::interaction::mca_elastic::{ElasticParams, bond_energy, bond_force};
 use crate::material::Plane;
 use crate::system::System;
@@ -40,11 +41,81 @@ impl Energies {
     }
 }
 
-fn weight_correction(weights: &[(u32, f64)], f: impl Fn(usize) -> f64) -> f64 {
-    weights
-        .iter()
-        .map(|&(k, w)| (w - 1.0) * f(k as usize))
-        .sum()
+/// The sums of a frame over a model's automata and bonds, or over a rank's part (its owned
+/// automata, and the bonds whose first end it owns), exact (`ExactSum`): the parts of any
+/// split, merged, give the bits of one process.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FrameSums {
+    pub kinetic: ExactSum,
+    pub rotational: ExactSum,
+    pub elastic: ExactSum,
+    /// The per-automaton books of dissipated work (`System::dissipated`).
+    pub dissipated: ExactSum,
+    /// Σ w|F|²/m + w|M|²/J over the free components (`Ledger::shadow_sum`).
+    pub shadow: ExactSum,
+    /// The largest bond strain amplitude, max_b √(U_b/(G S r0)) (a max of correctly
+    /// rounded square roots is the root of the max: it merges exactly too).
+    pub peak_strain: f64,
+}
+
+impl FrameSums {
+    pub fn merge(&mut self, other: &FrameSums) {
+        self.kinetic.merge(&other.kinetic);
+        self.rotational.merge(&other.rotational);
+        self.elastic.merge(&other.elastic);
+        self.dissipated.merge(&other.dissipated);
+        self.shadow.merge(&other.shadow);
+        self.peak_strain = self.peak_strain.max(other.peak_strain);
+    }
+
+    pub fn energies(&self) -> Energies {
+        Energies {
+            kinetic: self.kinetic.value(),
+            rotational: self.rotational.value(),
+            elastic: self.elastic.value(),
+        }
+    }
+}
+
+/// The exact sum of f(i) over the automata 0..n that `owned` marks (all without it).
+pub fn exact_over(n: usize, owned: Option<&[bool]>, f: impl Fn(usize) -> f64 + Sync) -> ExactSum {
+    (0..n.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            // The terms first, then their exact sum (zero, which adds nothing, for the
+            // automata of other ranks): the two loops run faster apart.
+            let range = c * CHUNK..((c + 1) * CHUNK).min(n);
+            let terms: Vec<f64> = range
+                .map(|i| {
+                    if owned.is_none_or(|o| o[i]) {
+                        f(i)
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let mut s = ExactSum::new();
+            s.add_all(&terms);
+            s
+        })
+        .reduce(ExactSum::new, |mut a, b| {
+            a.merge(&b);
+            a
+        })
+}
+
+/// Add (w − 1) f(k) for the weighted automata or bonds that `keep` selects.
+fn add_weight_corrections(
+    sum: &mut ExactSum,
+    weights: &[(u32, f64)],
+    keep: impl Fn(usize) -> bool,
+    f: impl Fn(usize) -> f64,
+) {
+    for &(k, w) in weights {
+        if keep(k as usize) {
+            sum.add((w - 1.0) * f(k as usize));
+        }
+    }
 }
 
 pub fn energies(sys: &System) -> Energies {
@@ -54,52 +125,45 @@ pub fn energies(sys: &System) -> Energies {
 /// `energies`, and the largest strain amplitude of a bond from the same pass over the bonds
 /// (`StepKernels::bond_energy_and_peak`).
 pub fn energies_and_peak_strain(sys: &System) -> (Energies, f64) {
+    let s = energy_sums(sys, None);
+    (s.energies(), s.peak_strain)
+}
+
+/// The energies and the largest bond strain of the automata that `owned` marks and of the
+/// bonds of their first ends (all without it), as exact sums; `dissipated` and `shadow` are
+/// left empty (`Simulation::frame_sums` adds them).
+pub fn energy_sums(sys: &System, owned: Option<&[bool]>) -> FrameSums {
     let p = ElasticParams::of(sys);
     let own = sys.rotation.mode.has_own_dof();
     let kin = |i: usize| 0.5 * sys.vel.get(i).length_squared() / sys.inv_mass[i];
-    let rot = |i: usize| {
-        if own {
-            0.5 * sys.omega.get(i).length_squared() / sys.inv_inertia[i]
-        } else {
-            0.0
-        }
-    };
+    let rot = |i: usize| 0.5 * sys.omega.get(i).length_squared() / sys.inv_inertia[i];
     let lambda = p.lambda;
     let vol = |i: usize| 0.5 * lambda * sys.eps_v[i] * sys.eps_v[i] / sys.inv_volume[i];
     let n = sys.n_real;
-    // The sums over all automata in chunks of plain slices (the closures above serve the
-    // sparse symmetry-weight corrections).
-    let square_sum = |a: &crate::soa::Soa3, w: &[f64]| {
-        let (x, y, z, w) = (&a.x[..n], &a.y[..n], &a.z[..n], &w[..n]);
-        let parts: Vec<f64> = (0..n.div_ceil(CHUNK))
-            .into_par_iter()
-            .map(|c| {
-                let r = c * CHUNK..((c + 1) * CHUNK).min(n);
-                let mut s = 0.0;
-                for i in r {
-                    s += 0.5 * (x[i] * x[i] + y[i] * y[i] + z[i] * z[i]) / w[i];
-                }
-                s
-            })
-            .collect();
-        parts.iter().sum::<f64>()
-    };
-    let bond = |b: usize| bond_energy_of(sys, &p, b);
+    let keep = |i: usize| owned.is_none_or(|o| o[i]);
+    let ends = sys.ends();
+    let keep_bond = |b: usize| keep(ends[b][0] as usize);
     let aw = &sys.automaton_weights;
-    let (bond_energy, peak) = crate::interaction::StepKernels::bond_energy_and_peak(sys);
-    let e = Energies {
-        kinetic: square_sum(&sys.vel, &sys.inv_mass) + weight_correction(aw, kin),
-        rotational: if own {
-            square_sum(&sys.omega, &sys.inv_inertia) + weight_correction(aw, rot)
-        } else {
-            0.0
-        },
-        elastic: deterministic_sum(n, vol)
-            + weight_correction(aw, vol)
-            + bond_energy
-            + weight_correction(&sys.bond_weights, bond),
-    };
-    (e, peak)
+    let mut kinetic = exact_over(n, owned, kin);
+    add_weight_corrections(&mut kinetic, aw, keep, kin);
+    let mut rotational = ExactSum::new();
+    if own {
+        rotational = exact_over(n, owned, rot);
+        add_weight_corrections(&mut rotational, aw, keep, rot);
+    }
+    let (mut elastic, peak) = crate::interaction::StepKernels::bond_energy_and_peak(sys, owned);
+    elastic.merge(&exact_over(n, owned, vol));
+    add_weight_corrections(&mut elastic, aw, keep, vol);
+    add_weight_corrections(&mut elastic, &sys.bond_weights, keep_bond, |b| {
+        bond_energy_of(sys, &p, b)
+    });
+    FrameSums {
+        kinetic,
+        rotational,
+        elastic,
+        peak_strain: peak,
+        ..FrameSums::default()
+    }
 }
 
 /// Elastic energy of bond b (unweighted): normal, shear and relative-rotation parts, and in

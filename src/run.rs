@@ -3,12 +3,14 @@
 use crate::counters::{Counters, Stage};
 use crate::energy::Balance;
 use crate::integrator::{Instability, Simulation};
+use crate::observables::FrameSums;
 use crate::output::h5md::{H5mdWriter, OutputError};
 use crate::output::target::Target;
 use crate::output::{self};
 use crate::probes::Sampling;
 use crate::report;
 use crate::scenario::{Built, ScenarioText, Setup};
+use crate::system::System;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
@@ -118,8 +120,22 @@ pub trait Engine {
     fn stop_requested(&mut self, local: bool) -> bool;
     /// Before series are sampled at the current step: the state of their automata.
     fn before_samples(&mut self, sim: &mut Simulation);
-    /// Before a frame and at the end: the whole state.
+    /// Before a frame: the whole state, unless every rank writes its own rows.
     fn before_frame(&mut self, sim: &mut Simulation);
+    /// At the end: the whole state.
+    fn before_end(&mut self, sim: &mut Simulation) {
+        self.before_frame(sim)
+    }
+    /// The sums of a frame (energies and books): of `sim`, or merged from the ranks' parts
+    /// when the state is not gathered for frames.
+    fn frame_sums(&mut self, sim: &Simulation) -> FrameSums {
+        sim.frame_sums(None)
+    }
+    /// Rank 0 of a run whose every rank writes its own frame rows: its system and the slots
+    /// of those rows (`H5mdWriter::frame_rows`), which it captures its frame from.
+    fn own_rows(&self) -> Option<(&System, &[u32])> {
+        None
+    }
     /// Whether checkpoints can be written.
     fn checkpoints(&self) -> bool;
     /// Whether a checkpoint is written after this step: `scheduled` (its step is on the
@@ -243,23 +259,29 @@ pub fn execute(
         sampling.drain(only_full, |b| writer.write_block(b))
     };
     let mut output_time = Duration::ZERO;
+    // `sums` from one pass over the automata and one over the bonds; `own`: the system and
+    // slots that rank 0 of a collectively written file takes its rows from.
     let write_frame = |sim: &crate::integrator::Simulation,
+                       sums: FrameSums,
+                       own: Option<(&System, &[u32])>,
                        writer: &mut H5mdWriter,
                        balance: &mut Balance|
      -> Result<(), OutputError> {
         let spare = writer.recycled_frame();
-        // One pass over the bonds gives the elastic energy and the largest bond strain.
-        let (energies, peak_strain) = crate::observables::energies_and_peak_strain(&sim.sys);
-        let books = sim.books_with(peak_strain);
+        let (energies, books) = (sums.energies(), sim.books_of(&sums));
+        let (sys, rows) = match own {
+            Some((sys, slots)) => (sys, Some(slots)),
+            None => (&sim.sys, writer.frame_rows()),
+        };
         let f = output::capture_into(
-            &sim.sys,
+            sys,
             &setup.output,
             sim.step,
             sim.time,
             &books,
             &energies,
             spare,
-            writer.frame_rows(),
+            rows,
         );
         balance.record(sim.step, f.observables[3], &books);
         writer.write(f)
@@ -302,7 +324,9 @@ pub fn execute(
         let t0 = Instant::now();
         sampling.sample(sim);
         flush_samples(&mut sampling, &mut writer, false)?;
-        write_frame(sim, &mut writer, &mut balance)?;
+        // The model at its start: every rank holds its values.
+        let sums = sim.frame_sums(None);
+        write_frame(sim, sums, None, &mut writer, &mut balance)?;
         frames += 1;
         output_time += t0.elapsed();
     }
@@ -344,7 +368,8 @@ pub fn execute(
             if !sim.step.is_multiple_of(every) {
                 balance_on_grid = Some(balance.clone());
             }
-            write_frame(sim, &mut writer, &mut balance)?;
+            let sums = engine.frame_sums(sim);
+            write_frame(sim, sums, engine.own_rows(), &mut writer, &mut balance)?;
             frames += 1;
             output_time += t0.elapsed();
         }
@@ -378,7 +403,7 @@ pub fn execute(
     }
     progress.finish();
     let t0 = Instant::now();
-    engine.before_frame(sim);
+    engine.before_end(sim);
     // A stop by a signal always leaves a checkpoint; a completed run leaves one when
     // checkpoints were asked for (a resume with a later end time extends it).
     let final_checkpoint = match outcome {
@@ -421,8 +446,8 @@ pub fn execute(
     // The balance at the last step (an interrupted run may end between frames); an unstable
     // state is not worth it: its last frame stands.
     if balance.step != sim.step && !matches!(outcome, Outcome::Unstable(_)) {
-        let (energies, peak_strain) = crate::observables::energies_and_peak_strain(&sim.sys);
-        balance.record(sim.step, energies.total(), &sim.books_with(peak_strain));
+        let sums = sim.frame_sums(None);
+        balance.record(sim.step, sums.energies().total(), &sim.books_of(&sums));
     }
     // Whatever was sampled after the last frame (an interrupted or unstable run).
     flush_samples(&mut sampling, &mut writer, false)?;

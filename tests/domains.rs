@@ -9,6 +9,7 @@ use common::*;
 use mdca::domain::{self, LocalPart, Partition, Subdomain, ThreadHalo, ThreadHub};
 use mdca::integrator::Simulation;
 use mdca::lattice::{FaceTopology, Packing};
+use mdca::observables::FrameSums;
 use mdca::rotation::RotationMode;
 use mdca::scenario::ScenarioText;
 
@@ -73,6 +74,37 @@ fn same_on_partition(mut global: Simulation, parts: &Partition, steps: usize, wh
             &format!("{what}, rank {} of {ranks}", sub.rank),
         );
     }
+    same_frame_sums(&global, &locals, &subs, what);
+}
+
+/// The sums of a frame over each rank's own automata and bonds, merged, are those of one
+/// process bit for bit: a frame's energies and books need no gather of the state.
+fn same_frame_sums(global: &Simulation, locals: &[Simulation], subs: &[Subdomain], what: &str) {
+    let mut merged = FrameSums::default();
+    for (sub, local) in subs.iter().zip(locals) {
+        merged.merge(&local.frame_sums(Some(&sub.owned_mask)));
+    }
+    let whole = global.frame_sums(None);
+    let values = |s: &FrameSums| {
+        [
+            s.kinetic.value(),
+            s.rotational.value(),
+            s.elastic.value(),
+            s.dissipated.value(),
+            s.shadow.value(),
+            s.peak_strain,
+        ]
+    };
+    let (merged, whole) = (values(&merged), values(&whole));
+    assert!(
+        whole[0] > 0.0 && whole[2] > 0.0 && whole[4] > 0.0 && whole[5] > 0.0,
+        "{what}: {whole:?}"
+    );
+    assert_eq!(
+        merged.map(f64::to_bits),
+        whole.map(f64::to_bits),
+        "{what}: frame sums {merged:?} against {whole:?}"
+    );
 }
 
 /// The parts of every rank as bytes, and each byte string read back as rank 0 wrote it.

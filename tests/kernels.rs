@@ -141,8 +141,18 @@ fn the_vectorised_bond_energy_is_the_sum_of_the_bond_energies() {
                 .enumerate()
                 .map(|(b, u)| (u / (q.shear_modulus * sys.area[b] * sys.r0[b])).sqrt())
                 .fold(0.0, f64::max);
-            let (energy, fast_peak) = StepKernels::bond_energy_and_peak(&sys);
-            assert_eq!(energy.to_bits(), fast.to_bits());
+            let (energy, fast_peak) = StepKernels::bond_energy_and_peak(&sys, None);
+            assert_eq!(energy.value().to_bits(), fast.to_bits());
+            // The bonds of two disjoint sets of first ends, merged: the same bits, as the
+            // parts of ranks give one process's sum.
+            let even: Vec<bool> = (0..sys.n_real).map(|i| i % 3 == 0).collect();
+            let odd: Vec<bool> = even.iter().map(|e| !e).collect();
+            let (mut merged, peak_even) = StepKernels::bond_energy_and_peak(&sys, Some(&even));
+            let (rest, peak_odd) = StepKernels::bond_energy_and_peak(&sys, Some(&odd));
+            assert!(rest.value() > 0.0 && rest.value() < fast);
+            merged.merge(&rest);
+            assert_eq!(merged.value().to_bits(), fast.to_bits(), "{p:?} {m:?}");
+            assert_eq!(peak_even.max(peak_odd).to_bits(), fast_peak.to_bits());
             assert!(
                 peak > 0.0 && (fast_peak - peak).abs() < 1e-12 * peak,
                 "{p:?} {m:?}: peak strain {fast_peak:e} against {peak:e}"

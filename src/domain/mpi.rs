@@ -4,6 +4,7 @@
 
 use super::{Halo, Partition, Subdomain};
 use crate::integrator::Simulation;
+use crate::observables::FrameSums;
 use crate::system::System;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
@@ -526,6 +527,11 @@ pub struct Decomposed {
     collective_output: bool,
     /// Rank 0: a gather happened at this step, after which the others serve the output.
     session: bool,
+    /// The local real automata this rank owns (its part of a frame's sums).
+    owned_mask: Vec<bool>,
+    /// Rank 0: bytes of state that the other ranks sent it (gathers; the frames' sums
+    /// apart).
+    gathered_bytes: u64,
     /// When the samplers sample, and what the other ranks open of their series.
     plan: SamplePlan,
 }
@@ -791,7 +797,13 @@ impl Decomposed {
             Halo::Mpi(halo) => halo.traffic().2,
             _ => 0.0,
         };
+        let mut owned_mask = vec![false; local.sys.n_real];
+        for &l in &lists[sub.rank].reals.0 {
+            owned_mask[l as usize] = true;
+        }
         Decomposed {
+            owned_mask,
+            gathered_bytes: 0,
             setup_wait,
             term_owner: Vec::new(),
             terms: Vec::new(),
@@ -867,6 +879,19 @@ impl Decomposed {
             .send(&self.buffer[..]);
     }
 
+    /// Send this rank's part of a frame's sums to rank 0 (ranks other than 0).
+    fn send_frame_sums(&self) {
+        let sums = self.local.frame_sums(Some(&self.owned_mask));
+        let world = SimpleCommunicator::world();
+        if let Err(m) = send_value(&world.process_at_rank(0), &sums) {
+            eprintln!(
+                "error: rank {}: cannot send the sums of a frame: {m}",
+                self.rank
+            );
+            abort(1);
+        }
+    }
+
     fn send_terms(&self) {
         SimpleCommunicator::world()
             .process_at_rank(0)
@@ -884,6 +909,7 @@ impl Decomposed {
             world
                 .process_at_rank(r as i32)
                 .receive_into(&mut self.buffer[..]);
+            self.gathered_bytes += 8 * len as u64;
             unpack_gather(global, &self.lists[r], what, &self.buffer);
         }
         global.counters = self.local.counters.clone();
@@ -956,7 +982,12 @@ impl Decomposed {
                 gathered = true;
             }
             if step.is_multiple_of(frame_every) || step == steps {
-                self.send(Gather::Full);
+                // A file that every rank writes needs only the frame's sums at rank 0.
+                if self.collective_output {
+                    self.send_frame_sums();
+                } else {
+                    self.send(Gather::Full);
+                }
                 if let Some(o) = &mut output {
                     o.capture_frame(&self.local.sys);
                 }
@@ -1011,13 +1042,14 @@ impl Decomposed {
             format!(
                 "decomposition: {} ranks ({}), {} halo automata on rank 0 ({} exchanged), \
                  halo {:.1} kB per step over all ranks, at most {:.1} % of a rank's step time \
-                 in the halo messages",
+                 in the halo messages, {:.1} MB of state gathered to rank 0",
                 self.lists.len(),
                 super::partition::layout(self.grid),
                 self.local.sys.n_real - self.lists[0].reals.0.len(),
                 self.received,
                 all_bytes as f64 / steps as f64 / 1e3,
-                100.0 * max_share
+                100.0 * max_share,
+                self.gathered_bytes as f64 / 1e6
             )
         })
     }
@@ -1059,8 +1091,39 @@ impl crate::run::Engine for Decomposed {
     }
 
     fn before_frame(&mut self, sim: &mut Simulation) {
+        // Every rank writes its own rows of a collectively written file: the state stays.
+        if !self.collective_output {
+            self.gather(sim, Gather::Full);
+        }
+        self.session = self.collective_output;
+    }
+
+    fn before_end(&mut self, sim: &mut Simulation) {
         self.gather(sim, Gather::Full);
         self.session = self.collective_output;
+    }
+
+    fn frame_sums(&mut self, sim: &Simulation) -> FrameSums {
+        if !self.collective_output {
+            return sim.frame_sums(None);
+        }
+        // Exact sums: merged in any order, the one-process bits.
+        let mut sums = self.local.frame_sums(Some(&self.owned_mask));
+        let world = SimpleCommunicator::world();
+        for r in 1..self.lists.len() {
+            let part: FrameSums =
+                receive_value(&world.process_at_rank(r as i32)).unwrap_or_else(|m| {
+                    eprintln!("error: the sums of a frame from rank {r}: {m}");
+                    abort(1)
+                });
+            sums.merge(&part);
+        }
+        sums
+    }
+
+    fn own_rows(&self) -> Option<(&System, &[u32])> {
+        self.collective_output
+            .then(|| (&self.local.sys, &self.lists[0].reals.0[..]))
     }
 
     fn checkpoints(&self) -> bool {

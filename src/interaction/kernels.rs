@@ -18,6 +18,7 @@
 //! consecutive automata (the bulk of a regular packing) load them as contiguous vectors.
 
 use super::mca_elastic::ElasticParams;
+use crate::exact_sum::ExactSum;
 use crate::rotation::RotationMode;
 use crate::simd::{LANES, Lane, Portable, Vec3s};
 use crate::soa::Soa3;
@@ -964,27 +965,43 @@ struct EnergyInputs<'a> {
     couple_excess: f64,
 }
 
-/// Elastic energy of the bonds of one range, summed lane-wise, and the largest U/(G S r0)
-/// of a bond (see `bond_energy_and_peak`).
-fn energy_task<const MODE: u8>(inp: &EnergyInputs, bonds: Range<usize>) -> (f64, f64) {
+/// Elastic energy of the bonds of one range into `energy` (a slot per bond), and the
+/// largest U/(G S r0) of a bond (see `bond_energy_and_peak`); with `owned`, only of the bonds
+/// whose first end it marks (the others' slots are zero).
+fn energy_task<const MODE: u8>(
+    inp: &EnergyInputs,
+    bonds: Range<usize>,
+    owned: Option<&[bool]>,
+    energy: &mut [f64],
+) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if crate::simd::use_avx2() {
         #[target_feature(enable = "avx2")]
-        unsafe fn avx2<const MODE: u8>(inp: &EnergyInputs, bonds: Range<usize>) -> (f64, f64) {
-            energy_body::<MODE, crate::simd::Avx>(inp, bonds)
+        unsafe fn avx2<const MODE: u8>(
+            inp: &EnergyInputs,
+            bonds: Range<usize>,
+            owned: Option<&[bool]>,
+            energy: &mut [f64],
+        ) -> f64 {
+            energy_body::<MODE, crate::simd::Avx>(inp, bonds, owned, energy)
         }
         // SAFETY: the CPU has AVX2 (`use_avx2`).
-        return unsafe { avx2::<MODE>(inp, bonds) };
+        return unsafe { avx2::<MODE>(inp, bonds, owned, energy) };
     }
-    energy_body::<MODE, Portable>(inp, bonds)
+    energy_body::<MODE, Portable>(inp, bonds, owned, energy)
 }
 
 #[inline(always)]
-fn energy_body<const MODE: u8, L: Lane>(inp: &EnergyInputs, bonds: Range<usize>) -> (f64, f64) {
+fn energy_body<const MODE: u8, L: Lane>(
+    inp: &EnergyInputs,
+    bonds: Range<usize>,
+    owned: Option<&[bool]>,
+    energy: &mut [f64],
+) -> f64 {
     let g = &inp.geo;
     let p = &inp.p;
     let own = MODE == MODE_COSSERAT || MODE == MODE_INDEPENDENT;
-    let mut sum = L::splat(0.0);
+    let start = bonds.start;
     let mut peak: f64 = 0.0;
     let mut b = bonds.start;
     while b < bonds.end {
@@ -1010,16 +1027,20 @@ fn energy_body<const MODE: u8, L: Lane>(inp: &EnergyInputs, bonds: Range<usize>)
             let bend = phi - n * t;
             e = e + sr0 * 0.5 * (t * t * p.c_t + bend.dot(bend) * p.c_b);
         }
-        // Lanes past the end repeat the last bond: drop them.
-        let mask = e.to_array();
-        sum = sum + L::from_fn(|l| if l < valid { mask[l] } else { 0.0 });
-        let strain2 = (e / (sr0 * p.shear_modulus)).to_array();
-        for &s in &strain2[..valid] {
-            peak = peak.max(s);
+        // Lanes past the end repeat the last bond, and the bonds of other ranks' automata
+        // are theirs: zero, which adds nothing to the exact sum nor to the max.
+        let keep: [bool; LANES] =
+            std::array::from_fn(|l| l < valid && owned.is_none_or(|o| o[i[l]]));
+        let (lanes, strain2) = (e.to_array(), (e / (sr0 * p.shear_modulus)).to_array());
+        for l in 0..valid {
+            energy[b - start + l] = if keep[l] { lanes[l] } else { 0.0 };
+            if keep[l] {
+                peak = peak.max(strain2[l]);
+            }
         }
         b += LANES;
     }
-    (sum.to_array().iter().sum(), peak)
+    peak
 }
 
 impl StepKernels {
@@ -1272,15 +1293,16 @@ impl StepKernels {
 
 impl StepKernels {
     /// Elastic energy stored in the bonds (normal, shear, relative rotation and the couple
-    /// part's excess compliance in cosserat mode), unweighted: partial sums of fixed bond
-    /// ranges added in order, so the result does not depend on the thread count.
+    /// part's excess compliance in cosserat mode), unweighted and summed exactly, so the
+    /// result does not depend on the thread count.
     pub fn bond_energy(sys: &System) -> f64 {
-        Self::bond_energy_and_peak(sys).0
+        Self::bond_energy_and_peak(sys, None).0.value()
     }
 
-    /// `bond_energy`, and from the same pass the largest strain amplitude of a bond,
-    /// max_b √(U_b / (G S r0)): |ε| of a stretched bond, |τ|/2G of a sheared one.
-    pub fn bond_energy_and_peak(sys: &System) -> (f64, f64) {
+    /// The exact sum of `bond_energy`, and from the same pass the largest strain amplitude
+    /// of a bond, max_b √(U_b / (G S r0)): |ε| of a stretched bond, |τ|/2G of a sheared one.
+    /// With `owned`, of the bonds whose first end it marks (a rank's own bonds).
+    pub fn bond_energy_and_peak(sys: &System, owned: Option<&[bool]>) -> (ExactSum, f64) {
         sys.check_lengths();
         let t = &sys.topology;
         let alpha = sys.rotation.alpha_c;
@@ -1305,14 +1327,28 @@ impl StepKernels {
             },
         };
         let nb = sys.n_bonds();
-        let run = |f: fn(&EnergyInputs, Range<usize>) -> (f64, f64)| -> (f64, f64) {
-            let parts: Vec<(f64, f64)> = (0..nb.div_ceil(ENERGY_CHUNK))
+        type Task = fn(&EnergyInputs, Range<usize>, Option<&[bool]>, &mut [f64]) -> f64;
+        let run = |f: Task| -> (ExactSum, f64) {
+            let (energy, peak) = (0..nb.div_ceil(ENERGY_CHUNK))
                 .into_par_iter()
-                .map(|k| f(&inp, k * ENERGY_CHUNK..((k + 1) * ENERGY_CHUNK).min(nb)))
-                .collect();
-            // In chunk order: the sum does not depend on the thread count (nor does a max).
-            let energy = parts.iter().map(|p| p.0).sum();
-            let peak = parts.iter().map(|p| p.1).fold(0.0, f64::max);
+                .map(|k| {
+                    // The vector pass, then the exact sum of its results: the sum's integer
+                    // work kept out of the vector loop runs faster.
+                    let range = k * ENERGY_CHUNK..((k + 1) * ENERGY_CHUNK).min(nb);
+                    let mut energy = vec![0.0; range.len()];
+                    let peak = f(&inp, range, owned, &mut energy);
+                    let mut sum = ExactSum::new();
+                    sum.add_all(&energy);
+                    (sum, peak)
+                })
+                .reduce(
+                    || (ExactSum::new(), 0.0),
+                    |(mut a, pa), (b, pb)| {
+                        a.merge(&b);
+                        (a, f64::max(pa, pb))
+                    },
+                );
+            // Exact sums and a max: neither depends on the order of the parts.
             (energy, peak.sqrt())
         };
         match mode_code(sys.rotation.mode) {
