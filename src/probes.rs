@@ -893,6 +893,8 @@ pub struct Sampling {
     capacity: Vec<usize>,
     current: Vec<Block>,
     spare: Vec<Vec<Block>>,
+    /// Scratch of `due_mask`.
+    due: Vec<bool>,
 }
 
 impl Sampling {
@@ -910,6 +912,7 @@ impl Sampling {
             .collect();
         let mut sampling = Sampling {
             spare: samplers.iter().map(|_| Vec::new()).collect(),
+            due: vec![false; samplers.len()],
             current: Vec::new(),
             samplers,
             last_step,
@@ -945,6 +948,14 @@ impl Sampling {
     /// Whether a series is due at `step`.
     pub fn due(&self, step: u64) -> bool {
         any_due(&self.samplers, step, self.last_step)
+    }
+
+    /// Which samplers are due at `step`, in their order.
+    pub fn due_mask(&mut self, step: u64) -> &[bool] {
+        for (d, s) in self.due.iter_mut().zip(&self.samplers) {
+            *d = s.due(step, self.last_step);
+        }
+        &self.due
     }
 
     /// Capture every series due at the current step. Returns whether a block is full.

@@ -118,8 +118,9 @@ pub trait Engine {
     /// Whether the run is to stop before the next step (`local`: a signal reached this
     /// process).
     fn stop_requested(&mut self, local: bool) -> bool;
-    /// Before series are sampled at the current step: the state of their automata.
-    fn before_samples(&mut self, sim: &mut Simulation);
+    /// Before series are sampled at the current step: the state of the automata of those
+    /// that `due` marks (in the order of the samplers).
+    fn before_samples(&mut self, sim: &mut Simulation, due: &[bool]);
     /// Before a frame: the whole state, unless every rank writes its own rows.
     fn before_frame(&mut self, sim: &mut Simulation);
     /// At the end: the whole state.
@@ -171,7 +172,7 @@ impl Engine for OneProcess {
     fn stop_requested(&mut self, local: bool) -> bool {
         local
     }
-    fn before_samples(&mut self, _: &mut Simulation) {}
+    fn before_samples(&mut self, _: &mut Simulation, _: &[bool]) {}
     fn before_frame(&mut self, _: &mut Simulation) {}
     fn checkpoints(&self) -> bool {
         true
@@ -354,7 +355,7 @@ pub fn execute(
         if !sampling.is_empty() {
             let t0 = Instant::now();
             let full = sampling.due(sim.step) && {
-                engine.before_samples(sim);
+                engine.before_samples(sim, sampling.due_mask(sim.step));
                 sampling.sample(sim)
             };
             if full || frame {

@@ -199,7 +199,8 @@ struct Lists {
     reals: (Vec<u32>, Vec<u32>),
     ghosts: (Vec<u32>, Vec<u32>),
     bonds: (Vec<u32>, Vec<u32>),
-    samples: (Vec<u32>, Vec<u32>),
+    /// Per sampler, the owned automata it reads.
+    samples: Vec<(Vec<u32>, Vec<u32>)>,
     /// Entries (motion, index in its list) of the prescribed motions of owned automata:
     /// local, global.
     prescribed: (Vec<Entry>, Vec<Entry>),
@@ -208,7 +209,7 @@ struct Lists {
 /// The lists of every rank: owned reals, the ghosts of which it is the lowest current holder, its
 /// owned bonds (first end owned), the owned automata that the samplers read and the entries
 /// of the prescribed motions of owned automata.
-fn lists(sim: &Simulation, subs: &[Subdomain], sampled: &[u32]) -> Vec<Lists> {
+fn lists(sim: &Simulation, subs: &[Subdomain], sampled: &[&[u32]]) -> Vec<Lists> {
     let global = &sim.sys;
     let n = global.n_real;
     let mut holder = vec![usize::MAX; global.ghosts.len()];
@@ -241,11 +242,13 @@ fn lists(sim: &Simulation, subs: &[Subdomain], sampled: &[u32]) -> Vec<Lists> {
                     l.bonds.1.push(g);
                 }
             }
-            for &g in sampled {
-                if s.owns(g) {
-                    l.samples.0.push(local_of(g));
-                    l.samples.1.push(g);
-                }
+            for automata in sampled {
+                let (local, global): (Vec<u32>, Vec<u32>) = automata
+                    .iter()
+                    .filter(|&&g| s.owns(g))
+                    .map(|&g| (local_of(g), g))
+                    .unzip();
+                l.samples.push((local, global));
             }
             for (p, motion) in sim.constraints.prescribed.iter().enumerate() {
                 let owned = motion
@@ -398,7 +401,7 @@ fn unpack(arrays: &mut [&mut [f64]], at: &[u32], data: &[f64], from: &mut usize)
 /// What a gather brings to rank 0.
 #[derive(Clone, Copy, PartialEq)]
 enum Gather {
-    /// The sampled automata.
+    /// The automata of the samplers due (`Decomposed::due`).
     Samples,
     /// Every owned automaton, held ghost and owned bond.
     Full,
@@ -406,10 +409,10 @@ enum Gather {
 
 /// The number of values of a rank's gather (`pack_gather`): every rank holds the same
 /// arrays, so rank 0 counts them in its own system.
-fn gather_len(local: &System, l: &Lists, what: Gather) -> usize {
+fn gather_len(local: &System, l: &Lists, what: Gather, due: &[bool]) -> usize {
     let per_real = automaton_arrays(local, true).len();
     match what {
-        Gather::Samples => per_real * l.samples.0.len(),
+        Gather::Samples => per_real * due_samples(l, due).map(|s| s.0.len()).sum::<usize>(),
         Gather::Full => {
             per_real * l.reals.0.len()
                 + automaton_arrays(local, false).len() * l.ghosts.0.len()
@@ -420,11 +423,28 @@ fn gather_len(local: &System, l: &Lists, what: Gather) -> usize {
 }
 
 /// A rank's values of a gather, packed.
-fn pack_gather(sim: &Simulation, l: &Lists, what: Gather, out: &mut Vec<f64>) {
+/// The lists of the samplers that `due` marks.
+fn due_samples<'a>(
+    l: &'a Lists,
+    due: &'a [bool],
+) -> impl Iterator<Item = &'a (Vec<u32>, Vec<u32>)> {
+    l.samples
+        .iter()
+        .zip(due)
+        .filter(|(_, d)| **d)
+        .map(|(s, _)| s)
+}
+
+fn pack_gather(sim: &Simulation, l: &Lists, what: Gather, due: &[bool], out: &mut Vec<f64>) {
     let local = &sim.sys;
     out.clear();
     match what {
-        Gather::Samples => pack(&automaton_arrays(local, true), &l.samples.0, out),
+        Gather::Samples => {
+            let arrays = automaton_arrays(local, true);
+            for s in due_samples(l, due) {
+                pack(&arrays, &s.0, out);
+            }
+        }
         Gather::Full => {
             pack(&automaton_arrays(local, true), &l.reals.0, out);
             pack(&automaton_arrays(local, false), &l.ghosts.0, out);
@@ -444,7 +464,7 @@ fn pack_gather(sim: &Simulation, l: &Lists, what: Gather, out: &mut Vec<f64>) {
     }
 }
 
-fn unpack_gather(sim: &mut Simulation, l: &Lists, what: Gather, data: &[f64]) {
+fn unpack_gather(sim: &mut Simulation, l: &Lists, what: Gather, due: &[bool], data: &[f64]) {
     if what == Gather::Full {
         let start = data.len() - 9 * l.prescribed.1.len();
         let (prev, vhalf) = sim.prescribed_history_mut();
@@ -453,21 +473,21 @@ fn unpack_gather(sim: &mut Simulation, l: &Lists, what: Gather, data: &[f64]) {
             prev[p as usize][k as usize] = (v3(&c[..3]), v3(&c[3..6]));
             vhalf[p as usize][k as usize] = v3(&c[6..]);
         }
-        unpack_state(&mut sim.sys, l, what, &data[..start]);
+        unpack_state(&mut sim.sys, l, what, due, &data[..start]);
     } else {
-        unpack_state(&mut sim.sys, l, what, data);
+        unpack_state(&mut sim.sys, l, what, due, data);
     }
 }
 
-fn unpack_state(global: &mut System, l: &Lists, what: Gather, data: &[f64]) {
+fn unpack_state(global: &mut System, l: &Lists, what: Gather, due: &[bool], data: &[f64]) {
     let mut at = 0;
     match what {
-        Gather::Samples => unpack(
-            &mut automaton_arrays_mut(global, true),
-            &l.samples.1,
-            data,
-            &mut at,
-        ),
+        Gather::Samples => {
+            let mut arrays = automaton_arrays_mut(global, true);
+            for s in due_samples(l, due) {
+                unpack(&mut arrays, &s.1, data, &mut at);
+            }
+        }
         Gather::Full => {
             unpack(
                 &mut automaton_arrays_mut(global, true),
@@ -532,6 +552,8 @@ pub struct Decomposed {
     /// Rank 0: bytes of state that the other ranks sent it (gathers; the frames' sums
     /// apart).
     gathered_bytes: u64,
+    /// The samplers due at this step: their automata go to rank 0.
+    due: Vec<bool>,
     /// When the samplers sample, and what the other ranks open of their series.
     plan: SamplePlan,
 }
@@ -708,12 +730,7 @@ impl Decomposed {
             ));
         }
         let subs = super::split(&global.sys, parts);
-        let mut sampled: Vec<u32> = samplers
-            .iter()
-            .flat_map(|s| s.automata().iter().copied())
-            .collect();
-        sampled.sort_unstable();
-        sampled.dedup();
+        let sampled: Vec<&[u32]> = samplers.iter().map(|s| s.automata()).collect();
         let lists = lists(global, &subs, &sampled);
         let plan = SamplePlan {
             every: samplers.iter().map(|s| s.every).collect(),
@@ -804,6 +821,7 @@ impl Decomposed {
         Decomposed {
             owned_mask,
             gathered_bytes: 0,
+            due: vec![false; plan.every.len()],
             setup_wait,
             term_owner: Vec::new(),
             terms: Vec::new(),
@@ -873,7 +891,8 @@ impl Decomposed {
 
     /// Send this rank's part of a gather to rank 0 (ranks other than 0).
     fn send(&mut self, what: Gather) {
-        pack_gather(&self.local, &self.lists[self.rank], what, &mut self.buffer);
+        let l = &self.lists[self.rank];
+        pack_gather(&self.local, l, what, &self.due, &mut self.buffer);
         SimpleCommunicator::world()
             .process_at_rank(0)
             .send(&self.buffer[..]);
@@ -901,16 +920,22 @@ impl Decomposed {
     /// Rank 0: bring every rank's part of a gather into `global`.
     fn gather(&mut self, global: &mut Simulation, what: Gather) {
         let world = SimpleCommunicator::world();
-        pack_gather(&self.local, &self.lists[0], what, &mut self.buffer);
-        unpack_gather(global, &self.lists[0], what, &self.buffer);
+        pack_gather(
+            &self.local,
+            &self.lists[0],
+            what,
+            &self.due,
+            &mut self.buffer,
+        );
+        unpack_gather(global, &self.lists[0], what, &self.due, &self.buffer);
         for r in 1..self.lists.len() {
-            let len = gather_len(&self.local.sys, &self.lists[r], what);
+            let len = gather_len(&self.local.sys, &self.lists[r], what, &self.due);
             self.buffer.resize(len, 0.0);
             world
                 .process_at_rank(r as i32)
                 .receive_into(&mut self.buffer[..]);
             self.gathered_bytes += 8 * len as u64;
-            unpack_gather(global, &self.lists[r], what, &self.buffer);
+            unpack_gather(global, &self.lists[r], what, &self.due, &self.buffer);
         }
         global.counters = self.local.counters.clone();
     }
@@ -974,6 +999,9 @@ impl Decomposed {
             let step = self.local.step;
             let mut gathered = false;
             if self.plan.due(step, steps) {
+                for (d, &every) in self.due.iter_mut().zip(&self.plan.every) {
+                    *d = crate::probes::due_every(every, step, steps);
+                }
                 self.send(if self.full_samples {
                     Gather::Full
                 } else {
@@ -1080,7 +1108,8 @@ impl crate::run::Engine for Decomposed {
         self.stop
     }
 
-    fn before_samples(&mut self, sim: &mut Simulation) {
+    fn before_samples(&mut self, sim: &mut Simulation, due: &[bool]) {
+        self.due.copy_from_slice(due);
         let what = if self.full_samples {
             Gather::Full
         } else {
