@@ -10,15 +10,6 @@ use rayon::prelude::*;
 
 const CHUNK: usize = 4096;
 
-/// Sum f(k) for k in 0..n in a thread-count-independent order.
-pub fn deterministic_sum(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
-    let parts: Vec<f64> = (0..n.div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| (c * CHUNK..((c + 1) * CHUNK).min(n)).map(&f).sum())
-        .collect();
-    parts.iter().sum()
-}
-
 fn deterministic_sum_vec(n: usize, f: impl Fn(usize) -> DVec3 + Sync) -> DVec3 {
     let parts: Vec<DVec3> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
